@@ -1,0 +1,1 @@
+"""Shared building blocks: the multi-agent VecEnv, padding, row/copy indexing."""

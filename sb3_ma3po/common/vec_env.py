@@ -1,0 +1,285 @@
+"""The multi-agent SB3 ``VecEnv``: cooperative PettingZoo parallel envs, one row per (env copy, agent)."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo.utils.env import ParallelEnv
+from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
+from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
+
+from sb3_ma3po.common.indexing import copy_of_row, first_row_of_copy
+from sb3_ma3po.common.padding import AgentPadding
+from sb3_ma3po.common.team_vec_env import TeamVectorEnv
+
+# Attributes that are the same in every copy, answered from the template (also in subprocess mode).
+_STATIC_ATTRIBUTES = ("render_mode", "metadata", "possible_agents", "state_space", "padding")
+
+
+class MultiAgentVecEnv(VecEnv):
+    """An SB3 ``VecEnv`` over ``n_envs`` copies of a cooperative multi-agent env, one row per (copy, agent).
+
+    Build it with :func:`make_ma_vec_env`. Row ``i`` is env copy ``i // n_agents``, agent ``i % n_agents``
+    (SuperSuit's layout; see :mod:`sb3_ma3po.common.indexing`), so ``num_envs == n_envs * n_agents`` and
+    any SB3 algorithm sees one single-agent env per row (parameter-shared independent learning). On top of
+    that it gives a centralised critic what it needs:
+
+    - :attr:`states`: the current global states ``(n_envs, state_dim)``, in step with the observations
+      (also right after an auto-reset, and in subprocess mode); :attr:`state_space`;
+    - ``infos[i]["terminal_state"]``: the global state at the end of a finished episode (every row of the
+      copy), next to SB3's per-agent ``infos[i]["terminal_observation"]``;
+    - ``infos[i]["TimeLimit.truncated"]`` at time limits, so truncated episodes are bootstrapped;
+    - ``infos[first_row]["episode"]``: the team return and length, once per finished episode per copy;
+    - :attr:`action_mask` / :attr:`observation_mask`: which dimensions of the common padded spaces belong
+      to each agent (padded action dimensions never reach the env);
+    - :meth:`seed` / ``reset(seed=...)``: copy ``c`` is seeded with ``seed + c``.
+
+    :param vec: the copies: a :class:`TeamVectorEnv` (in process) or SuperSuit's ``ProcConcatVec`` of
+        them (subprocesses)
+    :param template: a :class:`TeamVectorEnv` of the same env, for the spaces
+    :param n_envs: number of env copies
+    :param env_id: the registered id it was built from, if any
+    """
+
+    def __init__(self, vec: TeamVectorEnv | ProcConcatVec, template: TeamVectorEnv, n_envs: int, env_id: str | None = None):
+        self._vec = vec
+        self._template = template
+        self._multiprocess = isinstance(vec, ProcConcatVec)
+        self.padding: AgentPadding = template.padding
+        self.n_envs = n_envs
+        self.n_agents = self.padding.n_agents
+        self.agent_names: tuple[str, ...] = self.padding.agent_names
+        self.state_space: spaces.Box = template.state_space
+        self.env_id = env_id
+        self.states = np.zeros((n_envs, self.state_dim), dtype=np.float32)
+        self._actions: np.ndarray | None = None
+        super().__init__(n_envs * self.n_agents, self.padding.observation_space, self.padding.action_space)
+        if self.render_mode == "rgb_array":
+            self.metadata["render_fps"] = template.metadata.get("render_fps", 30)
+
+    # --- sizes and masks ----------------------------------------------------------------------------
+    @property
+    def state_dim(self) -> int:
+        return int(self.state_space.shape[0])
+
+    @property
+    def action_mask(self) -> np.ndarray:
+        """``(n_agents, act_dim)`` bool, ``False`` on padded action dimensions."""
+        return self.padding.action_mask
+
+    @property
+    def observation_mask(self) -> np.ndarray:
+        """``(n_agents, obs_dim)`` bool, ``False`` on padded observation entries."""
+        return self.padding.observation_mask
+
+    def team_rewards(self, rewards: np.ndarray) -> np.ndarray:
+        """The team reward of each copy, ``(n_envs,)``, from the per-row rewards of a step (their mean)."""
+        return rewards.reshape(self.n_envs, self.n_agents).mean(axis=1)
+
+    def __repr__(self) -> str:
+        return (
+            f"MultiAgentVecEnv({self.env_id or 'custom'!r}, n_envs={self.n_envs}, n_agents={self.n_agents}, "
+            f"obs_dim={self.padding.obs_dim}, act_dim={self.padding.act_dim}, state_dim={self.state_dim}, "
+            f"multiprocess={self._multiprocess})"
+        )
+
+    # --- seeding and reset --------------------------------------------------------------------------
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next reset: env copy ``c`` gets ``seed + c`` (every row of the copy reports it)."""
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max - self.n_envs, dtype=np.uint32))
+        self._seeds = [int(seed) + copy_of_row(row, self.n_agents) for row in range(self.num_envs)]
+        return self._seeds
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> VecEnvObs:
+        """Reset every copy (seeded by the last :meth:`seed` call, or by ``seed`` if given)."""
+        if seed is not None:
+            self.seed(seed)
+        if options is not None:
+            self.set_options(options)
+        first_rows = [first_row_of_copy(c, self.n_agents) for c in range(self.n_envs)]
+        seeds = [self._seeds[row] for row in first_rows]
+        options_ = self._options[0] or None
+        if self._multiprocess:
+            obs, infos = self._reset_subprocesses(seeds, options_)
+        else:
+            obs, infos = self._vec.reset(seed=seeds, options=options_)
+        self._reset_seeds()
+        self._reset_options()
+        self._read_states(infos)
+        self.reset_infos = infos
+        return obs
+
+    def _reset_subprocesses(self, seeds: list[int | None], options: dict | None) -> tuple[np.ndarray, list[dict]]:
+        # SuperSuit's ProcConcatVec.reset seeds worker p with seed + p, so copies of different workers
+        # collide; each worker here is a TeamVectorEnv seeding its copies first + j: send it its first seed.
+        proc = self._vec
+        for worker, pipe in enumerate(proc.pipes):
+            first, end = (copy_of_row(row, self.n_agents) for row in proc.idx_starts[worker : worker + 2])
+            worker_seeds = seeds[first:end]
+            if worker_seeds[0] is not None and worker_seeds != list(range(worker_seeds[0], worker_seeds[0] + end - first)):
+                raise ValueError(f"Subprocess mode needs consecutive seeds per worker, got {worker_seeds}.")
+            pipe.send(("reset", (worker_seeds[0], options)))
+        compressed = proc._receive_info()
+        # ProcConcatVec hands reset infos back compressed; expand them, one fresh dict per row.
+        infos = [dict(info) for info in decompress_info(proc.num_envs, proc.idx_starts, compressed)]
+        return proc.observations_buffers.copy(), infos
+
+    def _read_states(self, infos: list[dict]) -> None:
+        states = np.empty_like(self.states)
+        for c in range(self.n_envs):
+            states[c] = infos[first_row_of_copy(c, self.n_agents)].pop("state")
+        self.states = states
+
+    # --- stepping -----------------------------------------------------------------------------------
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._multiprocess:
+            self._vec.step_async(actions)
+        else:
+            self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._multiprocess:
+            obs, rewards, terminations, truncations, infos = self._vec.step_wait()
+            infos = [dict(info) for info in infos]  # ProcConcatVec aliases all empty info dicts
+        else:
+            obs, rewards, terminations, truncations, infos = self._vec.step(self._actions)
+            for row, info in enumerate(infos):  # SB3 keeps auto-reset infos in reset_infos
+                if "terminal_observation" in info:
+                    self.reset_infos[row] = self._vec.reset_infos[row]
+        self._read_states(infos)
+        return obs, rewards, terminations | truncations, infos
+
+    # --- attribute access per copy ------------------------------------------------------------------
+    def _copies_of(self, indices: VecEnvIndices) -> tuple[list[int], list[int]]:
+        rows = list(self._get_indices(indices))
+        return rows, sorted({copy_of_row(row, self.n_agents) for row in rows})
+
+    def _copy_env(self, copy: int) -> ParallelEnv:
+        if self._multiprocess:
+            raise AttributeError(
+                "Per-copy attributes and methods are not reachable in subprocess mode (num_cpus > 1); "
+                "build the env with num_cpus=0 to use get_attr / set_attr / env_method."
+            )
+        return self._vec.envs[copy]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Attribute of each row's env copy (rows of one copy share it)."""
+        rows, copies = self._copies_of(indices)
+        if attr_name in _STATIC_ATTRIBUTES:
+            return [getattr(self._template, attr_name) for _ in rows]
+        values = {c: getattr(self._copy_env(c), attr_name) for c in copies}
+        return [values[copy_of_row(row, self.n_agents)] for row in rows]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute on each addressed env copy (once per copy)."""
+        for c in self._copies_of(indices)[1]:
+            setattr(self._copy_env(c), attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Call a method once per addressed env copy; every row of the copy gets its result."""
+        rows, copies = self._copies_of(indices)
+        results = {c: getattr(self._copy_env(c), method_name)(*method_args, **method_kwargs) for c in copies}
+        return [results[copy_of_row(row, self.n_agents)] for row in rows]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    # --- rendering ----------------------------------------------------------------------------------
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One frame per env copy (not per row: the agents of a copy share one scene)."""
+        if self._multiprocess:
+            return [self._vec.render()]
+        return [self._vec.render(c) for c in range(self.n_envs)]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The frame of the single copy, or the copies' frames tiled (``rgb_array`` envs)."""
+        if (mode or self.render_mode) != "rgb_array" or self.render_mode != "rgb_array":
+            return super().render(mode)
+        images = self.get_images()
+        return images[0] if len(images) == 1 else tile_images(images)
+
+    def close(self) -> None:
+        self._vec.close()
+
+
+def find_ma_vec_env(env: VecEnv) -> MultiAgentVecEnv:
+    """The :class:`MultiAgentVecEnv` inside ``env`` (which may be wrapped, e.g. by ``VecNormalize``)."""
+    current: Any = env
+    while not isinstance(current, MultiAgentVecEnv):
+        if not isinstance(current, VecEnvWrapper):
+            raise TypeError(
+                f"{type(env).__name__} is not a multi-agent env: build it with sb3_ma3po.make_ma_vec_env "
+                "(it may be wrapped, e.g. in VecNormalize)."
+            )
+        current = current.venv
+    return current
+
+
+def _worker_sizes(n_envs: int, n_workers: int) -> list[int]:
+    """Env copies per subprocess, as even as possible (SuperSuit's split)."""
+    per_worker = -(-n_envs // n_workers)
+    sizes = []
+    while sum(sizes) < n_envs:
+        sizes.append(min(per_worker, n_envs - sum(sizes)))
+    return sizes
+
+
+def make_ma_vec_env(
+    env: str | Callable[..., ParallelEnv],
+    n_envs: int = 1,
+    seed: int | None = None,
+    num_cpus: int = 0,
+    **env_kwargs: Any,
+) -> MultiAgentVecEnv:
+    """Build a :class:`MultiAgentVecEnv` of ``n_envs`` copies of a cooperative multi-agent env.
+
+    :param env: a registered id (``"MaMuJoCo-Hopper-3x1"``, ``"PredatorPrey-3a"``, see
+        :func:`sb3_ma3po.envs.registered_env_ids`) or a callable returning a PettingZoo ``ParallelEnv``
+        whose agents act in ``Box`` spaces
+    :param n_envs: number of env copies (``num_envs`` of the result is ``n_envs * n_agents``)
+    :param seed: seed of the first reset (copy ``c`` gets ``seed + c``); ``None`` for random
+    :param num_cpus: 0 or 1 steps every copy in this process; more spreads the copies over that many
+        subprocesses (SuperSuit's ``ProcConcatVec``, shared-memory observations)
+    :param env_kwargs: passed to the env factory (e.g. ``agent_obsk=0``, ``view_radius=1.0``)
+    :return: the vectorized env
+    """
+    from sb3_ma3po.envs.registry import make_parallel_env
+
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive integer (the number of env copies), got {n_envs!r}.")
+    if isinstance(num_cpus, bool) or not isinstance(num_cpus, (int, np.integer)) or num_cpus < 0:
+        raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}.")
+    n_envs, num_cpus = int(n_envs), int(num_cpus)
+    if isinstance(env, str):
+        env_id: str | None = env
+        factory = functools.partial(make_parallel_env, env, **env_kwargs)
+    elif callable(env):
+        env_id = None
+        factory = functools.partial(env, **env_kwargs)
+    else:
+        raise TypeError(f"env must be a registered env id or a callable returning a PettingZoo ParallelEnv, got {env!r}.")
+    probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
+    n_workers = min(num_cpus, n_envs)
+    if n_workers <= 1:
+        vec: TeamVectorEnv | ProcConcatVec = TeamVectorEnv(factory, n_envs, probe=probe)
+        template = vec
+    else:
+        template = TeamVectorEnv(factory, 0, probe=probe)
+        sizes = _worker_sizes(n_envs, n_workers)
+        vec = ProcConcatVec(
+            [functools.partial(TeamVectorEnv, factory, size) for size in sizes],
+            template.observation_space,
+            template.action_space,
+            n_envs * template.n_agents,
+            template.metadata,
+        )
+    vec_env = MultiAgentVecEnv(vec, template, n_envs, env_id=env_id)
+    if seed is not None:
+        vec_env.seed(seed)
+    return vec_env

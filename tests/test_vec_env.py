@@ -1,0 +1,359 @@
+"""The multi-agent VecEnv: layout, global state, time limits, padding, seeding, statistics, bad input."""
+
+from __future__ import annotations
+
+import functools
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium_robotics import mamujoco_v1
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_ma3po import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
+from sb3_ma3po.envs import THESIS_ENV_IDS, PredatorPreyEnv
+from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
+from sb3_ma3po.envs.testing import TeamTestEnv
+
+
+def padded(obs: np.ndarray, size: int) -> np.ndarray:
+    out = np.zeros(size, dtype=np.float32)
+    out[: len(obs)] = obs
+    return out
+
+
+def random_actions(vec_env: MultiAgentVecEnv, rng: np.random.Generator) -> np.ndarray:
+    space = vec_env.action_space
+    return rng.uniform(space.low, space.high, size=(vec_env.num_envs, *space.shape)).astype(np.float32)
+
+
+def test_rows_are_copy_major_and_match_separately_seeded_envs():
+    vec_env = make_ma_vec_env("PredatorPrey-3a", n_envs=3, seed=11)
+    obs = vec_env.reset()
+    assert vec_env.num_envs == 3 * 3
+    for c in range(3):
+        reference, _ = PredatorPreyEnv().reset(seed=11 + c)
+        for k, agent in enumerate(vec_env.agent_names):
+            np.testing.assert_array_equal(obs[c * 3 + k], reference[agent])
+
+
+@pytest.mark.parametrize("env_id", ["MaMuJoCo-Hopper-3x1", "MaMuJoCo-Humanoid-9_8"])
+def test_lockstep_with_stock_mamujoco_through_terminations(env_id):
+    """Observations, rewards, states, terminal data and auto-resets equal Gymnasium-Robotics' own env."""
+    scenario, conf = env_id.split("-")[1], env_id.split("-")[2].replace("_", "|")
+    n_envs, seed = 2, 5
+    vec_env = make_ma_vec_env(env_id, n_envs=n_envs, seed=seed)
+    refs = [mamujoco_v1.parallel_env(scenario, conf) for _ in range(n_envs)]
+    names, n, obs_dim = vec_env.agent_names, vec_env.n_agents, vec_env.padding.obs_dim
+    dims = vec_env.padding.act_dims
+    obs = vec_env.reset()
+    ref_obs = [ref.reset(seed=seed + c)[0] for c, ref in enumerate(refs)]
+    rng = np.random.default_rng(0)
+    finished = 0
+    for _ in range(150):
+        actions = random_actions(vec_env, rng)
+        obs, rewards, dones, infos = vec_env.step(actions)
+        for c, ref in enumerate(refs):
+            ref_obs[c], ref_rew, ref_term, ref_trunc, _ = ref.step(
+                {a: actions[c * n + k, : dims[k]] for k, a in enumerate(names)}
+            )
+            ended = not ref.agents
+            for k, agent in enumerate(names):
+                row = c * n + k
+                assert rewards[row] == pytest.approx(ref_rew[agent])
+                assert dones[row] == ended
+                if ended:
+                    np.testing.assert_allclose(
+                        infos[row]["terminal_observation"], padded(ref_obs[c][agent], obs_dim), rtol=1e-6
+                    )
+                    assert infos[row]["TimeLimit.truncated"] == (ref_trunc[agent] and not ref_term[agent])
+                    np.testing.assert_allclose(infos[row]["terminal_state"], ref.state(), rtol=1e-6)
+            if ended:
+                finished += 1
+                ref_obs[c], _ = ref.reset()
+            for k, agent in enumerate(names):
+                np.testing.assert_allclose(obs[c * n + k], padded(ref_obs[c][agent], obs_dim), rtol=1e-6)
+            np.testing.assert_allclose(vec_env.states[c], ref.state(), rtol=1e-6)
+    assert finished >= 2, "the rollout must cross episode ends (random Hopper/Humanoid fall over quickly)"
+
+
+def test_truncation_marks_time_limit_and_keeps_each_agents_terminal_observation():
+    limit = 12
+    vec_env = make_ma_vec_env("MaMuJoCo-HalfCheetah-6x1", n_envs=2, seed=0, max_episode_steps=limit)
+    ref = mamujoco_v1.parallel_env("HalfCheetah", "6x1", max_episode_steps=limit)
+    vec_env.reset()
+    ref.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(limit):
+        actions = random_actions(vec_env, rng)
+        _, _, dones, infos = vec_env.step(actions)
+        ref_obs, _, ref_term, ref_trunc, _ = ref.step({a: actions[k] for k, a in enumerate(vec_env.agent_names)})
+    assert dones.all() and not any(ref_term.values()) and all(ref_trunc.values())
+    terminal = [infos[k]["terminal_observation"] for k in range(6)]
+    for k, agent in enumerate(vec_env.agent_names):
+        assert infos[k]["TimeLimit.truncated"] is True
+        np.testing.assert_allclose(terminal[k], padded(ref_obs[agent], vec_env.padding.obs_dim), rtol=1e-6)
+    assert not np.allclose(terminal[0], terminal[1]), "agents must not share one terminal observation"
+
+
+def test_termination_is_not_a_time_limit():
+    vec_env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=1, seed=0)
+    vec_env.reset()
+    for _ in range(1000):
+        _, _, dones, infos = vec_env.step(np.ones((3, 1), dtype=np.float32))  # full torque: Hopper falls
+        if dones.any():
+            break
+    assert dones.all() and all(info["TimeLimit.truncated"] is False for info in infos)
+
+
+def test_global_state_follows_observations_across_auto_resets():
+    """Predator-prey's state is the predators' observations concatenated: compare every step."""
+    vec_env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=3)
+    obs = vec_env.reset()
+    rng = np.random.default_rng(0)
+    resets = 0
+    for _ in range(60):
+        np.testing.assert_array_equal(vec_env.states, obs.reshape(2, -1))
+        previous_states = vec_env.states
+        obs, _, dones, infos = vec_env.step(random_actions(vec_env, rng))
+        if dones[0]:
+            resets += 1
+            assert not np.array_equal(infos[0]["terminal_state"], vec_env.states[0])
+            terminal_observations = np.concatenate([infos[k]["terminal_observation"] for k in range(3)])
+            np.testing.assert_array_equal(infos[0]["terminal_state"], terminal_observations)
+        assert not np.array_equal(previous_states, vec_env.states)
+    assert resets == 2  # 60 steps of 25-step episodes
+
+
+def test_subprocess_mode_matches_in_process():
+    envs = [make_ma_vec_env("PredatorPrey-3a", n_envs=3, seed=7, num_cpus=cpus) for cpus in (0, 2)]
+    results = [[env.reset()] for env in envs]
+    states = [[env.states.copy()] for env in envs]
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        actions = random_actions(envs[0], rng)
+        for env, result, state in zip(envs, results, states):
+            obs, rewards, dones, infos = env.step(actions)
+            result.append((obs, rewards, dones, [sorted(info) for info in infos]))
+            state.append(env.states.copy())
+    for env in envs:
+        env.close()
+    for a, b in zip(results[0][1:], results[1][1:]):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(np.asarray(x, dtype=object), np.asarray(y, dtype=object))
+    np.testing.assert_array_equal(np.array(states[0]), np.array(states[1]))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+
+
+def test_subprocess_mode_reset_infos_are_expanded_and_unaliased():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=0, num_cpus=2)
+    env.reset()
+    assert len(env.reset_infos) == env.num_envs and all(isinstance(info, dict) for info in env.reset_infos)
+    _, _, _, infos = env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
+    infos[1]["marker"] = True
+    assert sum("marker" in info for info in infos) == 1
+    env.close()
+
+
+def test_seeding():
+    def first(seed):
+        env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=seed)
+        return env.reset(), env.states
+
+    obs_a, states_a = first(0)
+    obs_b, states_b = first(0)
+    obs_c, states_c = first(1)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    np.testing.assert_array_equal(states_a, states_b)
+    assert not np.array_equal(obs_a, obs_c) and not np.array_equal(states_a, states_c)
+    np.testing.assert_array_equal(states_a[1], states_c[0])  # copy c is seeded with seed + c
+
+    env = make_ma_vec_env("MaMuJoCo-Walker2d-2x3", n_envs=2)
+    np.testing.assert_array_equal(env.reset(seed=4), env.reset(seed=4))
+    assert env.seed(10) == [10, 10, 11, 11]
+
+
+def test_sb3_ppo_trains_with_seed_and_is_deterministic():
+    def train():
+        env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+        model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
+        model.learn(total_timesteps=2 * 64 * env.num_envs)
+        return model
+
+    first, second = train(), train()
+    for p, q in zip(first.policy.parameters(), second.policy.parameters()):
+        assert torch_equal(p, q)
+    assert len(first.ep_info_buffer) > 0
+
+
+def torch_equal(p, q) -> bool:
+    return bool((p.detach() == q.detach()).all())
+
+
+def test_team_episode_statistics_once_per_episode():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, episode_length=4)
+    model = PPO("MlpPolicy", env, n_steps=8, batch_size=16, n_epochs=1, device="cpu")
+    model.learn(total_timesteps=8 * env.num_envs)
+    # 8 steps per copy = 2 episodes per copy; the team return is 1 + 2 + 3 + 4 (reward t at step t).
+    assert [info["r"] for info in model.ep_info_buffer] == [10.0] * 4
+    assert [info["l"] for info in model.ep_info_buffer] == [4] * 4
+
+
+def test_agents_leaving_mid_episode_are_black_death():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0, episode_length=4, leave_at={0: 2})
+    obs = env.reset()
+    zero = np.zeros((2, 2), dtype=np.float32)
+    rewards, dones = [], []
+    for _ in range(4):
+        obs, reward, done, infos = env.step(zero)
+        rewards.append(reward.tolist())
+        dones.append(done.tolist())
+        if len(rewards) == 3:  # agent 0 sent its last observation at step 2, then observes zeros
+            assert not obs[0].any() and obs[1].any()
+    assert rewards == [[1.0, 1.0], [2.0, 2.0], [0.0, 3.0], [0.0, 4.0]]
+    assert dones == [[False, False]] * 3 + [[True, True]]
+    assert infos[0]["TimeLimit.truncated"] is False and infos[1]["TimeLimit.truncated"] is True
+    assert infos[0]["episode"]["r"] == pytest.approx(1 + 2 + 1.5 + 2)
+    assert "episode" not in infos[1]
+    received = env.get_attr("received_actions")[0]
+    assert [sorted(step) for step in received] == [["agent_0", "agent_1"]] * 2 + [["agent_1"]] * 2
+
+
+def test_padded_action_dimensions_never_reach_the_env():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, obs_dims=(3, 5), act_dims=(2, 1))
+    assert env.action_space.shape == (2,) and env.observation_space.shape == (5,)
+    np.testing.assert_array_equal(env.action_mask, [[True, True], [True, False]])
+    obs = env.reset()
+    np.testing.assert_array_equal(obs[0, 3:], 0.0)  # padded observation entries are zeros
+    actions = np.array([[0.1, 0.2], [0.3, 0.9], [0.4, 0.5], [0.6, -0.9]], dtype=np.float32)
+    env.step(actions)
+    for c in range(2):
+        step = env.get_attr("received_actions", indices=[2 * c])[0][0]
+        np.testing.assert_array_equal(step["agent_0"], actions[2 * c])
+        np.testing.assert_array_equal(step["agent_1"], actions[2 * c + 1, :1])
+
+
+class ActionSpyHumanoid(MaMuJoCoEnv):
+    def map_local_actions_to_global_action(self, actions):
+        self.seen_actions = {a: np.array(u) for a, u in actions.items()}
+        return super().map_local_actions_to_global_action(actions)
+
+
+def test_humanoid_lower_body_gets_its_eight_actions():
+    env = make_ma_vec_env(functools.partial(ActionSpyHumanoid, "Humanoid", "9|8"), n_envs=1, seed=0)
+    env.reset()
+    actions = np.full((2, 9), 0.25, dtype=np.float32)
+    actions[1, 8] = 0.4  # the padded dimension
+    env.step(actions)
+    seen = env.get_attr("seen_actions")[0]
+    assert seen["agent_0"].shape == (9,) and seen["agent_1"].shape == (8,)
+    np.testing.assert_array_equal(seen["agent_1"], actions[1, :8])
+
+
+def test_mamujoco_state_and_action_map_equal_gymnasium_robotics():
+    ours = MaMuJoCoEnv("Ant", "4x2")
+    stock = mamujoco_v1.parallel_env("Ant", "4x2")
+    ours.reset(seed=2)
+    stock.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in ours.possible_agents}
+        np.testing.assert_array_equal(
+            ours.map_local_actions_to_global_action(actions), stock.map_local_actions_to_global_action(actions)
+        )
+        obs_ours = ours.step(actions)[0]
+        obs_stock = stock.step(actions)[0]
+        np.testing.assert_array_equal(ours.state(), stock.state())
+        for agent in ours.possible_agents:
+            np.testing.assert_array_equal(obs_ours[agent], obs_stock[agent])
+
+
+def test_env_without_state_uses_concatenated_observations():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, with_state=False)
+    obs = env.reset()
+    assert env.state_space.shape == (3 + 5,)
+    for c in range(2):
+        np.testing.assert_array_equal(env.states[c], np.concatenate([obs[2 * c, :3], obs[2 * c + 1, :5]]))
+
+
+@pytest.mark.parametrize(
+    "env_id, obs_dims, act_dims, state_dim",
+    [
+        ("PredatorPrey-3a", (16, 16, 16), (2, 2, 2), 48),
+        ("MaMuJoCo-Humanoid-9_8", (242, 170), (9, 8), 348),
+        ("MaMuJoCo-HumanoidStandup-9_8", (242, 170), (9, 8), 348),
+        ("MaMuJoCo-Walker2d-2x3", (12, 12), (3, 3), 17),
+        ("MaMuJoCo-Hopper-3x1", (8, 9, 8), (1, 1, 1), 11),
+        ("MaMuJoCo-Ant-4x2", (42, 42, 42, 42), (2, 2, 2, 2), 105),
+    ],
+)
+def test_thesis_env_sizes(env_id, obs_dims, act_dims, state_dim):
+    assert env_id in THESIS_ENV_IDS
+    env = make_ma_vec_env(env_id, n_envs=2)
+    assert env.padding.obs_dims == obs_dims and env.padding.act_dims == act_dims
+    assert env.observation_space.shape == (max(obs_dims),) and env.action_space.shape == (max(act_dims),)
+    assert env.state_space.shape == (state_dim,) and env.n_agents == len(obs_dims)
+    assert env.reset().shape == (2 * len(obs_dims), max(obs_dims)) and env.states.shape == (2, state_dim)
+    np.testing.assert_array_equal(env.action_mask.sum(axis=1), act_dims)
+
+
+def test_per_copy_attributes_and_methods():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0)
+    assert env.env_method("ping", indices=[0, 1]) == [1, 1]  # rows 0 and 1 are one copy: one call
+    assert env.env_method("ping") == [2, 2, 1, 1]
+    env.set_attr("episode_length", 7, indices=[2])
+    assert env.get_attr("episode_length") == [4, 4, 7, 7]
+    assert env.get_attr("render_mode") == [None] * 4
+
+
+def test_vec_normalize_and_find_ma_vec_env():
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    wrapped = VecNormalize(env)
+    wrapped.reset()
+    obs, rewards, dones, infos = wrapped.step(np.zeros((6, 2), dtype=np.float32))
+    assert obs.shape == (6, 16) and find_ma_vec_env(wrapped) is env
+    assert wrapped.states.shape == (2, 48)
+    with pytest.raises(TypeError, match="make_ma_vec_env"):
+        find_ma_vec_env(VecNormalize(DummyVecEnv([lambda: gymnasium.make("Pendulum-v1")])))
+
+
+def test_rgb_rendering_one_frame_per_copy():
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0, render_mode="rgb_array")
+    env.reset()
+    frame = env.render()
+    assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8 and (frame != 255).any()
+    assert env.metadata["render_fps"] == 10
+    tiled = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0, render_mode="rgb_array")
+    tiled.reset()
+    assert tiled.render().shape == (800, 400, 3)
+
+
+# --- bad input --------------------------------------------------------------------------------------
+def test_discrete_action_space_is_rejected_naming_the_agent():
+    with pytest.raises(ValueError, match=r"agent_1.*Discrete\(3\)"):
+        make_ma_vec_env(TeamTestEnv, discrete_agent=1)
+
+
+def test_unknown_id_lists_known_ids_and_the_mamujoco_pattern():
+    with pytest.raises(ValueError, match=r"Unknown env id 'Nope-v0'.*PredatorPrey-3a.*MaMuJoCo-<scenario>-<agent_conf>"):
+        make_ma_vec_env("Nope-v0")
+    with pytest.raises(ValueError, match="Known partitions"):
+        make_ma_vec_env("MaMuJoCo-Hopper-2x5")
+    with pytest.raises(ValueError, match="not a MaMuJoCo id"):
+        make_ma_vec_env("MaMuJoCo-Humanoid-9|8")
+
+
+@pytest.mark.parametrize("n_envs", [0, -1, 1.5, True])
+def test_bad_n_envs(n_envs):
+    with pytest.raises(ValueError, match="n_envs must be a positive integer"):
+        make_ma_vec_env("PredatorPrey-3a", n_envs=n_envs)
+
+
+def test_bad_env_argument():
+    with pytest.raises(TypeError, match="registered env id or a callable"):
+        make_ma_vec_env(42)
+    with pytest.raises(TypeError, match=r"expected a pettingzoo\.ParallelEnv"):
+        make_ma_vec_env(lambda: "not an env")
+    with pytest.raises(ValueError, match="num_cpus"):
+        make_ma_vec_env("PredatorPrey-3a", num_cpus=-1)
