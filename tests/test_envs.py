@@ -78,7 +78,7 @@ def test_prey_moves_away_from_its_closest_predator(score_function):
     place(env, predators=[closest, (-1.8, 1.7), (1.7, -1.8)], prey=(0.0, 0.0))
     prey = env.world.agents[-1]
     for _ in range(20):
-        move = env._prey_action(prey, env.world).u / prey.accel
+        move = env._prey_action(prey, env.world).u / env.prey_force_scale
         assert 0.0 < np.linalg.norm(move) <= 1.0
         assert np.linalg.norm(prey.state.p_pos + move - closest) > np.linalg.norm(prey.state.p_pos - closest)
         assert move[0] < 0.0  # away from the predator on its right
@@ -89,7 +89,7 @@ def test_prey_picks_the_point_farthest_from_its_closest_predator():
     env.reset(seed=1)
     place(env, predators=[(0.5, 0.0), (-1.0, 1.0), (0.0, -1.2)], prey=(0.0, 0.0))
     prey = env.world.agents[-1]
-    move = env._prey_action(prey, env.world).u / prey.accel
+    move = env._prey_action(prey, env.world).u / env.prey_force_scale
     # With 2000 samples the best point is close to the disc edge straight away from (0.5, 0).
     assert np.linalg.norm(move) > 0.95 and move[0] < -0.9
 
@@ -149,6 +149,17 @@ def test_episode_is_truncated_after_25_steps():
         _, _, terminations, truncations, _ = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
         assert all(truncations.values()) == (t == 25) and not any(terminations.values())
     assert env.agents == []
+
+
+def test_prey_force_follows_facmac_unless_scaled():
+    for scale, expected in ((False, 1.0), (True, 4.0)):
+        env = PredatorPreyEnv(scale_prey_force=scale)
+        env.reset(seed=0)
+        place(env, predators=[(0.5, 0.0), (-1.8, 1.7), (1.7, -1.8)], prey=(0.0, 0.0))
+        env.step({a: np.zeros(2, np.float32) for a in env.possible_agents})
+        # mpe2: velocity = force / mass * dt on the first step, force = scale * move with |move| <= 1
+        speed = np.linalg.norm(env.world.agents[-1].state.p_vel)
+        assert 0.5 * 0.1 * expected < speed <= 0.1 * expected + 1e-9
 
 
 def test_actions_move_the_predators_with_accel_three():

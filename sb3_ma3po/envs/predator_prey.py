@@ -18,12 +18,15 @@ file ``continuous_pred_prey_3a.py`` of ``oxwhirl/facmac``), as ``shared/SPEC.md`
 - global state: all predators' observations concatenated;
 - episodes last ``max_cycles`` (25) steps and end by truncation.
 
-Where FACMAC's code and ``SPEC.md`` differ, SPEC wins, and the difference is an argument: FACMAC's prey
-checks only the end point for ``"min"`` (5 waypoints for ``"sum"``); here both check the path. FACMAC's
-scripted prey bypasses the accel scaling that policy agents get (its force is the sampled displacement,
-at most 1, which makes it *slower* than the predators); here the prey's force is ``prey_accel`` times the
-displacement, so the prey is the faster one, as the thesis describes it. ``prey_accel=1.0`` gives FACMAC's
-literal dynamics. Physics are mpe2's ``World.step`` (position update before the velocity update).
+Where FACMAC's code and ``SPEC.md`` differ: FACMAC's prey checks only the end point of each move for
+``"min"`` (5 waypoints for ``"sum"``); here both check the path, as SPEC says. FACMAC's scripted prey
+bypasses the accel scaling that policy agents get: its force is the sampled displacement itself (at most
+1), so with damping 0.25 it tops out at ~0.4 speed against the predators' 1.0 — the thesis' text calls it
+"faster", but its experiments ran this code. The default follows the code (the published results and
+the baselines' hyperparameters come from it); ``scale_prey_force=True`` multiplies the prey's force by
+its accel 4.0, which makes it the faster one (speed 1.3) and the task far harder: MAPPO learned nothing
+in 500k steps there (team return ~0.5, as random), while with the default it goes from ~1.0 (random)
+to ~4 within 50k steps. Physics are mpe2's ``World.step`` (position update before the velocity update).
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ class PredatorPreyEnv(ParallelEnv):
         predator) or ``"sum"`` (summed distance to all predators)
     :param max_cycles: episode length in steps (a truncation)
     :param n_prey_samples: points the prey samples per step
-    :param prey_accel: force multiplier of the prey's move (4.0; 1.0 is FACMAC's literal code)
+    :param scale_prey_force: multiply the prey's move by its accel 4.0 (``False``: FACMAC's code)
     :param render_mode: ``None`` or ``"rgb_array"``
     """
 
@@ -62,7 +65,7 @@ class PredatorPreyEnv(ParallelEnv):
         score_function: str = "min",
         max_cycles: int = 25,
         n_prey_samples: int = 100,
-        prey_accel: float = 4.0,
+        scale_prey_force: bool = False,
         render_mode: str | None = None,
     ) -> None:
         if view_radius is not None and not view_radius >= 0:
@@ -90,7 +93,8 @@ class PredatorPreyEnv(ParallelEnv):
         prey = Agent()
         prey.name = "prey"
         prey.collide, prey.silent = True, True
-        prey.size, prey.accel, prey.max_speed = 0.05, float(prey_accel), 1.3
+        prey.size, prey.accel, prey.max_speed = 0.05, 4.0, 1.3
+        self.prey_force_scale = prey.accel if scale_prey_force else 1.0
         prey.color = np.array([0.35, 0.85, 0.35])
         prey.action_callback = self._prey_action
         landmarks = [Landmark() for _ in range(n_landmarks)]
@@ -146,7 +150,7 @@ class PredatorPreyEnv(ParallelEnv):
         action = Action()
         best = int(np.argmax(scores))
         move = moves[best] if np.isfinite(scores[best]) else np.zeros(2)  # everything blocked: stay
-        action.u = move * prey.accel
+        action.u = move * self.prey_force_scale
         action.c = np.zeros(world.dim_c)
         return action
 

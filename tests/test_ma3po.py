@@ -1,0 +1,418 @@
+"""MA3PO / MAPPO: advantages, the meta-gradient, save/load, determinism, SB3 integration, bad input."""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from torch.func import functional_call
+
+from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
+from sb3_ma3po.common.meta_gradient import clipped_surrogate
+from sb3_ma3po.envs.testing import TeamTestEnv
+
+
+class Capture(KVWriter):
+    """Keeps every logged key/value."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, list] = {}
+
+    def write(self, key_values, key_excluded, step=0) -> None:
+        for key, value in key_values.items():
+            self.values.setdefault(key, []).append(value)
+
+
+def capture_logs(model) -> Capture:
+    capture = Capture()
+    model.set_logger(Logger(folder=None, output_formats=[capture]))
+    return capture
+
+
+# --- advantages -------------------------------------------------------------------------------------
+class RecordRollout(BaseCallback):
+    """Records what the env returned and the critic values of the visited states, to redo GAE by hand."""
+
+    def _on_rollout_start(self) -> None:
+        self.steps = []
+
+    def _on_step(self) -> bool:
+        loc = self.locals
+        self.steps.append(
+            dict(
+                states=loc["states"].copy(),
+                obs=loc["self"]._last_obs.copy(),
+                rewards=loc["rewards"].copy(),
+                dones=loc["dones"].copy(),
+                infos=copy.deepcopy(loc["infos"]),
+            )
+        )
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.last_states = self.locals["ma_env"].states.copy()
+        self.last_obs = self.locals["new_obs"].copy()
+        self.critic = copy.deepcopy(self.model.policy)
+
+
+def gae_by_hand(rewards, values, dones, last_values, gamma, lam):
+    """Plain backward GAE per env column: ``values[t]`` of the state before step t; ``dones[t]`` after it."""
+    advantages = np.zeros_like(values)
+    running = np.zeros_like(last_values)
+    for t in reversed(range(len(rewards))):
+        next_values = last_values if t == len(rewards) - 1 else values[t + 1]
+        alive = 1.0 - dones[t]
+        delta = rewards[t] + gamma * alive * next_values - values[t]
+        running = delta + gamma * lam * alive * running
+        advantages[t] = running
+    return advantages
+
+
+def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
+    env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0, max_episode_steps=12)
+    model = MA3PO("MlpPolicy", env, n_steps=48, batch_size=48, n_epochs=1, gamma=0.9, gae_lambda=0.8, seed=0, device="cpu")
+    recorder = RecordRollout()
+    model.learn(48 * 2, callback=recorder)
+    buffer, policy, A = model.rollout_buffer, recorder.critic, 3
+    gamma, lam = model.gamma, model.gae_lambda
+
+    truncated = np.array(
+        [[s["infos"][c * A]["TimeLimit.truncated"] if s["dones"][c * A] else False for c in range(2)] for s in recorder.steps]
+    )
+    terminated = np.array(
+        [[s["dones"][c * A] and not s["infos"][c * A]["TimeLimit.truncated"] for c in range(2)] for s in recorder.steps]
+    )
+    assert truncated.any() and terminated.any(), "the rollout must contain both kinds of episode end"
+
+    with th.no_grad():
+        values = np.array([policy.predict_values(th.as_tensor(s["states"])).numpy() for s in recorder.steps])
+        last_values = policy.predict_values(th.as_tensor(recorder.last_states)).numpy()
+        proxy_values = np.array(
+            [policy.predict_proxy_values(th.as_tensor(s["obs"]).reshape(2, A, -1)).numpy() for s in recorder.steps]
+        )
+        last_proxy = policy.predict_proxy_values(th.as_tensor(recorder.last_obs).reshape(2, A, -1)).numpy()
+    team_rewards = np.array([s["rewards"].reshape(2, A).mean(1) for s in recorder.steps])
+    dones = np.array([s["dones"].reshape(2, A)[:, 0] for s in recorder.steps]).astype(np.float64)
+    rewards = team_rewards.astype(np.float64).copy()
+    proxy_rewards = team_rewards[..., None] + model.intrinsic_coef * buffer.intrinsic_rewards
+    for t, s in enumerate(recorder.steps):
+        for c in np.flatnonzero(truncated[t]):  # bootstrap the time limit from the terminal state / observations
+            with th.no_grad():
+                rewards[t, c] += gamma * policy.predict_values(th.as_tensor(s["infos"][c * A]["terminal_state"])).item()
+                terminal_obs = np.stack([s["infos"][c * A + k]["terminal_observation"] for k in range(A)])
+                proxy_rewards[t, c] += gamma * policy.predict_proxy_values(th.as_tensor(terminal_obs)).numpy()
+
+    expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)
+    np.testing.assert_allclose(buffer.advantages, expected, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(buffer.returns, expected + values, rtol=1e-4, atol=1e-5)
+    expected_proxy = gae_by_hand(proxy_rewards, proxy_values, dones[..., None], last_proxy, gamma, lam)
+    np.testing.assert_allclose(buffer.proxy_advantages, expected_proxy, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(buffer.proxy_returns, expected_proxy + proxy_values, rtol=1e-4, atol=1e-5)
+
+
+# --- the meta-gradient ------------------------------------------------------------------------------
+class SnapshotBeforeTraining(BaseCallback):
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        policy = self.model.policy
+        self.theta_old = {n: p.detach().clone() for n, p in policy.actor.named_parameters()}
+        self.eta_old = {n: p.detach().clone() for n, p in policy.intrinsic_reward.named_parameters()}
+
+
+def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.0) -> MA3PO:
+    """One SGD step of size α on the full batch with one-step advantages: the linearisation is exact."""
+    return MA3PO(
+        "MlpPolicy",
+        make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0),
+        n_steps=16,
+        batch_size=32,
+        n_epochs=1,
+        gae_lambda=0.0,
+        normalize_advantage=False,
+        ent_coef=0.0,
+        max_grad_norm=1e9,
+        learning_rate=0.1,
+        intrinsic_lr=1.0,
+        intrinsic_coef=intrinsic_coef,
+        share_parameters=share_parameters,
+        seed=0,
+        device="cpu",
+        policy_kwargs=dict(optimizer_class=th.optim.SGD, intrinsic_optimizer_class=th.optim.SGD),
+    )
+
+
+def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
+    """``J^PPO(θ_upd(η))`` with ``θ_upd = θ_old − α ∇L(θ_old; η)`` built explicitly (``create_graph=True``), in float64."""
+    policy, buffer = model.policy, model.rollout_buffer
+    actor = copy.deepcopy(policy.actor).double()
+    head = copy.deepcopy(policy.intrinsic_reward).double()
+
+    def t(array):
+        return th.as_tensor(np.asarray(array), dtype=th.float64)
+
+    obs, actions, old_log_prob = t(buffer.observations), t(buffer.actions), t(buffer.log_probs)
+    eta = {n: v.double().requires_grad_(True) for n, v in eta.items()}
+    theta = {n: v.double().requires_grad_(True) for n, v in theta_old.items()}
+    intrinsic = functional_call(head, eta, (obs, actions))
+    proxy_values = t(buffer.proxy_values)
+    next_values = th.cat([proxy_values[1:], t(buffer.last_proxy_values)[None]])
+    alive = 1 - th.cat([t(buffer.episode_starts[1:]), t(buffer.last_dones)[None]])[..., None]
+    proxy_advantage = (  # eq. 4.3, one step
+        t(buffer.rewards)[..., None]
+        + model.intrinsic_coef * intrinsic
+        + t(buffer.proxy_bootstrap)
+        + model.gamma * alive * next_values
+        - proxy_values
+    )
+    ratio = th.exp(functional_call(actor, theta, (obs, actions)) - old_log_prob)
+    grads = th.autograd.grad(-(ratio * proxy_advantage).mean(), list(theta.values()), create_graph=True)
+    theta_upd = {n: p - model.lr_schedule(1) * g for (n, p), g in zip(theta.items(), grads)}
+    extrinsic = t(buffer.advantages)[..., None].expand_as(old_log_prob)
+    outer = clipped_surrogate(functional_call(actor, theta_upd, (obs, actions)), old_log_prob, extrinsic, model.clip_range(1))
+    grad_eta = th.autograd.grad(outer, list(eta.values()))
+    return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
+
+
+@pytest.mark.parametrize("share_parameters", [True, False])
+def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters):
+    model = exact_linearisation_model(share_parameters)
+    snapshot = SnapshotBeforeTraining()
+    model.learn(32, callback=snapshot)  # one rollout, one policy step, one meta step
+    policy = model.policy
+    outer_before, brute_grad, brute_theta_upd = brute_force_outer_objective(model, snapshot.theta_old, snapshot.eta_old)
+
+    for name, param in policy.actor.named_parameters():  # the policy phase was the explicit step
+        np.testing.assert_allclose(param.detach().double(), brute_theta_upd[name], atol=1e-6)
+    scale = max(g.abs().max().item() for g in brute_grad.values())
+    assert scale > 1e-4, "the test needs a non-trivial meta-gradient"
+    for name, param in policy.intrinsic_reward.named_parameters():  # η descended -J: its grad is -∇_η J
+        np.testing.assert_allclose(-param.grad.double(), brute_grad[name], rtol=1e-4, atol=1e-6 * scale)
+
+    eta_new = {n: p.detach().clone() for n, p in policy.intrinsic_reward.named_parameters()}
+    outer_after, _, _ = brute_force_outer_objective(model, snapshot.theta_old, eta_new)
+    predicted = sum((brute_grad[n] * (eta_new[n].double() - snapshot.eta_old[n].double())).sum().item() for n in eta_new)
+    assert outer_after > outer_before
+    assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
+
+
+def test_zero_intrinsic_coef_gives_eta_no_gradient():
+    model = exact_linearisation_model(share_parameters=True, intrinsic_coef=0.0)
+    before = [p.detach().clone() for p in model.policy.intrinsic_reward.parameters()]
+    model.learn(64)
+    for old, param in zip(before, model.policy.intrinsic_reward.parameters()):
+        assert param.grad is not None and not param.grad.any()
+        assert th.equal(old, param.detach())
+
+
+def test_fresh_meta_samples_step_eta_from_the_second_iteration_on():
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, meta_samples="fresh", seed=0, device="cpu")
+    capture_logs(model)
+    eta = [p.detach().clone() for p in model.policy.intrinsic_reward.parameters()]
+    model.learn(32)  # one iteration: the linearisation is stored, η does not move yet
+    assert all(th.equal(a, b) for a, b in zip(eta, model.policy.intrinsic_reward.parameters()))
+    assert model._pending_linearization is not None and "train/meta_grad_norm" not in model.logger.name_to_value
+    model.learn(32, reset_num_timesteps=False)
+    assert not all(th.equal(a, b) for a, b in zip(eta, model.policy.intrinsic_reward.parameters()))
+    assert model.logger.name_to_value["train/meta_grad_norm"] > 0
+
+
+# --- MAPPO is MA3PO without the intrinsic part ------------------------------------------------------
+def test_mappo_builds_no_intrinsic_reward_and_no_proxy_critic():
+    model = MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), n_steps=16, batch_size=16, device="cpu")
+    assert isinstance(model, MA3PO) and not model.use_intrinsic
+    assert not hasattr(model.policy, "intrinsic_reward") and not hasattr(model.policy, "proxy_critic")
+    assert not any("intrinsic" in k or "proxy" in k for k in model.policy.state_dict())
+    assert model._get_torch_save_params()[0] == ["policy", "policy.optimizer"]
+    model.learn(32)
+    buffer = model.rollout_buffer
+    np.testing.assert_array_equal(buffer.actor_advantages, np.broadcast_to(buffer.advantages[..., None], (16, 2, 3)))
+    with pytest.raises(TypeError, match="MAPPO has no 'intrinsic_coef'"):
+        MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a"), intrinsic_coef=0.1)
+
+
+# --- SB3 integration --------------------------------------------------------------------------------
+def test_logged_keys_and_joint_timestep_counting():
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=4, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=25, batch_size=50, n_epochs=2, seed=0, device="cpu")
+    capture = capture_logs(model)
+    model.learn(200)
+    assert model.num_timesteps == 200  # 2 rollouts of 25 steps of 4 copies; not x3 agents
+    for key in (
+        "train/intrinsic_reward_mean",
+        "train/intrinsic_reward_std",
+        "train/meta_grad_norm",
+        "train/proxy_value_loss",
+        "train/value_loss",
+        "train/entropy_loss",
+        "train/clip_fraction",
+        "train/approx_kl",
+        "rollout/ep_rew_mean",
+    ):
+        assert key in capture.values, key
+    assert len(model.ep_info_buffer) == 2 * 4  # 50 steps per copy = 2 team episodes per copy
+
+
+def test_share_parameters_false_stacks_one_network_per_agent():
+    env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, share_parameters=False, seed=0, device="cpu")
+    first = model.policy.actor.mean_net.net[0]
+    assert first.weight.shape == (3, 9, 64) and model.policy.actor.log_std.shape == (3, 1)
+    model.learn(64)
+    shared = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, seed=0, device="cpu")
+    assert shared.policy.actor.mean_net.net[0].agent_bias.shape == (3, 64)
+
+
+def test_padded_action_dims_do_not_enter_log_probs_or_entropy():
+    env = make_ma_vec_env("MaMuJoCo-Humanoid-9_8", n_envs=1, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
+    actor = model.policy.actor
+    obs = th.as_tensor(env.reset()).reshape(1, 2, -1)
+    actions = th.zeros(1, 2, 9)
+    base = actor(obs, actions)
+    actions[0, 1, 8] = 5.0  # the lower body's padded dimension
+    assert th.equal(actor(obs, actions), base)
+    actions[0, 1, 7] = 5.0
+    assert actor(obs, actions)[0, 1] != base[0, 1]
+    with th.no_grad():
+        actor.log_std[...] = 0.3
+    entropy = actor.entropy()
+    assert entropy.shape == (2,)
+    assert (entropy[1] / entropy[0]).item() == pytest.approx(8 / 9, rel=1e-6)
+    reward = model.policy.intrinsic_reward
+    assert th.equal(reward(obs, actions), reward(obs, th.where(th.arange(9) == 8, 0.0, actions)))
+
+
+def test_save_load_restores_every_tensor_and_optimizer_and_resumes(tmp_path):
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, seed=0, device="cpu")
+    model.learn(64)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    loaded = MA3PO.load(path, env=env, device="cpu")
+    for (name, a), (_, b) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
+        assert th.equal(a, b), name
+    for optimizer in ("optimizer", "intrinsic_optimizer"):
+        saved = getattr(model.policy, optimizer).state_dict()
+        restored = getattr(loaded.policy, optimizer).state_dict()
+        assert saved["param_groups"] == restored["param_groups"]
+        assert len(saved["state"]) == len(restored["state"]) > 0
+        for key, state in saved["state"].items():
+            for field, value in state.items():
+                assert th.equal(th.as_tensor(value), th.as_tensor(restored["state"][key][field])), (optimizer, field)
+    obs = env.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    assert loaded.num_timesteps == 64 and loaded.n_agents == 3
+    loaded.learn(32, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 96
+
+
+def test_failed_save_keeps_the_previous_file(tmp_path):
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu")
+    path = tmp_path / "model.zip"
+    model.save(path)
+    original = path.read_bytes()
+
+    def broken_state_dict(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    model.policy.state_dict = broken_state_dict
+    with pytest.raises(RuntimeError, match="disk full"):
+        model.save(path)
+    assert path.read_bytes() == original and os.listdir(tmp_path) == ["model.zip"]
+    MA3PO.load(path, device="cpu")
+
+
+def test_seeded_runs_are_identical():
+    def run():
+        model = MA3PO(
+            "MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2), n_steps=16, batch_size=16, seed=3, device="cpu"
+        )
+        model.learn(64)
+        return model.policy.state_dict()
+
+    first, second = run(), run()
+    assert all(th.equal(first[k], second[k]) for k in first)
+
+
+def test_predict_per_agent_dict_for_decentralised_execution():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
+    pz_env = TeamTestEnv()
+    observations, _ = pz_env.reset(seed=0)
+    actions, _ = model.predict(observations, deterministic=True)
+    assert set(actions) == {"agent_0", "agent_1"} and actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
+    pz_env.step(actions)  # the env accepts them as they are
+    rows, _ = model.predict(env.reset(), deterministic=True)
+    np.testing.assert_allclose(rows[1, :1], actions["agent_1"], rtol=1e-6)
+    with pytest.raises(ValueError, match="all 2 agents"):
+        model.predict(np.zeros((3, 5), dtype=np.float32))
+
+
+def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
+    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, episode_length=4)
+    eval_env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=1, episode_length=4)
+    model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, n_epochs=1, device="cpu")
+    eval_callback = EvalCallback(eval_env, n_eval_episodes=6, eval_freq=8, log_path=str(tmp_path), verbose=0)
+    checkpoints = CheckpointCallback(save_freq=8, save_path=str(tmp_path / "ckpt"), name_prefix="team")
+    model.learn(32, callback=[eval_callback, checkpoints], progress_bar=True)
+    results = np.load(tmp_path / "evaluations.npz")
+    assert results["results"].shape == (2, 6)  # two evaluations of 6 team episodes, not 6 agent rows
+    np.testing.assert_array_equal(results["results"], 10.0)  # team return of TeamTestEnv: 1 + 2 + 3 + 4
+    assert eval_callback.last_mean_reward == 10.0
+    assert sorted(os.listdir(tmp_path / "ckpt")) == ["team_16_steps.zip", "team_32_steps.zip"]  # joint steps
+    assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
+
+
+def test_vec_normalize():
+    env = VecNormalize(make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0))
+    model = MAPPO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu")
+    model.learn(64)
+    assert model.get_vec_normalize_env() is env and env.obs_rms.count > 1
+
+
+def test_env_id_string():
+    model = MA3PO("MlpPolicy", "PredatorPrey-3a", n_steps=16, batch_size=16, device="cpu")
+    assert model.n_agents == 3 and model.n_env_copies == 1
+
+
+# --- bad input --------------------------------------------------------------------------------------
+def test_single_agent_vec_env_is_rejected():
+    import gymnasium
+
+    with pytest.raises(TypeError, match="make_ma_vec_env"):
+        MA3PO("MlpPolicy", DummyVecEnv([lambda: gymnasium.make("Pendulum-v1")]))
+
+
+def test_batch_size_larger_than_the_rollout():
+    with pytest.raises(ValueError, match=r"batch_size=256 is larger than the rollout: n_steps \* n_envs = 16 \* 2 = 32"):
+        MA3PO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2), n_steps=16, batch_size=256)
+
+
+def test_loading_onto_a_different_team_names_both(tmp_path):
+    model = MA3PO("MlpPolicy", make_ma_vec_env(TeamTestEnv, obs_dims=(3, 5), act_dims=(2, 1)), n_steps=8, batch_size=8)
+    model.save(tmp_path / "m.zip")
+    other = make_ma_vec_env(TeamTestEnv, obs_dims=(5, 5, 5), act_dims=(2, 2, 2))
+    with pytest.raises(
+        ValueError, match=r"model has .* = \(2, \(3, 5\), \(2, 1\), 2\), the env has \(3, \(5, 5, 5\), \(2, 2, 2\), 2\)"
+    ):
+        MA3PO.load(tmp_path / "m.zip", env=other)
+
+
+def test_bad_arguments():
+    env = make_ma_vec_env("PredatorPrey-3a")
+    with pytest.raises(ValueError, match="meta_samples"):
+        MA3PO("MlpPolicy", env, meta_samples="later")
+    with pytest.raises(ValueError, match="gSDE"):
+        MA3PO("MlpPolicy", env, use_sde=True)
+    with pytest.raises(ValueError, match="Discrete"):
+        make_ma_vec_env(TeamTestEnv, discrete_agent=0)
