@@ -416,3 +416,29 @@ def test_bad_arguments():
         MA3PO("MlpPolicy", env, use_sde=True)
     with pytest.raises(ValueError, match="Discrete"):
         make_ma_vec_env(TeamTestEnv, discrete_agent=0)
+
+
+# --- learning ---------------------------------------------------------------------------------------
+class RandomTeam:
+    """Uniform random actions: the baseline a trained team has to beat."""
+
+    def __init__(self, space, seed: int) -> None:
+        self.space = space
+        space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        return np.stack([self.space.sample() for _ in range(len(observation))]), None
+
+
+@pytest.mark.timeout(600)
+def test_ma3po_learns_predator_prey_beyond_random():
+    """150k joint steps (~70 s here). Measured with this setup, 400 evaluation episodes each: trained
+    (deterministic) 3.15, 3.23, 4.33, 3.75, 3.83 for seeds 0-4; the random policy 0.70, 0.68, 1.08, 0.93,
+    1.05 (evaluation seeds 1000-1004). The smallest gap is 2.07; the test asks for 1.0."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=0)
+    model = MA3PO("MlpPolicy", env, learning_rate=1e-3, n_steps=256, batch_size=512, n_epochs=5, seed=0, device="cpu")
+    model.learn(150_000)
+    eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
+    trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
+    random, _ = evaluate_policy(RandomTeam(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
+    assert trained > random + 1.0, (trained, random)

@@ -187,7 +187,7 @@ class TeamVectorEnv:
             for k, name in enumerate(names):
                 copy_rewards[k] = env_rewards.get(name, 0.0)
             copy_infos = [dict(env_infos.get(a, ())) for a in names]  # one dict per row
-            self._returns[c] += float(copy_rewards.mean())
+            self._returns[c] += sum(env_rewards.get(name, 0.0) for name in names) / n
             self._lengths[c] += 1
             if env.agents:  # black death: an agent that is done while its team plays on stays "not done"
                 copy_infos[0]["state"] = self._state(env, rows)

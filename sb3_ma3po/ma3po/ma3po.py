@@ -317,6 +317,8 @@ class MA3PO(OnPolicyAlgorithm):
         n, A = self.n_env_copies, self.n_agents
         bootstrap = np.zeros(n, dtype=np.float32)
         proxy_bootstrap = np.zeros((n, A), dtype=np.float32)
+        if not dones.any():
+            return bootstrap, proxy_bootstrap
         truncated = np.array([bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos)])
         if not truncated.any():
             return bootstrap, proxy_bootstrap
