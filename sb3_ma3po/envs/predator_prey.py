@@ -229,7 +229,7 @@ class PredatorPreyEnv(ParallelEnv):
             return None
         entities = [*self.world.landmarks, *self.world.agents]
         positions = np.array([e.state.p_pos for e in entities])
-        cam_range = max(1.0, float(np.abs(positions).max())) * 1.05
+        cam_range = max(1.0, float(np.abs(positions).max()) + 0.25)  # room for the largest entity (0.2)
         pixels = (np.arange(size) + 0.5) / size * 2 * cam_range - cam_range
         xs, ys = np.meshgrid(pixels, -pixels)  # y up
         image = np.full((size, size, 3), 255, dtype=np.uint8)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
@@ -25,8 +25,11 @@ class MAPPO(MA3PO):
         ``share_parameters``)
     """
 
+    # MA3PO's arguments that MAPPO does not have
+    intrinsic_arguments: ClassVar[tuple[str, ...]] = ("use_intrinsic", "intrinsic_coef", "intrinsic_lr", "meta_samples")
+
     def __init__(self, policy: str | type[MA3POPolicy], env: GymEnv | str, **kwargs: Any):
-        for name in ("use_intrinsic", "intrinsic_coef", "intrinsic_lr", "meta_samples"):
+        for name in self.intrinsic_arguments:
             if name in kwargs:
                 raise TypeError(f"MAPPO has no {name!r}: it is MA3PO without the intrinsic part (use MA3PO for that).")
         super().__init__(policy, env, use_intrinsic=False, **kwargs)

@@ -1,0 +1,3 @@
+from sb3_ma3po.ippo.ippo import IPPO
+
+__all__ = ["IPPO"]

@@ -1,0 +1,42 @@
+"""IPPO: SB3's PPO on a multi-agent VecEnv (parameter-shared independent PPO), with budgets in joint steps."""
+
+from __future__ import annotations
+
+from typing import TypeVar
+
+from stable_baselines3 import PPO
+from stable_baselines3.common.type_aliases import MaybeCallback
+
+from sb3_ma3po.common.vec_env import find_ma_vec_env
+
+SelfIPPO = TypeVar("SelfIPPO", bound="IPPO")
+
+
+class IPPO(PPO):
+    """SB3's ``PPO`` unchanged, trained on a :class:`~sb3_ma3po.MultiAgentVecEnv`: every agent row is an
+    independent learner sharing one policy and one (decentralised) critic — the IPPO baseline.
+
+    The only difference: ``learn(total_timesteps)`` counts **joint** env steps, like MA3PO and MAPPO
+    (PPO itself counts agent rows, ``n_agents`` times more; ``num_timesteps`` keeps PPO's count, and
+    :attr:`joint_timesteps` gives the joint one). ``batch_size`` keeps PPO's meaning (agent rows).
+    """
+
+    @property
+    def joint_timesteps(self) -> int:
+        """Joint env steps done (``num_timesteps`` counts agent rows)."""
+        return self.num_timesteps // find_ma_vec_env(self.env).n_agents if self.env is not None else self.num_timesteps
+
+    def learn(
+        self: SelfIPPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "IPPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfIPPO:
+        """Train for ``total_timesteps`` joint env steps (``total_timesteps * n_agents`` PPO timesteps)."""
+        n_agents = find_ma_vec_env(self.env).n_agents  # type: ignore[arg-type]
+        return super().learn(
+            total_timesteps * n_agents, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
+        )

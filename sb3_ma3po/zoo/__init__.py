@@ -1,0 +1,205 @@
+"""rl-baselines3-zoo for multi-agent teams: ``python -m sb3_ma3po.zoo train|enjoy ...``.
+
+rl_zoo3 takes neither a third-party algorithm nor a PettingZoo env by itself (``shared/ANCHORS.md``,
+"SB3 / rl_zoo3 extension facts"). This launcher is the documented route: it adds MA3PO, MAPPO and IPPO
+(SB3's PPO with joint-step budgets, under the zoo name ``ppo``) to ``rl_zoo3.ALGOS`` and their Optuna
+samplers to rl_zoo3's tables, registers our env ids in the gymnasium registry (rl_zoo3 looks them up
+there), and runs rl_zoo3's own ``train()`` with :class:`TeamExperimentManager`, whose ``create_envs``
+builds :func:`~sb3_ma3po.make_ma_vec_env` envs. Everything else — YAML files, ``-params`` overrides,
+``--eval-freq``, ``--save-freq``, ``-tb``, ``--progress``, ``--optimize`` with ``--storage`` — is the zoo's.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import rl_zoo3.exp_manager
+import rl_zoo3.hyperparams_opt
+import rl_zoo3.utils
+from rl_zoo3.callbacks import SaveVecNormalizeCallback, TrialEvalCallback
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.hyperparams_opt import convert_onpolicy_params
+from rl_zoo3.utils import SimpleLinearSchedule
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
+
+from sb3_ma3po.common.callbacks import EvalCallback, JointProgressBarCallback, _team_evaluation
+from sb3_ma3po.common.monitor import MONITOR_FILE, TeamMonitor
+from sb3_ma3po.common.vec_env import make_ma_vec_env
+from sb3_ma3po.envs.registry import is_registered, make_parallel_env, registered_env_ids
+from sb3_ma3po.ippo import IPPO
+from sb3_ma3po.ma3po import MA3PO
+from sb3_ma3po.mappo import MAPPO
+from sb3_ma3po.zoo.samplers import convert_ma3po_params, sample_ma3po_params, sample_mappo_params
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ma3po": MA3PO, "mappo": MAPPO, "ppo": IPPO}
+# Keys rl_zoo3 consumes itself before the rest goes to the algorithm's constructor.
+ZOO_KEYS = frozenset(
+    {
+        "n_timesteps",
+        "n_envs",
+        "normalize",
+        "env_kwargs",
+        "policy_kwargs",
+        "env_wrapper",
+        "vec_env_wrapper",
+        "callback",
+        "frame_stack",
+        "monitor_kwargs",
+        "noise_type",
+        "noise_std",
+    }
+)
+# Eval envs are seeded away from the training envs (copy c of the training env gets seed + c).
+EVAL_SEED_OFFSET = 10_000
+
+
+def hyperparams_folder() -> Path:
+    """``zoo_hyperparams/``: next to the package in a clone / editable install, else the installed copy."""
+    candidates = [
+        Path(__file__).resolve().parents[2] / "zoo_hyperparams",
+        Path(sys.prefix) / "share" / "sb3_ma3po" / "zoo_hyperparams",
+    ]
+    for candidate in candidates:
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"No zoo_hyperparams folder found (looked in {', '.join(map(str, candidates))}).")
+
+
+def multi_agent_only(**kwargs: Any) -> gymnasium.Env:
+    """Gymnasium entry point of our ids: they are registered for rl_zoo3's id checks, not for ``gym.make``."""
+    raise gymnasium.error.Error(
+        "This id names a multi-agent env of sb3_ma3po: build it with sb3_ma3po.make_ma_vec_env(env_id, n_envs=...)."
+    )
+
+
+def register_gym_id(env_id: str) -> None:
+    """Put ``env_id`` in the gymnasium registry (rl_zoo3 refuses ids it does not find there)."""
+    if env_id not in gymnasium.registry:
+        gymnasium.register(id=env_id, entry_point="sb3_ma3po.zoo:multi_agent_only", disable_env_checker=True)
+
+
+def check_env_id(env_id: str) -> None:
+    """Fail early, with the list of known ids, for an id our registry cannot build."""
+    if not is_registered(env_id):
+        make_parallel_env(env_id)  # raises the registry's error listing the known ids and the MaMuJoCo pattern
+
+
+def accepted_arguments(algo: str) -> set[str]:
+    """Hyperparameter names the algorithm's constructor takes (MAPPO: MA3PO's without the intrinsic ones)."""
+    cls = ALGORITHMS.get(algo) or rl_zoo3.utils.ALGOS[algo]
+    if cls is MAPPO:
+        return accepted_arguments("ma3po") - set(MAPPO.intrinsic_arguments)
+    names = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "kwargs", "_init_setup_model"}
+    return names
+
+
+class TeamTrialEvalCallback(TrialEvalCallback):
+    """rl_zoo3's Optuna evaluation callback, counting team episodes per env copy."""
+
+    def _on_step(self) -> bool:
+        with _team_evaluation():
+            return super()._on_step()
+
+
+def register() -> None:
+    """Add our algorithms, samplers and env ids to rl_zoo3's and gymnasium's tables (idempotent)."""
+    rl_zoo3.utils.ALGOS.update(ALGORITHMS)  # the same dict as rl_zoo3.ALGOS
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update({"ma3po": sample_ma3po_params, "mappo": sample_mappo_params})
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update({"ma3po": convert_ma3po_params, "mappo": convert_onpolicy_params})
+    rl_zoo3.exp_manager.TrialEvalCallback = TeamTrialEvalCallback  # what ExperimentManager.objective builds
+    for env_id in registered_env_ids():
+        register_gym_id(env_id)
+
+
+class TeamExperimentManager(ExperimentManager):
+    """rl_zoo3's ``ExperimentManager`` on :func:`~sb3_ma3po.make_ma_vec_env` envs.
+
+    - ``create_envs`` builds a :class:`~sb3_ma3po.MultiAgentVecEnv` of ``n_envs`` env copies (the YAML's
+      ``n_envs``), with a team monitor file for training envs, the YAML's ``vec_env_wrapper`` and
+      ``normalize`` as usual; ``--vec-env subproc`` steps the copies in subprocesses;
+    - ``create_callbacks`` uses the team-aware :class:`~sb3_ma3po.EvalCallback` and a joint-step progress
+      bar; ``--eval-freq`` and ``--save-freq`` count joint env steps (the zoo divides them by ``n_envs``,
+      and each callback call is one step of every copy);
+    - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
+    - after training it writes ``learning_curve.png`` from the team monitor file and says where things are.
+    """
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        hyperparams, saved_hyperparams = super().read_hyperparameters()
+        unknown = sorted(set(hyperparams) - accepted_arguments(self.algo) - ZOO_KEYS)
+        if unknown:
+            raise ValueError(
+                f"{self.config}, entry {self.env_name.gym_id!r}: unknown hyperparameter(s) {unknown} for {self.algo}. "
+                f"Valid: {sorted(accepted_arguments(self.algo) | ZOO_KEYS)}."
+            )
+        return hyperparams, saved_hyperparams
+
+    @staticmethod
+    def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+        hyperparams = ExperimentManager._preprocess_schedules(hyperparams)
+        value = hyperparams.get("intrinsic_lr")
+        if isinstance(value, str):
+            _, initial_value = value.split("_")
+            hyperparams["intrinsic_lr"] = SimpleLinearSchedule(float(initial_value))
+        elif isinstance(value, (int, float)):
+            hyperparams["intrinsic_lr"] = float(value)
+        return hyperparams
+
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        env_kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
+        num_cpus = min(n_envs, os.cpu_count() or 1) if self.vec_env_class is SubprocVecEnv else 0
+        seed = self.seed + (EVAL_SEED_OFFSET if eval_env else 0)
+        env: VecEnv = make_ma_vec_env(self.env_name.gym_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus, **env_kwargs)
+        if not (eval_env or no_log):
+            env = TeamMonitor(env, os.path.join(self.save_path, MONITOR_FILE))
+        if self.vec_env_wrapper is not None:
+            env = self.vec_env_wrapper(env)
+        return self._maybe_normalize(env, eval_env)
+
+    def create_callbacks(self) -> None:
+        if self.show_progress:
+            joint = issubclass(ALGORITHMS.get(self.algo, object), MA3PO)
+            self.callbacks.append(JointProgressBarCallback() if joint else ProgressBarCallback())
+        if self.save_freq > 0:
+            self.save_freq = max(self.save_freq // self.n_envs, 1)  # calls: each is n_envs joint steps
+            self.callbacks.append(CheckpointCallback(self.save_freq, self.save_path, name_prefix="rl_model", verbose=1))
+        if self.eval_freq > 0 and not self.optimize_hyperparameters:
+            self.eval_freq = max(self.eval_freq // self.n_envs, 1)
+            if self.verbose > 0:
+                print("Creating test environment")
+            self.callbacks.append(
+                EvalCallback(
+                    self.create_envs(self.n_eval_envs, eval_env=True),
+                    callback_on_new_best=SaveVecNormalizeCallback(save_freq=1, save_path=self.params_path),
+                    best_model_save_path=self.save_path,
+                    n_eval_episodes=self.n_eval_episodes,
+                    log_path=self.save_path,
+                    eval_freq=self.eval_freq,
+                    deterministic=self.deterministic_eval,
+                )
+            )
+
+    def save_trained_model(self, model: BaseAlgorithm) -> None:
+        super().save_trained_model(model)
+        from sb3_ma3po.zoo.learning_curve import plot_learning_curve
+
+        monitor_file = os.path.join(self.save_path, MONITOR_FILE)
+        lines = [f"Model:          {self.save_path}/{self.env_name}.zip"]
+        try:
+            png = plot_learning_curve(
+                monitor_file, os.path.join(self.save_path, "learning_curve.png"), title=f"{self.algo} on {self.env_name}"
+            )
+            lines.append(f"Learning curve: {png}")
+        except (ImportError, ValueError, FileNotFoundError) as error:
+            lines.append(f"Learning curve: not written ({error})")
+        lines.append(f"Team episodes:  {monitor_file}")
+        if self.tensorboard_log is not None:
+            lines.append(f"Tensorboard:    tensorboard --logdir {self.tensorboard_log}")
+        print("\n".join(lines))

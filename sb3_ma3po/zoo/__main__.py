@@ -1,0 +1,75 @@
+"""``python -m sb3_ma3po.zoo train|enjoy [rl_zoo3 flags]``.
+
+train   rl_zoo3's ``train`` (every flag of ``python -m rl_zoo3.train``) on multi-agent envs; defaults:
+        ``--algo ma3po --env PredatorPrey-3a``, ``-conf zoo_hyperparams/<algo>.yml``,
+        ``-tb <log folder>/tensorboard``.
+enjoy   evaluate the team return of a trained model, optionally ``--record`` a video
+        (``python -m sb3_ma3po.zoo enjoy --help``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rl_zoo3.train
+
+from sb3_ma3po.zoo import TeamExperimentManager, check_env_id, hyperparams_folder, register, register_gym_id
+
+DEFAULT_ALGO = "ma3po"
+DEFAULT_ENV = "PredatorPrey-3a"
+
+
+def _value(argv: list[str], *names: str) -> str | None:
+    for i, arg in enumerate(argv):
+        for name in names:
+            if arg == name and i + 1 < len(argv):
+                return argv[i + 1]
+            if arg.startswith(name + "="):
+                return arg.split("=", 1)[1]
+    return None
+
+
+def train_argv(argv: list[str]) -> list[str]:
+    """rl_zoo3 arguments with our defaults filled in."""
+    argv = list(argv)
+    algo = _value(argv, "--algo")
+    if algo is None:
+        algo = DEFAULT_ALGO
+        argv += ["--algo", algo]
+    if _value(argv, "--env") is None:
+        argv += ["--env", DEFAULT_ENV]
+    if _value(argv, "-conf", "--conf-file") is None:
+        argv += ["-conf", str(hyperparams_folder() / f"{algo}.yml")]
+    if _value(argv, "-tb", "--tensorboard-log") is None:
+        argv += ["-tb", f"{_value(argv, '-f', '--log-folder') or 'logs'}/tensorboard"]
+    return argv
+
+
+def train(argv: list[str]) -> None:
+    argv = train_argv(argv)
+    env_id = _value(argv, "--env")
+    assert env_id is not None
+    check_env_id(env_id)
+    register()
+    register_gym_id(env_id)
+    rl_zoo3.train.ExperimentManager = TeamExperimentManager  # rl_zoo3.train builds this class by name
+    sys.argv = ["python -m sb3_ma3po.zoo train", *argv]
+    rl_zoo3.train.train()
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] not in ("train", "enjoy"):
+        print(__doc__)
+        raise SystemExit(0 if argv and argv[0] in ("-h", "--help") else 2)
+    command, rest = argv[0], argv[1:]
+    if command == "train":
+        train(rest)
+    else:
+        from sb3_ma3po.zoo.enjoy import enjoy
+
+        enjoy(rest)
+
+
+if __name__ == "__main__":
+    main()
