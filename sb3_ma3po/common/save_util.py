@@ -6,7 +6,7 @@ import io
 import os
 import pathlib
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 
 def save_atomically(write: Callable[[io.BytesIO], None], path: str | pathlib.Path | io.BufferedIOBase) -> None:
@@ -33,3 +33,15 @@ def save_atomically(write: Callable[[io.BytesIO], None], path: str | pathlib.Pat
         if os.path.exists(tmp_name):
             os.remove(tmp_name)
         raise
+
+
+class AtomicSaveMixin:
+    """Makes an SB3 algorithm's ``save`` atomic: a save that fails leaves the previous file as it was."""
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        save_atomically(lambda target: super(AtomicSaveMixin, self).save(target, exclude, include), path)  # type: ignore[misc]

@@ -7,18 +7,20 @@ from typing import TypeVar
 from stable_baselines3 import PPO
 from stable_baselines3.common.type_aliases import MaybeCallback
 
+from sb3_ma3po.common.save_util import AtomicSaveMixin
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 
 SelfIPPO = TypeVar("SelfIPPO", bound="IPPO")
 
 
-class IPPO(PPO):
+class IPPO(AtomicSaveMixin, PPO):
     """SB3's ``PPO`` unchanged, trained on a :class:`~sb3_ma3po.MultiAgentVecEnv`: every agent row is an
     independent learner sharing one policy and one (decentralised) critic — the IPPO baseline.
 
-    The only difference: ``learn(total_timesteps)`` counts **joint** env steps, like MA3PO and MAPPO
+    The differences: ``learn(total_timesteps)`` counts **joint** env steps, like MA3PO and MAPPO
     (PPO itself counts agent rows, ``n_agents`` times more; ``num_timesteps`` keeps PPO's count, and
-    :attr:`joint_timesteps` gives the joint one). ``batch_size`` keeps PPO's meaning (agent rows).
+    :attr:`joint_timesteps` gives the joint one), and ``save`` is atomic. ``batch_size`` keeps PPO's
+    meaning (agent rows).
     """
 
     @property

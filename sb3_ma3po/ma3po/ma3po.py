@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import io
-import pathlib
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
@@ -30,7 +27,7 @@ from sb3_ma3po.common.meta_gradient import (
     ppo_objective_gradient,
 )
 from sb3_ma3po.common.policies import MA3POPolicy
-from sb3_ma3po.common.save_util import save_atomically
+from sb3_ma3po.common.save_util import AtomicSaveMixin
 from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.ma3po.policies import MlpPolicy
 
@@ -47,7 +44,7 @@ class Linearization:
     step_size: float  # α
 
 
-class MA3PO(OnPolicyAlgorithm):
+class MA3PO(AtomicSaveMixin, OnPolicyAlgorithm):
     """Multi-Agent Proxy Proximal Policy Optimization (MA3PO).
 
     Paper: "Meta Proximal Policy Optimization for Cooperative Multi-Agent Continuous Control",
@@ -288,15 +285,6 @@ class MA3PO(OnPolicyAlgorithm):
             callback = CallbackList([callback, JointProgressBarCallback()])
             callback.init_callback(self)
         return callback
-
-    def save(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        exclude: Iterable[str] | None = None,
-        include: Iterable[str] | None = None,
-    ) -> None:
-        """SB3's ``save``, made atomic: a save that fails leaves the previous file as it was."""
-        save_atomically(lambda target: super(MA3PO, self).save(target, exclude, include), path)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_pending_linearization"]

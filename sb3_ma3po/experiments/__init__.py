@@ -1,0 +1,1 @@
+"""Multi-seed experiments (Ray) and their figures: the thesis' Chapter 5, reproducible."""

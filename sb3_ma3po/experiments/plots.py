@@ -1,0 +1,208 @@
+"""Figures and the summary table of a results folder written by :mod:`sb3_ma3po.experiments.runner`.
+
+As the thesis plots them (Figures 5.1-5.6): the cumulative reward is the running mean of the latest 100
+team episodes; curves are the mean over seeds with a 95% confidence band (Student t over seeds), against
+sampled joint env steps and against wall time. The table gives the final return (the mean of each seed's
+latest 100 episodes): mean and 95% t-interval over seeds, and the interquartile mean (IQM) over seeds with
+a bootstrap 95% interval over seeds, as rliable computes them (Agarwal et al. 2021).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from sb3_ma3po.zoo.learning_curve import running_mean
+
+LABELS = {"ma3po": "MA3PO", "mappo": "MAPPO", "ppo": "IPPO", "ma3po-unshared": "MA3PO (no parameter sharing)"}
+COLORS = {"ma3po": "tab:red", "mappo": "tab:blue", "ppo": "tab:green", "ma3po-unshared": "tab:orange"}
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path) as file:
+        rows = list(csv.DictReader(file))
+    keys = rows[0].keys() if rows else []
+    return {key: np.array([float(row[key]) for row in rows]) for key in keys}
+
+
+def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
+    """``{(env_id, algo): [run, ...]}`` for every run folder with episodes (finished or not)."""
+    runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for folder in sorted(Path(results).iterdir()):
+        config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
+        if not (config_path.is_file() and episodes_path.is_file()):
+            continue
+        config = json.loads(config_path.read_text())
+        episodes = _read_csv(episodes_path)
+        if len(episodes.get("return", [])) == 0:
+            continue
+        iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
+        runs[(config["env_id"], config["algo"])].append(
+            {"seed": config["seed"], "episodes": episodes, "iterations": iterations, "done": (folder / "done.json").is_file()}
+        )
+    return dict(runs)
+
+
+def mean_and_ci(values: np.ndarray, axis: int = 0, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and half-width of the Student-t confidence interval over ``axis`` (0 half-width for one value)."""
+    n = values.shape[axis]
+    mean = values.mean(axis=axis)
+    if n < 2:
+        return mean, np.zeros_like(mean)
+    half = stats.t.ppf(0.5 + confidence / 2, n - 1) * values.std(axis=axis, ddof=1) / np.sqrt(n)
+    return mean, half
+
+
+def _curves(runs: list[dict], x_key: str, n_points: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Each seed's running-mean curve interpolated on a common grid up to the shortest run."""
+    xs = [run["episodes"][x_key] for run in runs]
+    ys = [running_mean(run["episodes"]["return"]) for run in runs]
+    end = min(x[-1] for x in xs)
+    grid = np.linspace(min(x[0] for x in xs), end, n_points)
+    return grid, np.stack([np.interp(grid, x, y) for x, y in zip(xs, ys)])
+
+
+def final_returns(runs: list[dict]) -> np.ndarray:
+    """Per seed: the mean team return of its latest 100 episodes."""
+    return np.array([run["episodes"]["return"][-100:].mean() for run in runs])
+
+
+def iqm_with_ci(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """Interquartile mean over seeds (the 25% trimmed mean, rliable's ``aggregate_iqm``) and its 95%
+    percentile-bootstrap interval over seeds (rliable's stratified bootstrap, for one task). Computed here:
+    rliable 1.2 imports ``arch``, which breaks with pandas 3."""
+    point = float(stats.trim_mean(scores, 0.25))
+    rng = np.random.default_rng(seed)
+    resampled = scores[rng.integers(0, len(scores), size=(reps, len(scores)))]
+    boots = stats.trim_mean(resampled, 0.25, axis=1)
+    low, high = np.percentile(boots, [2.5, 97.5])
+    return point, float(low), float(high)
+
+
+def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
+    for algo, runs in runs_by_algo.items():
+        grid, curves = _curves(runs, x_key)
+        mean, half = mean_and_ci(curves)
+        axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
+        axes.fill_between(grid, mean - half, mean + half, color=COLORS.get(algo), alpha=0.2)
+    axes.set_xlabel({"joint_steps": "sampled joint env steps", "wall_time": "wall time (s)"}[x_key])
+    axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
+    axes.legend(loc="best", fontsize=8)
+
+
+def _figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]], x_keys: tuple[str, ...]) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(x_keys), figsize=(6 * len(x_keys), 4), squeeze=False)
+    for ax, x_key in zip(axes[0], x_keys):
+        _plot(ax, runs_by_algo, x_key)
+        ax.set_title(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
+def _intrinsic_figure(path: Path, title: str, runs: list[dict]) -> str | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = [(r["iterations"]["joint_steps"], r["iterations"]["intrinsic_reward_mean"]) for r in runs if r["iterations"]]
+    curves = [(x, y) for x, y in curves if np.isfinite(y).any()]
+    if not curves:
+        return None
+    end = min(x[-1] for x, _ in curves)
+    grid = np.linspace(max(x[0] for x, _ in curves), end, 100)
+    mean, half = mean_and_ci(np.stack([np.interp(grid, x, y) for x, y in curves]))
+    figure, axes = plt.subplots(figsize=(6, 4))
+    axes.plot(grid, mean, color=COLORS["ma3po"], label=f"MA3PO ({len(curves)} seeds)")
+    axes.fill_between(grid, mean - half, mean + half, color=COLORS["ma3po"], alpha=0.2)
+    axes.set_xlabel("sampled joint env steps")
+    axes.set_ylabel("mean intrinsic reward r_in")
+    axes.set_title(title)
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
+def make_report(results: str, out: str) -> dict[str, list]:
+    """Write the figures and ``summary.csv`` into ``out``; return the figure paths and the table rows."""
+    out_path = Path(out)
+    out_path.mkdir(parents=True, exist_ok=True)
+    runs = load_results(results)
+    if not runs:
+        raise ValueError(f"No runs with episodes under {results}.")
+    figures: list[str] = []
+    rows: list[dict] = []
+    for env_id in sorted({env for env, _ in runs}):
+        by_algo = {algo: runs[(env, algo)] for env, algo in sorted(runs) if env == env_id}
+        main = {a: r for a, r in by_algo.items() if a in ("ma3po", "mappo", "ppo")}
+        if main:
+            figures.append(_figure(out_path / f"{env_id}_curves.png", env_id, main, ("joint_steps", "wall_time")))
+        if "ma3po" in by_algo and "ma3po-unshared" in by_algo:
+            pair = {a: by_algo[a] for a in ("ma3po", "ma3po-unshared")}
+            figures.append(
+                _figure(out_path / f"{env_id}_parameter_sharing.png", f"{env_id}: parameter sharing", pair, ("joint_steps",))
+            )
+        if "ma3po" in by_algo and "mappo" in by_algo:
+            pair = {a: by_algo[a] for a in ("ma3po", "mappo")}
+            figures.append(
+                _figure(out_path / f"{env_id}_ma3po_vs_mappo.png", f"{env_id}: MA3PO vs MAPPO", pair, ("joint_steps",))
+            )
+        if "ma3po" in by_algo:
+            intrinsic = _intrinsic_figure(
+                out_path / f"{env_id}_intrinsic_reward.png", f"{env_id}: intrinsic reward", by_algo["ma3po"]
+            )
+            if intrinsic:
+                figures.append(intrinsic)
+        for algo, algo_runs in by_algo.items():
+            scores = final_returns(algo_runs)
+            mean, half = mean_and_ci(scores)
+            iqm, low, high = iqm_with_ci(scores)
+            rows.append(
+                {
+                    "env_id": env_id,
+                    "algo": algo,
+                    "seeds": len(algo_runs),
+                    "finished": sum(run["done"] for run in algo_runs),
+                    "joint_steps": int(min(run["episodes"]["joint_steps"][-1] for run in algo_runs)),
+                    "wall_time_s": float(np.mean([run["episodes"]["wall_time"][-1] for run in algo_runs])),
+                    "final_return_mean": float(mean),
+                    "final_return_ci95": float(half),
+                    "iqm": iqm,
+                    "iqm_ci95_low": low,
+                    "iqm_ci95_high": high,
+                }
+            )
+    with open(out_path / "summary.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return {"figures": figures, "rows": rows}
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = [
+        "| env | algorithm | seeds | joint steps | wall time (s) | final return, mean ± 95% CI | IQM [95% CI] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
+            f"| {row['wall_time_s']:.0f} | {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
+            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,277 @@
+"""Multi-seed experiment grids on Ray: algorithms x env ids x seeds, resumable, one results folder.
+
+Each run is one Ray task with one CPU. It trains with the hyperparameters of ``zoo_hyperparams/`` (read
+and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, under
+``<results>/<algo>__<env id>__seed<seed>/``:
+
+- ``episodes.csv``: one line per finished team episode: joint env steps so far, wall time so far
+  (training only), team return, length;
+- ``iterations.csv``: one line per training iteration: joint steps, wall time, mean intrinsic reward
+  (MA3PO) and the mean team return of the latest 100 episodes;
+- ``checkpoint.zip`` (+ ``vecnormalize.pkl``) and ``checkpoint.json`` every ``checkpoint_freq`` joint steps;
+- ``config.json`` at the start and ``done.json`` at the end.
+
+A run with ``done.json`` for at least the requested budget is skipped; a run with a checkpoint resumes
+from it (the CSV lines written after the checkpoint are dropped and redone), so an interrupted grid
+continues where it stopped. Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO) and ``ma3po-unshared``
+(MA3PO with ``share_parameters=False``, the thesis' ablation 5.1.1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGOS = ("ma3po", "mappo", "ppo", "ma3po-unshared")
+EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
+ITERATION_FIELDS = ("joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100")
+
+
+@dataclass
+class RunSpec:
+    """One training run of the grid."""
+
+    algo: str
+    env_id: str
+    seed: int
+    n_timesteps: int | None = None  # None: the YAML's budget
+    checkpoint_freq: int = 50_000
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo}__{self.env_id}__seed{self.seed}"
+
+    @property
+    def zoo_algo(self) -> str:
+        """The zoo algorithm and YAML the run uses."""
+        return "ma3po" if self.algo == "ma3po-unshared" else self.algo
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=str))
+    os.replace(tmp, path)
+
+
+def is_finished(folder: Path, spec: RunSpec) -> bool:
+    done = _read_json(folder / "done.json")
+    return done is not None and (spec.n_timesteps is None or done["joint_steps"] >= spec.n_timesteps)
+
+
+def _truncate_csv(path: Path, n_rows: int) -> None:
+    """Keep the header and the first ``n_rows`` lines (what existed at the checkpoint)."""
+    if not path.is_file():
+        return
+    with open(path) as file:
+        lines = file.readlines()
+    with open(path, "w") as file:
+        file.writelines(lines[: n_rows + 1])
+
+
+class _Recorder:
+    """Appends episodes and iterations to the run's CSV files and checkpoints the model."""
+
+    def __init__(self, folder: Path, n_agents: int, rows_count: bool, state: dict[str, Any] | None):
+        self.folder = folder
+        self.n_agents = n_agents
+        self.rows_count = rows_count  # IPPO's num_timesteps counts agent rows
+        self.wall_offset = state["wall_time"] if state else 0.0
+        self.n_episodes = state["n_episodes"] if state else 0
+        self.n_iterations = state["n_iterations"] if state else 0
+        self.recent: list[float] = list(state["recent_returns"]) if state else []
+        for name, fields in (("episodes.csv", EPISODE_FIELDS), ("iterations.csv", ITERATION_FIELDS)):
+            path = folder / name
+            if state is None or not path.is_file():
+                with open(path, "w", newline="") as file:
+                    csv.writer(file).writerow(fields)
+            else:
+                _truncate_csv(path, state["n_episodes"] if name == "episodes.csv" else state["n_iterations"])
+        self.start = time.perf_counter()
+
+    def joint_steps(self, model: Any) -> int:
+        return model.num_timesteps // self.n_agents if self.rows_count else model.num_timesteps
+
+    def wall_time(self) -> float:
+        return self.wall_offset + time.perf_counter() - self.start
+
+    def episodes(self, model: Any, infos: list[dict]) -> None:
+        rows = [info["episode"] for info in infos if "episode" in info]
+        if not rows:
+            return
+        steps, wall = self.joint_steps(model), self.wall_time()
+        with open(self.folder / "episodes.csv", "a", newline="") as file:
+            writer = csv.writer(file)
+            for episode in rows:
+                writer.writerow([steps, f"{wall:.3f}", f"{episode['r']:.6g}", episode["l"]])
+                self.recent = [*self.recent[-99:], float(episode["r"])]
+        self.n_episodes += len(rows)
+
+    def iteration(self, model: Any) -> None:
+        intrinsic = model.logger.name_to_value.get("train/intrinsic_reward_mean", float("nan"))
+        recent = np.mean(self.recent) if self.recent else float("nan")
+        with open(self.folder / "iterations.csv", "a", newline="") as file:
+            csv.writer(file).writerow(
+                [self.joint_steps(model), f"{self.wall_time():.3f}", f"{intrinsic:.6g}", f"{recent:.6g}"]
+            )
+        self.n_iterations += 1
+
+    def checkpoint(self, model: Any) -> None:
+        model.save(self.folder / "checkpoint.zip")  # atomic for MA3PO / MAPPO
+        vec_normalize = model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            vec_normalize.save(str(self.folder / "vecnormalize.pkl"))
+        _write_json(
+            self.folder / "checkpoint.json",
+            {
+                "joint_steps": self.joint_steps(model),
+                "wall_time": self.wall_time(),
+                "n_episodes": self.n_episodes,
+                "n_iterations": self.n_iterations,
+                "recent_returns": self.recent,
+            },
+        )
+
+
+def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RecorderCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            recorder.episodes(self.model, self.locals["infos"])
+            return True
+
+        def _on_rollout_start(self) -> None:
+            # The previous iteration's train() is done: log it, checkpoint when due.
+            if self.model.num_timesteps == self._start:
+                return
+            recorder.iteration(self.model)
+            steps = recorder.joint_steps(self.model)
+            if steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
+                recorder.checkpoint(self.model)
+                self._last_checkpoint = steps
+
+        def _on_training_start(self) -> None:
+            self._start = self.model.num_timesteps
+            self._last_checkpoint = recorder.joint_steps(self.model)
+
+    return RecorderCallback()
+
+
+def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
+    """Train (or resume, or skip) one run; returns its ``done.json`` content and how it went."""
+    import torch as th
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_ma3po.common.vec_env import find_ma_vec_env
+    from sb3_ma3po.ippo import IPPO
+    from sb3_ma3po.zoo import ALGORITHMS, TeamExperimentManager, hyperparams_folder, register
+
+    th.set_num_threads(1)  # one CPU per run
+    folder = Path(results) / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    if is_finished(folder, spec):
+        return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
+
+    register()
+    manager = TeamExperimentManager(
+        argparse.Namespace(env_kwargs=None),
+        spec.zoo_algo,
+        spec.env_id,
+        str(folder / "zoo"),
+        n_timesteps=spec.n_timesteps or 0,
+        hyperparams=dict(spec.overrides),
+        eval_freq=-1,
+        seed=spec.seed,
+        verbose=0,
+        config=str(hyperparams_folder() / f"{spec.zoo_algo}.yml"),
+    )
+    raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
+    hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw_hyperparams)
+    if spec.algo == "ma3po-unshared":
+        hyperparams["share_parameters"] = False
+    n_timesteps = manager.n_timesteps
+    cls = ALGORITHMS[spec.zoo_algo]
+
+    state = _read_json(folder / "checkpoint.json") if (folder / "checkpoint.zip").is_file() else None
+    env = manager.create_envs(manager.n_envs, no_log=True)
+    if state is not None:
+        if isinstance(env, VecNormalize) and (folder / "vecnormalize.pkl").is_file():
+            env = VecNormalize.load(str(folder / "vecnormalize.pkl"), env.venv)
+        model = cls.load(folder / "checkpoint.zip", env=env, device="cpu")
+    else:
+        _write_json(
+            folder / "config.json",
+            {**asdict(spec), "n_timesteps": n_timesteps, "hyperparams": {k: str(v) for k, v in saved_hyperparams.items()}},
+        )
+        model = cls(env=env, seed=spec.seed, device="cpu", verbose=0, **hyperparams)
+    n_agents = find_ma_vec_env(env).n_agents
+    recorder = _Recorder(folder, n_agents, rows_count=isinstance(model, IPPO), state=state)
+    done_steps = recorder.joint_steps(model)
+    model.learn(
+        max(n_timesteps - done_steps, 0),
+        callback=_callback(recorder, spec.checkpoint_freq),
+        reset_num_timesteps=state is None,
+    )
+    recorder.iteration(model)
+    recorder.checkpoint(model)
+    env.close()
+    done = {
+        "joint_steps": recorder.joint_steps(model),
+        "wall_time": recorder.wall_time(),
+        "n_episodes": recorder.n_episodes,
+        "final_return_mean_100": float(np.mean(recorder.recent)) if recorder.recent else None,
+        "resumed_from": state["joint_steps"] if state else None,
+    }
+    _write_json(folder / "done.json", done)
+    return {**done, "status": "resumed" if state else "trained"}
+
+
+def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num_cpus: int | None = None) -> dict[str, dict]:
+    """Run every spec as a Ray task (one CPU each), skipping finished ones; print progress; return the outcomes."""
+    import ray
+
+    todo = [spec for spec in specs if not is_finished(Path(results) / spec.name, spec)]
+    outcomes: dict[str, dict] = {spec.name: {"status": "skipped"} for spec in specs if spec not in todo}
+    print(f"{len(specs)} runs: {len(outcomes)} already finished, {len(todo)} to run", flush=True)
+    if not todo:
+        return outcomes
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, num_cpus=num_cpus if address is None else None, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(num_cpus=1)(train_run)
+    pending = {task.remote(spec, os.path.abspath(results)): spec for spec in todo}
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            spec = pending.pop(ready[0])
+            try:
+                outcomes[spec.name] = ray.get(ready[0])
+            except Exception as error:  # noqa: BLE001 - report the run, keep the grid going
+                outcomes[spec.name] = {"status": "failed", "error": repr(error)}
+            done = len(specs) - len(pending)
+            status = outcomes[spec.name]["status"]
+            print(f"[{done}/{len(specs)}] {spec.name}: {status}", flush=True)
+    finally:
+        if started_here:
+            ray.shutdown()
+    return outcomes
+
+
+def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) -> list[RunSpec]:
+    unknown = sorted(set(algos) - set(ALGOS))
+    if unknown:
+        raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {list(ALGOS)}.")
+    return [RunSpec(algo, env_id, seed, **kwargs) for env_id in env_ids for algo in algos for seed in seeds]

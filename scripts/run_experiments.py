@@ -1,0 +1,52 @@
+"""Run a grid of algorithms x env ids x seeds as Ray tasks (one CPU each); resumable.
+
+    python scripts/run_experiments.py --algos ma3po mappo ppo --envs PredatorPrey-3a MaMuJoCo-Hopper-3x1 \
+        --seeds 0 1 2 --n-timesteps 300000 --results results/
+    python scripts/run_experiments.py ... --address auto          # an existing Ray cluster
+    python scripts/plot_results.py --results results/ --out docs/results/
+
+Hyperparameters come from zoo_hyperparams/<algo>.yml (ma3po-unshared: ma3po.yml with share_parameters=False);
+-params overrides them for every run. Rerunning the same command skips finished runs and resumes
+interrupted ones from their last checkpoint. See sb3_ma3po/experiments/runner.py for the files each run writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rl_zoo3.utils import StoreDict
+
+from sb3_ma3po.experiments.runner import ALGOS, grid, run_grid
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=ALGOS)
+    parser.add_argument("--envs", nargs="+", default=["PredatorPrey-3a", "MaMuJoCo-Hopper-3x1"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--n-timesteps", type=int, default=None, help="joint env steps per run (default: the YAML's)")
+    parser.add_argument("--checkpoint-freq", type=int, default=50_000, help="joint env steps between checkpoints")
+    parser.add_argument("--results", default="results", help="the results folder")
+    parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
+    parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, key:value")
+    args = parser.parse_args(argv)
+    specs = grid(
+        args.algos,
+        args.envs,
+        args.seeds,
+        n_timesteps=args.n_timesteps,
+        checkpoint_freq=args.checkpoint_freq,
+        overrides=args.hyperparams,
+    )
+    outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)
+    failed = [name for name, outcome in outcomes.items() if outcome["status"] == "failed"]
+    for name in failed:
+        print(f"FAILED {name}: {outcomes[name]['error']}")
+    if failed:
+        raise SystemExit(1)
+    return outcomes
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,98 @@
+"""The experiment runner on a local Ray instance, its resume logic, and the plot script."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def rows(path: Path) -> list[dict]:
+    with open(path) as file:
+        return list(csv.DictReader(file))
+
+
+SMALL = ["-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:1"]
+
+
+@pytest.mark.timeout(300)
+def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_plots(tmp_path):
+    run_experiments, plot_results = script("run_experiments"), script("plot_results")
+    results = tmp_path / "results"
+
+    def grid(n_timesteps: int) -> list[str]:
+        return ["--algos", "ma3po", "mappo", "--envs", "PredatorPrey-3a", "--seeds", "0", "--n-timesteps", str(n_timesteps),
+                "--checkpoint-freq", "100", "--results", str(results), "--num-cpus", "2", *SMALL]  # fmt: skip
+
+    outcomes = run_experiments.main(grid(200))  # two runs as Ray tasks
+    assert {o["status"] for o in outcomes.values()} == {"trained"}
+    ma3po, mappo = results / "ma3po__PredatorPrey-3a__seed0", results / "mappo__PredatorPrey-3a__seed0"
+    for folder in (ma3po, mappo):
+        for name in ("config.json", "episodes.csv", "iterations.csv", "checkpoint.zip", "checkpoint.json", "done.json"):
+            assert (folder / name).is_file(), (folder, name)
+        episodes = rows(folder / "episodes.csv")
+        assert len(episodes) == 200 // 25 and {e["length"] for e in episodes} == {"25"}  # 2 copies x 100 steps
+        assert json.loads((folder / "done.json").read_text())["joint_steps"] == 200
+    assert all(np.isfinite(float(r["intrinsic_reward_mean"])) for r in rows(ma3po / "iterations.csv"))
+    assert all(np.isnan(float(r["intrinsic_reward_mean"])) for r in rows(mappo / "iterations.csv"))
+
+    # Rerunning skips the finished runs without touching them.
+    stamps = {p: p.stat().st_mtime_ns for p in results.rglob("*") if p.is_file()}
+    assert {o["status"] for o in run_experiments.main(grid(200)).values()} == {"skipped"}
+    assert stamps == {p: p.stat().st_mtime_ns for p in results.rglob("*") if p.is_file()}
+
+    # An interrupted run: it died after its checkpoint at 200 steps, having logged two more episodes.
+    (ma3po / "done.json").unlink()
+    with open(ma3po / "episodes.csv", "a") as file:
+        file.write("250,9.0,999,25\n250,9.0,999,25\n")
+    outcomes = run_experiments.main(grid(300))
+    assert outcomes[ma3po.name]["status"] == "resumed" and outcomes[mappo.name]["status"] == "resumed"
+    done = json.loads((ma3po / "done.json").read_text())
+    assert done["resumed_from"] == 200 and done["joint_steps"] == 300
+    episodes = rows(ma3po / "episodes.csv")
+    steps = [int(e["joint_steps"]) for e in episodes]
+    assert len(episodes) == 300 // 25 and "999" not in {e["return"] for e in episodes} and steps == sorted(steps)
+    assert steps[-1] == 300 and float(episodes[-1]["wall_time"]) > float(episodes[7]["wall_time"])
+
+    report = plot_results.main(["--results", str(results), "--out", str(tmp_path / "out")])
+    names = {Path(f).name for f in report["figures"]}
+    assert names == {
+        "PredatorPrey-3a_curves.png",
+        "PredatorPrey-3a_ma3po_vs_mappo.png",
+        "PredatorPrey-3a_intrinsic_reward.png",
+    }
+    assert all(Path(f).stat().st_size > 10_000 for f in report["figures"])
+    summary = rows(tmp_path / "out" / "summary.csv")
+    assert [(r["algo"], r["seeds"], r["joint_steps"]) for r in summary] == [("ma3po", "1", "300"), ("mappo", "1", "300")]
+    expected = np.mean([float(e["return"]) for e in episodes][-100:])
+    assert float(summary[0]["final_return_mean"]) == pytest.approx(expected, rel=1e-3)
+
+
+def test_mean_and_ci_and_iqm():
+    from sb3_ma3po.experiments.plots import iqm_with_ci, mean_and_ci
+
+    values = np.array([1.0, 2.0, 3.0, 4.0])
+    mean, half = mean_and_ci(values)
+    assert mean == 2.5 and half == pytest.approx(3.182446 * np.std(values, ddof=1) / 2, rel=1e-5)  # t(0.975, 3)
+    iqm, low, high = iqm_with_ci(np.array([0.0, 1.0, 2.0, 3.0, 100.0]))
+    assert iqm == pytest.approx(2.0) and low <= iqm <= high  # the outlier does not move the IQM
+
+
+def test_unknown_algorithm():
+    from sb3_ma3po.experiments.runner import grid
+
+    with pytest.raises(ValueError, match="Unknown algorithm"):
+        grid(["maddpg-v9"], ["PredatorPrey-3a"], [0])
