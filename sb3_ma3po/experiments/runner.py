@@ -259,7 +259,7 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
             spec = pending.pop(ready[0])
             try:
                 outcomes[spec.name] = ray.get(ready[0])
-            except Exception as error:  # noqa: BLE001 - report the run, keep the grid going
+            except Exception as error:
                 outcomes[spec.name] = {"status": "failed", "error": repr(error)}
             done = len(specs) - len(pending)
             status = outcomes[spec.name]["status"]
