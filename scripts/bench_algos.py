@@ -14,6 +14,9 @@ target refers to).
     python scripts/bench_algos.py                                   # Hopper 3x1 and predator-prey
     python scripts/bench_algos.py --envs PredatorPrey-3a --rounds 5 --iterations 4
 
+The off-policy baselines (``--algos maddpg facmaddpg covdn comix``) run with one gradient step of 100
+joint transitions per env step of every copy (FACMAC's MaMuJoCo rate per copy) and two hidden layers of 64.
+
 Targets (issue 3): MA3PO >= 0.85x MAPPO; MAPPO >= 1.0x PPO (same minibatches).
 """
 
@@ -28,7 +31,9 @@ import numpy as np
 from stable_baselines3 import PPO
 from torch import nn
 
-from sb3_ma3po import MA3PO, MAPPO, make_ma_vec_env
+from sb3_ma3po import COMIX, COVDN, MA3PO, MADDPG, MAPPO, FacMADDPG, make_ma_vec_env
+
+OFF_POLICY = {"maddpg": MADDPG, "facmaddpg": FacMADDPG, "covdn": COVDN, "comix": COMIX}
 
 
 def timed(model: Any) -> dict[str, float]:
@@ -61,6 +66,13 @@ def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str
         cls = MA3PO if algo == "ma3po" else MAPPO
         model = cls("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common)
         total_timesteps = joint_steps
+    elif algo in OFF_POLICY:
+        # One gradient step (batch 100, FACMAC's MaMuJoCo setting) per env step of every copy, from the start.
+        model = OFF_POLICY[algo](
+            "MlpPolicy", env, learning_starts=0, batch_size=100, buffer_size=100_000, train_freq=1, gradient_steps=1,
+            policy_kwargs=dict(net_arch=[64, 64]), seed=seed, device="cpu",
+        )  # fmt: skip
+        total_timesteps = joint_steps
     else:
         rows = args.batch_size if algo == "ppo-literal" else args.batch_size * n_agents
         model = PPO(
@@ -79,13 +91,13 @@ def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str
     return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"], "elapsed": elapsed}
 
 
-ALGOS = ("ma3po", "mappo", "ppo-same-minibatches", "ppo-literal")
+ALGOS = ("ma3po", "mappo", "ppo-same-minibatches", "ppo-literal", *OFF_POLICY)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
-    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo-same-minibatches", "ppo-literal"], choices=ALGOS)
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=512)
     parser.add_argument("--batch-size", type=int, default=64, help="joint transitions (x n_agents rows for PPO)")

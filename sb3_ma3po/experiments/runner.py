@@ -13,8 +13,10 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
 
 A run with ``done.json`` for at least the requested budget is skipped; a run with a checkpoint resumes
 from it (the CSV lines written after the checkpoint are dropped and redone), so an interrupted grid
-continues where it stopped. Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO) and ``ma3po-unshared``
-(MA3PO with ``share_parameters=False``, the thesis' ablation 5.1.1).
+continues where it stopped. Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO), ``ma3po-unshared``
+(MA3PO with ``share_parameters=False``, the thesis' ablation 5.1.1) and the thesis' baselines ``maddpg``,
+``facmaddpg``, ``covdn``, ``comix`` (their replay buffer is not checkpointed: a resumed off-policy run
+refills it).
 """
 
 from __future__ import annotations
@@ -30,9 +32,10 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("ma3po", "mappo", "ppo", "ma3po-unshared")
+ALGOS = ("ma3po", "mappo", "ppo", "ma3po-unshared", "maddpg", "facmaddpg", "covdn", "comix")
 EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
 ITERATION_FIELDS = ("joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100")
+LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 
 
 @dataclass
@@ -154,18 +157,20 @@ def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
             return True
 
         def _on_rollout_start(self) -> None:
-            # The previous iteration's train() is done: log it, checkpoint when due.
-            if self.model.num_timesteps == self._start:
-                return
-            recorder.iteration(self.model)
+            # The previous iteration's train() is done: log it (at most every LOG_EVERY joint steps: off-policy
+            # iterations can be a single env step), checkpoint when due.
             steps = recorder.joint_steps(self.model)
+            if self.model.num_timesteps == self._start or steps - self._last_log < LOG_EVERY:
+                return
+            self._last_log = steps
+            recorder.iteration(self.model)
             if steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
                 recorder.checkpoint(self.model)
                 self._last_checkpoint = steps
 
         def _on_training_start(self) -> None:
             self._start = self.model.num_timesteps
-            self._last_checkpoint = recorder.joint_steps(self.model)
+            self._last_checkpoint = self._last_log = recorder.joint_steps(self.model)
 
     return RecorderCallback()
 

@@ -28,7 +28,8 @@ from sb3_ma3po.common.meta_gradient import (
 )
 from sb3_ma3po.common.policies import MA3POPolicy
 from sb3_ma3po.common.save_util import AtomicSaveMixin
-from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
+from sb3_ma3po.common.team import TeamMixin
+from sb3_ma3po.common.vec_env import find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.ma3po.policies import MlpPolicy
 
 SelfMA3PO = TypeVar("SelfMA3PO", bound="MA3PO")
@@ -44,7 +45,7 @@ class Linearization:
     step_size: float  # α
 
 
-class MA3PO(AtomicSaveMixin, OnPolicyAlgorithm):
+class MA3PO(TeamMixin, AtomicSaveMixin, OnPolicyAlgorithm):
     """Multi-Agent Proxy Proximal Policy Optimization (MA3PO).
 
     Paper: "Meta Proximal Policy Optimization for Cooperative Multi-Agent Continuous Control",
@@ -199,44 +200,6 @@ class MA3PO(AtomicSaveMixin, OnPolicyAlgorithm):
                 )
         if _init_setup_model:
             self._setup_model()
-
-    # --- the team ---------------------------------------------------------------------------------
-    @staticmethod
-    def _ma_env_of(env: GymEnv) -> MultiAgentVecEnv:
-        try:
-            return find_ma_vec_env(env)  # type: ignore[arg-type]
-        except TypeError:
-            raise TypeError(
-                f"MA3PO / MAPPO need a multi-agent env, got {type(env).__name__}: build it with "
-                "sb3_ma3po.make_ma_vec_env(env_id_or_parallel_env_factory, n_envs=...) (it may be wrapped, e.g. "
-                "in VecNormalize). For single-agent envs use SB3's PPO."
-            ) from None
-
-    def _set_team(self, ma_env: MultiAgentVecEnv | None) -> None:
-        """What the model knows of the team (saved with it, checked against envs it is given later)."""
-        self.n_agents = ma_env.n_agents if ma_env else None
-        self.n_env_copies = ma_env.n_envs if ma_env else None
-        self.agent_names = ma_env.agent_names if ma_env else None
-        self.agent_obs_dims = ma_env.padding.obs_dims if ma_env else None
-        self.agent_act_dims = ma_env.padding.act_dims if ma_env else None
-        self.state_dim = ma_env.state_dim if ma_env else None
-        self.action_mask = ma_env.action_mask if ma_env else None
-
-    def _check_team(self, env: GymEnv) -> MultiAgentVecEnv:
-        ma_env = self._ma_env_of(env)
-        saved = (self.n_agents, tuple(self.agent_obs_dims or ()), tuple(self.agent_act_dims or ()), self.state_dim)
-        given = (ma_env.n_agents, ma_env.padding.obs_dims, ma_env.padding.act_dims, ma_env.state_dim)
-        if saved != given:
-            raise ValueError(
-                "The env does not fit this model: the model has (n_agents, observation sizes, action sizes, state size) "
-                f"= {saved}, the env has {given}."
-            )
-        self.n_env_copies = ma_env.n_envs
-        return ma_env
-
-    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        self._check_team(env)
-        super().set_env(env, force_reset)
 
     # --- setup ------------------------------------------------------------------------------------
     def _setup_model(self) -> None:
@@ -532,7 +495,7 @@ class MA3PO(AtomicSaveMixin, OnPolicyAlgorithm):
             values = old_values + th.clamp(values - old_values, -clip_range_vf, clip_range_vf)
         return F.mse_loss(returns, values)
 
-    # --- acting -----------------------------------------------------------------------------------
+    # --- acting ---------------------------------------------------------------------------------
     def predict(
         self,
         observation: np.ndarray | dict[str, np.ndarray],
@@ -546,16 +509,7 @@ class MA3PO(AtomicSaveMixin, OnPolicyAlgorithm):
             or a PettingZoo-style dict ``{agent: observation}`` of one env (unpadded observations)
         :return: actions in the same form (a dict holds each agent's own, unpadded action), and ``None``
         """
-        if not isinstance(observation, dict):
-            return self.policy.predict(observation, state, episode_start, deterministic)
-        missing = set(self.agent_names) - set(observation)
-        if missing:
-            raise ValueError(f"predict needs an observation for every agent; missing {sorted(missing)}.")
-        rows = np.zeros((self.n_agents, self.observation_space.shape[0]), dtype=np.float32)
-        for k, (agent, dim) in enumerate(zip(self.agent_names, self.agent_obs_dims)):
-            rows[k, :dim] = observation[agent]
-        actions, _ = self.policy.predict(rows, deterministic=deterministic)
-        return {agent: actions[k, :dim] for k, (agent, dim) in enumerate(zip(self.agent_names, self.agent_act_dims))}, None
+        return self._predict_team(observation, state, episode_start, deterministic)
 
     def learn(
         self: SelfMA3PO,

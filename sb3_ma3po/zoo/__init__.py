@@ -1,8 +1,9 @@
 """rl-baselines3-zoo for multi-agent teams: ``python -m sb3_ma3po.zoo train|enjoy ...``.
 
 rl_zoo3 takes neither a third-party algorithm nor a PettingZoo env by itself (``shared/ANCHORS.md``,
-"SB3 / rl_zoo3 extension facts"). This launcher is the documented route: it adds MA3PO, MAPPO and IPPO
-(SB3's PPO with joint-step budgets, under the zoo name ``ppo``) to ``rl_zoo3.ALGOS`` and their Optuna
+"SB3 / rl_zoo3 extension facts"). This launcher is the documented route: it adds MA3PO, MAPPO, IPPO
+(SB3's PPO with joint-step budgets, under the zoo name ``ppo``), MADDPG, FacMADDPG, COVDN and COMIX
+to ``rl_zoo3.ALGOS`` and their Optuna
 samplers to rl_zoo3's tables, registers our env ids in the gymnasium registry (rl_zoo3 looks them up
 there), and runs rl_zoo3's own ``train()`` with :class:`TeamExperimentManager`, whose ``create_envs``
 builds :func:`~sb3_ma3po.make_ma_vec_env` envs. Everything else — YAML files, ``-params`` overrides,
@@ -31,14 +32,32 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
 from sb3_ma3po.common.callbacks import EvalCallback, JointProgressBarCallback, _team_evaluation
 from sb3_ma3po.common.monitor import MONITOR_FILE, TeamMonitor
+from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.common.vec_env import make_ma_vec_env
+from sb3_ma3po.covdn import COMIX, COVDN
 from sb3_ma3po.envs.registry import is_registered, make_parallel_env, registered_env_ids
 from sb3_ma3po.ippo import IPPO
 from sb3_ma3po.ma3po import MA3PO
+from sb3_ma3po.maddpg import MADDPG, FacMADDPG
 from sb3_ma3po.mappo import MAPPO
-from sb3_ma3po.zoo.samplers import convert_ma3po_params, sample_ma3po_params, sample_mappo_params
+from sb3_ma3po.zoo.samplers import (
+    convert_ma3po_params,
+    convert_off_policy_params,
+    sample_ma3po_params,
+    sample_mappo_params,
+    sample_off_policy_params,
+)
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ma3po": MA3PO, "mappo": MAPPO, "ppo": IPPO}
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
+    "ma3po": MA3PO,
+    "mappo": MAPPO,
+    "ppo": IPPO,
+    "maddpg": MADDPG,
+    "facmaddpg": FacMADDPG,
+    "covdn": COVDN,
+    "comix": COMIX,
+}
+OFF_POLICY = ("maddpg", "facmaddpg", "covdn", "comix")
 # Keys rl_zoo3 consumes itself before the rest goes to the algorithm's constructor.
 ZOO_KEYS = frozenset(
     {
@@ -111,8 +130,16 @@ class TeamTrialEvalCallback(TrialEvalCallback):
 def register() -> None:
     """Add our algorithms, samplers and env ids to rl_zoo3's and gymnasium's tables (idempotent)."""
     rl_zoo3.utils.ALGOS.update(ALGORITHMS)  # the same dict as rl_zoo3.ALGOS
-    rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update({"ma3po": sample_ma3po_params, "mappo": sample_mappo_params})
-    rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update({"ma3po": convert_ma3po_params, "mappo": convert_onpolicy_params})
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER.update(
+        {"ma3po": sample_ma3po_params, "mappo": sample_mappo_params, **dict.fromkeys(OFF_POLICY, sample_off_policy_params)}
+    )
+    rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(
+        {
+            "ma3po": convert_ma3po_params,
+            "mappo": convert_onpolicy_params,
+            **dict.fromkeys(OFF_POLICY, convert_off_policy_params),
+        }
+    )
     rl_zoo3.exp_manager.TrialEvalCallback = TeamTrialEvalCallback  # what ExperimentManager.objective builds
     for env_id in registered_env_ids():
         register_gym_id(env_id)
@@ -165,7 +192,7 @@ class TeamExperimentManager(ExperimentManager):
 
     def create_callbacks(self) -> None:
         if self.show_progress:
-            joint = issubclass(ALGORITHMS.get(self.algo, object), MA3PO)
+            joint = issubclass(ALGORITHMS.get(self.algo, object), (MA3PO, MultiAgentOffPolicyAlgorithm))
             self.callbacks.append(JointProgressBarCallback() if joint else ProgressBarCallback())
         if self.save_freq > 0:
             self.save_freq = max(self.save_freq // self.n_envs, 1)  # calls: each is n_envs joint steps

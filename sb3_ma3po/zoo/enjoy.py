@@ -94,7 +94,10 @@ def enjoy(argv: list[str] | None = None) -> dict[str, Any]:
     env_kwargs = _env_kwargs(log_path, env_name, hyperparams, args.env_kwargs)
     env = _make_env(env_name.gym_id, args.n_envs, args.seed, env_kwargs, hyperparams, maybe_stats_path)
     custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    model = ALGOS[args.algo].load(model_path, env=env, custom_objects=custom_objects, device=args.device)
+    from sb3_ma3po.zoo import OFF_POLICY
+
+    kwargs = {"buffer_size": 1} if args.algo in OFF_POLICY else {}  # no replay memory to evaluate
+    model = ALGOS[args.algo].load(model_path, env=env, custom_objects=custom_objects, device=args.device, **kwargs)
     deterministic = not args.stochastic
     returns, lengths = evaluate_policy(
         model, env, n_eval_episodes=args.n_eval_episodes, deterministic=deterministic, return_episode_rewards=True

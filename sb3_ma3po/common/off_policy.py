@@ -1,0 +1,348 @@
+"""The shared machinery of the off-policy baselines: a joint-transition replay buffer and the algorithm base."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.utils import polyak_update, should_collect_more_steps
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from sb3_ma3po.common.callbacks import JointProgressBarCallback
+from sb3_ma3po.common.save_util import AtomicSaveMixin
+from sb3_ma3po.common.team import TeamMixin
+from sb3_ma3po.common.vec_env import find_ma_vec_env, make_ma_vec_env
+
+SelfMultiAgentOffPolicy = TypeVar("SelfMultiAgentOffPolicy", bound="MultiAgentOffPolicyAlgorithm")
+
+
+class MultiAgentReplayBufferSamples(NamedTuple):
+    """``B`` joint transitions: per agent ``(B, n_agents, ...)``, per copy ``(B, ...)``."""
+
+    observations: th.Tensor
+    actions: th.Tensor  # scaled to [-1, 1]
+    next_observations: th.Tensor
+    states: th.Tensor
+    next_states: th.Tensor
+    rewards: th.Tensor  # team rewards
+    dones: th.Tensor  # 1 where the episode terminated (not at time limits)
+
+
+class MultiAgentReplayBuffer(ReplayBuffer):
+    """Replay buffer of joint transitions: every agent's observation and action, the global state before and
+    after, the team reward and a truncation-aware ``done``.
+
+    ``done`` is 1 only for terminations; at a time limit it is 0 and the next observation / state are the
+    terminal ones, so targets bootstrap through time limits (SB3's ``handle_timeout_termination``).
+    ``buffer_size`` counts joint transitions. Observations and rewards are stored unnormalised and
+    normalised at sampling time when the env is a ``VecNormalize`` (as SB3 does).
+
+    :param buffer_size: capacity in joint transitions
+    :param observation_space: the common (padded) per-agent observation space
+    :param action_space: the common (padded) per-agent action space
+    :param device: PyTorch device
+    :param n_agents: number of agents
+    :param state_dim: size of the global state
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_agents: int = 1,
+        state_dim: int = 1,
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+    ):
+        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=1)
+        self.n_agents, self.state_dim = n_agents, state_dim
+        self.optimize_memory_usage = False
+        self.handle_timeout_termination = True
+        per_agent = (buffer_size, n_agents)
+        self.observations = np.zeros((*per_agent, *self.obs_shape), dtype=np.float32)
+        self.next_observations = np.zeros_like(self.observations)
+        self.actions = np.zeros((*per_agent, self.action_dim), dtype=np.float32)
+        self.states = np.zeros((buffer_size, state_dim), dtype=np.float32)
+        self.next_states = np.zeros_like(self.states)
+        self.rewards = np.zeros(buffer_size, dtype=np.float32)
+        self.dones = np.zeros(buffer_size, dtype=np.float32)
+        self.timeouts = np.zeros(buffer_size, dtype=np.float32)  # kept for SB3's ReplayBuffer interface
+
+    def add_joint(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        actions: np.ndarray,
+        states: np.ndarray,
+        next_states: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
+        """Store one step of ``E`` env copies: per agent ``(E, n_agents, ...)``, per copy ``(E, ...)``."""
+        n = len(rewards)
+        idx = (self.pos + np.arange(n)) % self.buffer_size
+        self.observations[idx] = obs
+        self.next_observations[idx] = next_obs
+        self.actions[idx] = actions
+        self.states[idx] = states
+        self.next_states[idx] = next_states
+        self.rewards[idx] = rewards
+        self.dones[idx] = dones
+        if self.pos + n >= self.buffer_size:
+            self.full = True
+        self.pos = (self.pos + n) % self.buffer_size
+
+    def add(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("MultiAgentReplayBuffer stores joint transitions: use add_joint.")
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:  # type: ignore[override]
+        upper = self.buffer_size if self.full else self.pos
+        return self._get_samples(np.random.randint(0, upper, size=batch_size), env)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:  # type: ignore[override]
+        obs, next_obs, rewards = self.observations[batch_inds], self.next_observations[batch_inds], self.rewards[batch_inds]
+        if env is not None:
+            obs, next_obs = env.normalize_obs(obs), env.normalize_obs(next_obs)
+            rewards = env.normalize_reward(rewards).astype(np.float32)
+        data = (
+            obs,
+            self.actions[batch_inds],
+            next_obs,
+            self.states[batch_inds],
+            self.next_states[batch_inds],
+            rewards,
+            self.dones[batch_inds],
+        )
+        return MultiAgentReplayBufferSamples(*(self.to_torch(np.asarray(x, dtype=np.float32)) for x in data))
+
+
+class MultiAgentOffPolicyAlgorithm(TeamMixin, AtomicSaveMixin, OffPolicyAlgorithm):
+    """Base of MADDPG, FacMADDPG, COVDN and COMIX: SB3's ``OffPolicyAlgorithm`` on a multi-agent VecEnv.
+
+    - Rollouts store joint transitions (:class:`MultiAgentReplayBuffer`); ``num_timesteps``,
+      ``total_timesteps``, ``learning_starts`` and ``buffer_size`` count joint env steps / transitions.
+    - Exploration: uniform random actions before ``learning_starts``, then the greedy action plus Gaussian
+      noise of std ``exploration_noise`` in the actions' ``[-1, 1]`` scale (FACMAC's ``act_noise``), clipped.
+    - Targets follow the online networks by Polyak averaging with ``tau`` after every gradient step.
+    - ``train_freq`` counts env steps (each is one step of every copy), ``gradient_steps`` per training.
+
+    Subclasses set ``policy_aliases`` and implement ``train``.
+    """
+
+    policy: Any
+    replay_buffer: MultiAgentReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 10_000,
+        batch_size: int = 100,
+        tau: float = 0.001,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        exploration_noise: float = 0.1,
+        share_parameters: bool = True,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if isinstance(env, str):
+            env = make_ma_vec_env(env, n_envs=1, seed=seed)
+        ma_env = self._ma_env_of(env) if env is not None else None
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            support_multi_env=True,
+            monitor_wrapper=False,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+        )
+        if exploration_noise < 0:
+            raise ValueError(f"exploration_noise must be >= 0, got {exploration_noise}.")
+        self.exploration_noise = exploration_noise
+        self.share_parameters = share_parameters
+        self._episodes_at_dump = 0
+        self._set_team(ma_env)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.env is not None:
+            self._check_team(self.env)
+        self.replay_buffer = MultiAgentReplayBuffer(
+            self.buffer_size,
+            self.observation_space,
+            self.action_space,
+            device=self.device,
+            n_agents=self.n_agents,
+            state_dim=self.state_dim,
+        )
+        self.policy = self.policy_class(
+            self.observation_space,
+            self.action_space,
+            self.lr_schedule,
+            n_agents=self.n_agents,
+            state_dim=self.state_dim,
+            action_mask=self.action_mask,
+            share_parameters=self.share_parameters,
+            **self._extra_policy_kwargs(),
+            **self.policy_kwargs,
+        ).to(self.device)
+        self._convert_train_freq()
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        """Subclasses point ``self.actor`` / ``self.critic`` etc. at the policy's modules."""
+
+    def _extra_policy_kwargs(self) -> dict[str, Any]:
+        """What the algorithm fixes in its policy (e.g. FacMADDPG's factored critic)."""
+        return {}
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        callback = super()._init_callback(callback, progress_bar=False)
+        if progress_bar:  # SB3's bar counts rows; ours counts joint env steps
+            callback = CallbackList([callback, JointProgressBarCallback()])
+            callback.init_callback(self)
+        return callback
+
+    # --- acting -----------------------------------------------------------------------------------
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], tuple[np.ndarray, ...] | None]:
+        """Greedy decentralised actions (VecEnv rows, or a PettingZoo dict of one env copy); no exploration noise."""
+        return self._predict_team(observation, state, episode_start, deterministic)
+
+    def _exploring_actions(self, n_rows: int) -> np.ndarray:
+        """Scaled ``[-1, 1]`` actions: uniform before ``learning_starts``, then greedy + Gaussian noise."""
+        if self.num_timesteps < self.learning_starts:
+            return np.random.uniform(-1.0, 1.0, size=(n_rows, *self.action_space.shape)).astype(np.float32)
+        with th.no_grad():
+            obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
+            scaled = self.policy.greedy_scaled_actions(obs.reshape(-1, self.n_agents, obs.shape[-1]))
+        scaled = scaled.reshape(n_rows, -1).cpu().numpy()
+        if self.exploration_noise > 0:
+            scaled = scaled + self.exploration_noise * np.random.randn(*scaled.shape).astype(np.float32)
+        return np.clip(scaled, -1.0, 1.0)
+
+    def collect_rollouts(  # type: ignore[override]
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: Any = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """Step every copy ``train_freq`` times, storing joint transitions; ``num_timesteps`` counts joint steps."""
+        ma_env = find_ma_vec_env(env)
+        n, A = ma_env.n_envs, ma_env.n_agents
+        self.policy.set_training_mode(False)
+        vec_normalize = self._vec_normalize_env
+        num_collected_steps, num_collected_episodes = 0, 0
+        callback.on_rollout_start()
+        continue_training = True
+        while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
+            states = ma_env.states
+            scaled_actions = self._exploring_actions(env.num_envs)
+            new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_actions))
+            self.num_timesteps += n
+            num_collected_steps += 1
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return RolloutReturn(num_collected_steps * n, num_collected_episodes, continue_training=False)
+            self._update_info_buffer(infos, dones)
+
+            if vec_normalize is not None:
+                last_obs, next_obs, rewards = (
+                    self._last_original_obs,
+                    vec_normalize.get_original_obs(),
+                    vec_normalize.get_original_reward(),
+                )
+            else:
+                last_obs, next_obs = self._last_obs, new_obs
+            next_obs = np.array(next_obs, dtype=np.float32)
+            next_states = ma_env.states.copy()
+            terminated = np.zeros(n, dtype=np.float32)
+            for c in np.flatnonzero(dones.reshape(n, A)[:, 0]):
+                first = c * A
+                for row in range(first, first + A):
+                    terminal = infos[row]["terminal_observation"]
+                    next_obs[row] = vec_normalize.unnormalize_obs(terminal) if vec_normalize is not None else terminal
+                next_states[c] = infos[first]["terminal_state"]
+                terminated[c] = float(not any(infos[row].get("TimeLimit.truncated", False) for row in range(first, first + A)))
+                num_collected_episodes += 1
+                self._episode_num += 1
+            replay_buffer.add_joint(  # type: ignore[attr-defined]
+                np.asarray(last_obs, dtype=np.float32).reshape(n, A, -1),
+                next_obs.reshape(n, A, -1),
+                scaled_actions.reshape(n, A, -1),
+                states,
+                next_states,
+                ma_env.team_rewards(np.asarray(rewards)),
+                terminated,
+            )
+            self._last_obs = new_obs
+            if vec_normalize is not None:
+                self._last_original_obs = vec_normalize.get_original_obs()
+            self._on_step()
+            if log_interval is not None and self._episode_num - self._episodes_at_dump >= log_interval:
+                self._episodes_at_dump = self._episode_num
+                self.dump_logs()
+        callback.on_rollout_end()
+        return RolloutReturn(num_collected_steps * n, num_collected_episodes, continue_training)
+
+    def _soft_update(self, online: th.nn.Module, target: th.nn.Module) -> None:
+        polyak_update(online.parameters(), target.parameters(), self.tau)
+
+    def learn(
+        self: SelfMultiAgentOffPolicy,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMultiAgentOffPolicy:
+        """Train for ``total_timesteps`` **joint** env steps; ``log_interval`` counts team episodes."""
+        return super().learn(
+            total_timesteps, callback, log_interval, tb_log_name or type(self).__name__, reset_num_timesteps, progress_bar
+        )

@@ -1,0 +1,3 @@
+from sb3_ma3po.covdn.covdn import COMIX, COVDN
+
+__all__ = ["COMIX", "COVDN"]

@@ -1,0 +1,148 @@
+"""MADDPG (Lowe et al. 2017) and FacMADDPG (de Witt et al. 2020) for cooperative continuous control."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from torch.nn import functional as F
+
+from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_ma3po.common.off_policy_policies import MADDPGPolicy
+
+
+class MADDPG(MultiAgentOffPolicyAlgorithm):
+    """Multi-Agent Deep Deterministic Policy Gradient with a centralised critic, for a cooperative team.
+
+    Paper: "Multi-Agent Actor-Critic for Mixed Cooperative-Competitive Environments", Lowe et al. 2017, in the
+    form the FACMAC paper (de Witt et al. 2020) benchmarks: deterministic decentralised actors ``μ^a(z^a)``,
+    one centralised critic ``Q(s, u_1..u_n)`` on the global state and every agent's action (the team shares
+    one reward, so one critic serves all agents).
+
+    - critic: ``y = r + γ (1 − done) Q'(s', μ'(z'))`` with target networks; ``done`` only at terminations;
+    - actors: each agent ascends ``Q(s, u_1..μ^a(z^a)..u_n)``, the other agents' actions taken from the
+      replay buffer (MADDPG's per-agent gradient), all agents in one batched critic call;
+    - targets: Polyak averaging with ``tau`` after every gradient step.
+
+    :param policy: ``"MlpPolicy"``
+    :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` or a registered env id
+    :param learning_rate: learning rate of actors and critic
+    :param buffer_size: replay capacity, joint transitions
+    :param learning_starts: joint env steps of uniform random actions before training starts
+    :param batch_size: joint transitions per gradient step
+    :param tau: Polyak coefficient of the target networks
+    :param gamma: discount factor
+    :param train_freq: env steps (of every copy) between trainings
+    :param gradient_steps: gradient steps per training
+    :param exploration_noise: std of the Gaussian noise on the actions' ``[-1, 1]`` scale
+    :param max_grad_norm: gradient clipping
+    :param share_parameters: one actor for all agents (with agent id) or one per agent
+    :param policy_kwargs: :class:`~sb3_ma3po.common.off_policy_policies.MADDPGPolicy` arguments
+    :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean``
+    :param tensorboard_log: tensorboard folder
+    :param verbose: 0, 1 or 2
+    :param seed: random seed
+    :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``
+    :param _init_setup_model: whether to build the networks at creation
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}
+    policy: MADDPGPolicy
+    critic_kind = "centralized"
+
+    def __init__(
+        self,
+        policy: str | type[MADDPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 10_000,
+        batch_size: int = 100,
+        tau: float = 0.001,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        exploration_noise: float = 0.1,
+        max_grad_norm: float = 0.5,
+        share_parameters: bool = True,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        self.max_grad_norm = max_grad_norm
+        super().__init__(
+            policy, env, learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq, gradient_steps,
+            exploration_noise, share_parameters, policy_kwargs, stats_window_size, tensorboard_log, verbose, seed, device,
+            _init_setup_model,
+        )  # fmt: skip
+
+    def _extra_policy_kwargs(self) -> dict[str, Any]:
+        return {"critic": self.critic_kind}
+
+    def _create_aliases(self) -> None:
+        self.actor, self.critic = self.policy.actor, self.policy.critic
+        self.actor_target, self.critic_target = self.policy.actor_target, self.policy.critic_target
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
+
+    def _step(self, optimizer: th.optim.Optimizer, loss: th.Tensor, module: th.nn.Module) -> None:
+        optimizer.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(module.parameters(), self.max_grad_norm)
+        optimizer.step()
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        policy = self.policy
+        policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        A = self.n_agents
+        eye = th.eye(A, device=self.device).unsqueeze(-1)  # (A, A, 1): agent a's slot in variant a
+        critic_losses, actor_losses = [], []
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            with th.no_grad():
+                next_actions = policy.greedy_scaled_actions(data.next_observations, target=True)
+                next_q = policy.q_value(data.next_observations, next_actions, data.next_states, target=True)
+                target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
+            critic_loss = F.mse_loss(policy.q_value(data.observations, data.actions, data.states), target_q)
+            self._step(self.critic.optimizer, critic_loss, self.critic)
+
+            # Variant a replaces agent a's buffer action by μ^a(z^a): (B, A variants, A agents, act_dim).
+            own = policy.greedy_scaled_actions(data.observations).unsqueeze(1)
+            joint = eye * own + (1.0 - eye) * data.actions.unsqueeze(1)
+            variants = (
+                data.observations.unsqueeze(1).expand(-1, A, -1, -1),
+                joint,
+                data.states.unsqueeze(1).expand(-1, A, -1),
+            )
+            actor_loss = -policy.q_value(*variants).mean()
+            self._step(self.actor.optimizer, actor_loss, self.actor)
+
+            self._soft_update(self.critic, self.critic_target)
+            self._soft_update(self.actor, self.actor_target)
+            critic_losses.append(critic_loss.item())
+            actor_losses.append(actor_loss.item())
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        self.logger.record("train/actor_loss", np.mean(actor_losses))
+
+
+class FacMADDPG(MADDPG):
+    """FacMADDPG (de Witt et al. 2020): MADDPG whose single centralised critic is a monotonic QMIX mixing,
+    conditioned on the state, of per-agent utilities ``Q^a(z^a, u^a)``; everything else is MADDPG's
+    (``policy_kwargs=dict(mixer_kwargs=...)`` sets the mixer: ``embed_dim``, ``hypernet_layers``, ``hypernet_embed``).
+    """
+
+    critic_kind = "factored"

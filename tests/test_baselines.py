@@ -1,0 +1,157 @@
+"""The off-policy baselines: CEM, the monotonic mixer, target updates, the replay buffer, save/load, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, make_ma_vec_env
+from sb3_ma3po.common.cem import cem_argmax
+from sb3_ma3po.common.mixers import QMixer, VDNMixer
+from sb3_ma3po.envs.testing import TeamTestEnv
+
+BASELINES = [MADDPG, FacMADDPG, COVDN, COMIX]
+
+
+def small(cls, env, **kwargs):
+    return cls("MlpPolicy", env, learning_starts=64, batch_size=32, buffer_size=10_000, seed=0, device="cpu", **kwargs)
+
+
+# --- CEM and mixers ---------------------------------------------------------------------------------
+def test_cem_finds_the_maximiser_of_a_concave_function_within_bounds():
+    generator = th.Generator().manual_seed(0)
+    centres = th.tensor([[0.3, -0.6], [-0.2, 0.1], [0.9, 0.0]])  # three problems, 2-d actions, inside the box
+    found = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), n_samples=256, n_elites=16,
+                       n_iterations=8, generator=generator)  # fmt: skip
+    np.testing.assert_allclose(found.numpy(), centres.numpy(), atol=0.02)
+    outside = th.tensor([[2.0, -3.0]])  # the maximiser over the box is its corner
+    corner = cem_argmax(lambda u: -((u - outside) ** 2).sum(-1), (1, 2), n_samples=256, n_elites=16, n_iterations=8,
+                        generator=generator)  # fmt: skip
+    assert (corner.abs() <= 1).all()
+    np.testing.assert_allclose(corner.numpy(), [[1.0, -1.0]], atol=0.02)
+    # FACMAC's budget (64 / 6 / 2) is coarser but still much better than a random action
+    coarse = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), generator=generator)
+    assert ((coarse - centres) ** 2).sum(-1).max() < 0.05
+
+
+def test_qmix_mixer_is_monotonic_in_every_agent_utility():
+    th.manual_seed(0)
+    for hypernet_layers in (1, 2):
+        mixer = QMixer(n_agents=3, state_dim=7, embed_dim=16, hypernet_layers=hypernet_layers)
+        agent_qs = th.randn(512, 3, requires_grad=True)
+        states = th.randn(512, 7) * 3
+        grads = th.autograd.grad(mixer(agent_qs, states).sum(), agent_qs)[0]
+        assert (grads >= 0).all() and (grads > 0).any()
+    vdn = VDNMixer()
+    assert th.equal(vdn(th.tensor([[1.0, 2.0, 3.0]]), None), th.tensor([6.0]))
+
+
+# --- algorithms -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("cls", BASELINES)
+def test_target_networks_follow_tau(cls):
+    model = small(cls, make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), tau=0.05)
+    pairs = (
+        [(model.actor, model.actor_target), (model.critic, model.critic_target)]
+        if isinstance(model, MADDPG)
+        else [(model.q_net, model.q_net_target), (model.mixer, model.mixer_target)]
+    )
+    online, target = pairs[0]
+    for p in target.parameters():
+        p.data.add_(1.0)  # make the target differ from the online network
+    before = [p.detach().clone() for p in target.parameters()]
+    model._soft_update(online, target)
+    for old, new, source in zip(before, target.parameters(), online.parameters()):
+        th.testing.assert_close(new, 0.95 * old + 0.05 * source)
+
+
+@pytest.mark.parametrize("cls", BASELINES)
+def test_joint_step_counting_training_and_logging(cls):
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = small(cls, env, train_freq=5, gradient_steps=2)
+    model.learn(200)
+    assert model.num_timesteps == 200 and model.replay_buffer.pos == 200  # joint transitions, not rows
+    trainings = [t for t in range(10, 201, 10) if t > 64]  # every 5 env steps = 10 joint steps, once past 64
+    assert model._n_updates == 2 * len(trainings)
+    assert len(model.ep_info_buffer) == 200 // 25  # team episodes: 100 steps per copy
+
+
+def test_replay_buffer_is_truncation_aware():
+    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0, episode_length=3, leave_at={})
+    model = small(COVDN, env)
+    model.learn(6)
+    buffer = model.replay_buffer
+    np.testing.assert_array_equal(buffer.dones[:6], 0.0)  # both episodes ended by their time limit
+    np.testing.assert_array_equal(buffer.rewards[:6], [1, 2, 3, 1, 2, 3])  # the team reward t at step t
+    # the last transition of an episode keeps the terminal observation / state, not the reset one
+    assert buffer.next_states[2, 0] == 3 and buffer.states[3, 0] == 0
+    assert buffer.next_observations[2, 0, 0] == buffer.observations[2, 0, 0] + 1
+    terminating = make_ma_vec_env(
+        TeamTestEnv, n_envs=1, seed=0, obs_dims=(2,), act_dims=(1,), episode_length=5, leave_at={0: 2}
+    )
+    model = small(COVDN, terminating)
+    model.learn(4)
+    np.testing.assert_array_equal(model.replay_buffer.dones[:4], [0, 1, 0, 1])  # the only agent left: terminated
+
+
+@pytest.mark.parametrize("cls", BASELINES)
+def test_save_load_round_trip_with_replay_buffer(cls, tmp_path):
+    env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+    model = small(cls, env)
+    model.learn(160)
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    loaded = cls.load(tmp_path / "model.zip", env=env, device="cpu")
+    loaded.load_replay_buffer(tmp_path / "buffer.pkl")
+    for (name, a), (_, b) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
+        assert th.equal(a, b), name
+    optimizers = ["actor.optimizer", "critic.optimizer"] if isinstance(model, MADDPG) else ["policy.optimizer"]
+    assert loaded._get_torch_save_params()[0] == ["policy", *optimizers]
+    for path in optimizers:
+        owner, attr = path.split(".")
+        saved = getattr(getattr(model, owner), attr).state_dict()["state"]
+        restored = getattr(getattr(loaded, owner), attr).state_dict()["state"]
+        assert len(saved) == len(restored) > 0
+        for key in saved:
+            assert th.equal(saved[key]["exp_avg"], restored[key]["exp_avg"])
+    np.testing.assert_array_equal(loaded.replay_buffer.observations, model.replay_buffer.observations)
+    obs = env.reset()
+    th.manual_seed(1)
+    first = model.predict(obs, deterministic=True)[0]
+    th.manual_seed(1)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], first, atol=1e-6)
+    loaded.learn(40, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 200
+
+
+def test_padded_action_dims_do_not_reach_the_critics():
+    env = make_ma_vec_env("MaMuJoCo-Humanoid-9_8", n_envs=1, seed=0)
+    for cls in BASELINES:
+        policy = small(cls, env).policy
+        obs = th.as_tensor(env.reset()).reshape(1, 2, -1)
+        states = th.as_tensor(env.states)
+        value = policy.q_value if cls in (MADDPG, FacMADDPG) else policy.q_total
+        actions = th.zeros(1, 2, 9)
+        base = value(obs, actions, states)
+        actions[0, 1, 8] = 1.0  # the lower body's padded dimension
+        assert th.equal(value(obs, actions, states), base), cls.__name__
+        actions[0, 1, 7] = 1.0
+        assert not th.equal(value(obs, actions, states), base), cls.__name__
+
+
+def test_predict_per_agent_dict():
+    model = small(MADDPG, make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0))
+    observations, _ = TeamTestEnv().reset(seed=0)
+    actions, _ = model.predict(observations)
+    assert actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
+    assert all((np.abs(a) <= 1).all() for a in actions.values())
+
+
+# --- learning ---------------------------------------------------------------------------------------
+class RandomTeam:
+    def __init__(self, space, seed: int) -> None:
+        self.space = space
+        space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        return np.stack([self.space.sample() for _ in range(len(observation))]), None
