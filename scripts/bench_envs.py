@@ -55,8 +55,8 @@ def raw_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
     return n_steps / elapsed
 
 
-def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int) -> float:
-    vec_env = make_ma_vec_env(env_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus)
+def vec_steps_per_second(vec_env, n_envs: int, n_steps: int, seed: int) -> float:
+    """Joint steps per second of a row-per-agent VecEnv of ``n_envs`` copies, pre-sampled actions."""
     vec_env.reset()
     vec_env.action_space.seed(seed)
     n_vec_steps = max(1, n_steps // n_envs)
@@ -69,6 +69,10 @@ def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, 
     elapsed = time.perf_counter() - start
     vec_env.close()
     return n_vec_steps * n_envs / elapsed
+
+
+def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int) -> float:
+    return vec_steps_per_second(make_ma_vec_env(env_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
 
 
 def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int) -> float:
@@ -84,18 +88,7 @@ def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int
     ):
         env = ss.pad_action_space_v0(ss.pad_observations_v0(env))
     vec_env = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), n_envs, base_class="stable_baselines3")
-    vec_env.reset()
-    vec_env.action_space.seed(seed)
-    n_vec_steps = max(1, n_steps // n_envs)
-    actions = np.stack(
-        [np.stack([vec_env.action_space.sample() for _ in range(vec_env.num_envs)]) for _ in range(n_vec_steps)]
-    )
-    start = time.perf_counter()
-    for action in actions:
-        vec_env.step(action)
-    elapsed = time.perf_counter() - start
-    vec_env.close()
-    return n_vec_steps * n_envs / elapsed
+    return vec_steps_per_second(vec_env, n_envs, n_steps, seed)
 
 
 def main() -> None:

@@ -148,10 +148,3 @@ def test_predict_per_agent_dict():
 
 
 # --- learning ---------------------------------------------------------------------------------------
-class RandomTeam:
-    def __init__(self, space, seed: int) -> None:
-        self.space = space
-        space.seed(seed)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        return np.stack([self.space.sample() for _ in range(len(observation))]), None

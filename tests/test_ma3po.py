@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from torch.func import functional_call
 
 from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
+from sb3_ma3po.common.evaluation import RandomTeamPolicy
 from sb3_ma3po.common.meta_gradient import clipped_surrogate
 from sb3_ma3po.envs.testing import TeamTestEnv
 
@@ -419,15 +420,6 @@ def test_bad_arguments():
 
 
 # --- learning ---------------------------------------------------------------------------------------
-class RandomTeam:
-    """Uniform random actions: the baseline a trained team has to beat."""
-
-    def __init__(self, space, seed: int) -> None:
-        self.space = space
-        space.seed(seed)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        return np.stack([self.space.sample() for _ in range(len(observation))]), None
 
 
 @pytest.mark.timeout(600)
@@ -440,5 +432,5 @@ def test_ma3po_learns_predator_prey_beyond_random():
     model.learn(150_000)
     eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
-    random, _ = evaluate_policy(RandomTeam(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
+    random, _ = evaluate_policy(RandomTeamPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
     assert trained > random + 1.0, (trained, random)

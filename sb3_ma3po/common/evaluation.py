@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -67,3 +68,16 @@ def evaluate_policy(
     if return_episode_rewards:
         return episode_rewards, episode_lengths
     return mean_reward, std_reward
+
+
+class RandomTeamPolicy:
+    """Uniform random actions for every row: the baseline a trained team has to beat (``predict`` only)."""
+
+    def __init__(self, action_space: spaces.Box, seed: int | None = None) -> None:
+        self.action_space = action_space
+        action_space.seed(seed)
+
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False
+    ) -> tuple[np.ndarray, None]:
+        return np.stack([self.action_space.sample() for _ in range(len(observation))]), None

@@ -137,6 +137,27 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, AtomicSaveMixin, OffPolicyAlgorith
     - ``train_freq`` counts env steps (each is one step of every copy), ``gradient_steps`` per training.
 
     Subclasses set ``policy_aliases`` and implement ``train``.
+
+    :param policy: ``"MlpPolicy"``
+    :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` or a registered env id
+    :param learning_rate: learning rate of every network
+    :param buffer_size: replay capacity, joint transitions
+    :param learning_starts: joint env steps of uniform random actions before training starts
+    :param batch_size: joint transitions per gradient step
+    :param tau: Polyak coefficient of the target networks
+    :param gamma: discount factor
+    :param train_freq: env steps (of every copy) between trainings
+    :param gradient_steps: gradient steps per training
+    :param exploration_noise: std of the Gaussian noise on the actions' ``[-1, 1]`` scale
+    :param max_grad_norm: gradient clipping
+    :param share_parameters: one network of each kind for all agents (with agent id) or one per agent
+    :param policy_kwargs: arguments of the policy
+    :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` (team returns)
+    :param tensorboard_log: tensorboard folder
+    :param verbose: 0, 1 or 2
+    :param seed: random seed
+    :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``
+    :param _init_setup_model: whether to build the networks at creation
     """
 
     policy: Any
@@ -155,6 +176,7 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, AtomicSaveMixin, OffPolicyAlgorith
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         exploration_noise: float = 0.1,
+        max_grad_norm: float = 0.5,
         share_parameters: bool = True,
         policy_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -192,6 +214,7 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, AtomicSaveMixin, OffPolicyAlgorith
         if exploration_noise < 0:
             raise ValueError(f"exploration_noise must be >= 0, got {exploration_noise}.")
         self.exploration_noise = exploration_noise
+        self.max_grad_norm = max_grad_norm
         self.share_parameters = share_parameters
         self._episodes_at_dump = 0
         self._set_team(ma_env)

@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
@@ -27,61 +26,13 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
       replay buffer (MADDPG's per-agent gradient), all agents in one batched critic call;
     - targets: Polyak averaging with ``tau`` after every gradient step.
 
-    :param policy: ``"MlpPolicy"``
-    :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` or a registered env id
-    :param learning_rate: learning rate of actors and critic
-    :param buffer_size: replay capacity, joint transitions
-    :param learning_starts: joint env steps of uniform random actions before training starts
-    :param batch_size: joint transitions per gradient step
-    :param tau: Polyak coefficient of the target networks
-    :param gamma: discount factor
-    :param train_freq: env steps (of every copy) between trainings
-    :param gradient_steps: gradient steps per training
-    :param exploration_noise: std of the Gaussian noise on the actions' ``[-1, 1]`` scale
-    :param max_grad_norm: gradient clipping
-    :param share_parameters: one actor for all agents (with agent id) or one per agent
-    :param policy_kwargs: :class:`~sb3_ma3po.common.off_policy_policies.MADDPGPolicy` arguments
-    :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean``
-    :param tensorboard_log: tensorboard folder
-    :param verbose: 0, 1 or 2
-    :param seed: random seed
-    :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``
-    :param _init_setup_model: whether to build the networks at creation
+    Arguments: those of :class:`~sb3_ma3po.common.off_policy.MultiAgentOffPolicyAlgorithm`; ``policy_kwargs``
+    go to :class:`~sb3_ma3po.common.off_policy_policies.MADDPGPolicy`.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}
     policy: MADDPGPolicy
     critic_kind = "centralized"
-
-    def __init__(
-        self,
-        policy: str | type[MADDPGPolicy],
-        env: GymEnv | str,
-        learning_rate: float | Schedule = 1e-3,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 10_000,
-        batch_size: int = 100,
-        tau: float = 0.001,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 1,
-        gradient_steps: int = 1,
-        exploration_noise: float = 0.1,
-        max_grad_norm: float = 0.5,
-        share_parameters: bool = True,
-        policy_kwargs: dict[str, Any] | None = None,
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
-    ):
-        self.max_grad_norm = max_grad_norm
-        super().__init__(
-            policy, env, learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq, gradient_steps,
-            exploration_noise, share_parameters, policy_kwargs, stats_window_size, tensorboard_log, verbose, seed, device,
-            _init_setup_model,
-        )  # fmt: skip
 
     def _extra_policy_kwargs(self) -> dict[str, Any]:
         return {"critic": self.critic_kind}
