@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, make_ma_vec_env
+from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.cem import cem_argmax
+from sb3_ma3po.common.evaluation import RandomTeamPolicy
 from sb3_ma3po.common.mixers import QMixer, VDNMixer
 from sb3_ma3po.envs.testing import TeamTestEnv
 
@@ -148,3 +149,31 @@ def test_predict_per_agent_dict():
 
 
 # --- learning ---------------------------------------------------------------------------------------
+LEARNING = {
+    # algorithm: (extra arguments, measured deterministic team return after 30k joint steps, seeds 0 and 1)
+    MADDPG: ({}, (3.25, 3.88)),
+    FacMADDPG: ({}, (4.03, 4.17)),
+    COVDN: ({"train_freq": 4}, (2.55, 2.77)),
+    COMIX: ({"train_freq": 4}, (2.15, 3.30)),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("cls", list(LEARNING), ids=lambda cls: cls.__name__)
+def test_learns_predator_prey_beyond_random(cls):
+    """30k joint steps on PredatorPrey-3a (1.5-3 min each on this machine, hence slow). Measured with these
+    settings, 400 deterministic evaluation episodes: see LEARNING; the random policy scores 0.70 on the same
+    evaluation env (0.68-1.08 over evaluation seeds 1000-1004). The smallest measured gap to 0.70 is 1.45
+    (COMIX); the test asks for 0.75."""
+    extra, _ = LEARNING[cls]
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=4, seed=0)
+    model = cls(
+        "MlpPolicy", env, learning_rate=1e-3, gamma=0.85, batch_size=100, buffer_size=100_000, learning_starts=1000,
+        tau=0.005, exploration_noise=0.1, policy_kwargs=dict(net_arch=[64, 64]), seed=0, device="cpu", **extra,
+    )  # fmt: skip
+    model.learn(30_000)
+    eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
+    trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
+    random, _ = evaluate_policy(RandomTeamPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
+    assert trained > random + 0.75, (trained, random)

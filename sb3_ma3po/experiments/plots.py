@@ -179,6 +179,7 @@ def make_report(results: str, out: str) -> dict[str, list]:
                     "finished": sum(run["done"] for run in algo_runs),
                     "joint_steps": int(min(run["episodes"]["joint_steps"][-1] for run in algo_runs)),
                     "wall_time_s": float(np.mean([run["episodes"]["wall_time"][-1] for run in algo_runs])),
+                    "per_seed": " ".join(f"{x:.4g}" for x in scores),
                     "final_return_mean": float(mean),
                     "final_return_ci95": float(half),
                     "iqm": iqm,
@@ -196,13 +197,14 @@ def make_report(results: str, out: str) -> dict[str, list]:
 
 def markdown_table(rows: list[dict]) -> str:
     lines = [
-        "| env | algorithm | seeds | joint steps | wall time (s) | final return, mean ± 95% CI | IQM [95% CI] |",
-        "|---|---|---|---|---|---|---|",
+        "| env | algorithm | seeds | joint steps | wall time (s) | final return per seed | mean ± 95% CI | IQM [95% CI] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
-            f"| {row['wall_time_s']:.0f} | {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
+            f"| {row['wall_time_s']:.0f} | {row['per_seed']} "
+            f"| {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
             f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] |"
         )
     return "\n".join(lines)
