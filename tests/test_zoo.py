@@ -130,3 +130,16 @@ def test_two_trial_optimization_with_a_journal_storage(tmp_path):
     )
     assert len(study.trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     assert all(t.params["batch_size_pow"] for t in study.trials)
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "facmaddpg", "covdn", "comix"])
+def test_baselines_train_from_the_launcher(algo, tmp_path):
+    logs = tmp_path / "logs"
+    train(
+        ["--algo", algo, "--env", "PredatorPrey-3a", "-f", str(logs), "-n", "300", "--eval-freq", "-1", "--seed", "0",
+         "-params", "learning_starts:100", "batch_size:32", "buffer_size:1000", "train_freq:10"]
+    )  # fmt: skip
+    run = logs / algo / "PredatorPrey-3a_1"
+    assert (run / "PredatorPrey-3a.zip").is_file() and len(read_monitor(str(run / MONITOR_FILE))["r"]) == 300 // 25
+    result = enjoy(["--algo", algo, "--env", "PredatorPrey-3a", "-f", str(logs), "--n-eval-episodes", "2"])
+    assert len(result["returns"]) == 2

@@ -8,8 +8,9 @@ file ``continuous_pred_prey_3a.py`` of ``oxwhirl/facmac``), as ``shared/SPEC.md`
 - prey: size 0.05, accel 4.0, max speed 1.3, driven by a heuristic: it samples ``n_prey_samples`` points
   uniformly in the unit disc around itself, drops those whose straight path (checked at 5 evenly spaced
   waypoints) runs into a predator, and heads for the best remaining point — the one farthest from its
-  closest predator (``score_function="min"``), or with the largest summed distance to all predators
-  (``"sum"``, FACMAC's default) — and stays put if every point is blocked;
+  closest predator (``score_function="min"``, as FACMAC's predator-prey config sets it), or with the largest
+  summed distance to all predators (``"sum"``, the fallback of FACMAC's scenario file) — and stays put if
+  every point is blocked;
 - landmarks: 2, size 0.2, immovable, collide with everything;
 - reward: every predator gets +10 for every predator–prey collision, so the team shares one reward;
 - observation per predator (16 values for 3 predators): own velocity, own position, relative positions of
