@@ -111,8 +111,8 @@ def main() -> None:
         f"n_envs={args.n_envs} n_steps={args.n_steps} batch_size={args.batch_size} n_epochs={args.n_epochs} "
         f"iterations={args.iterations} rounds={args.rounds}\n"
     )
-    print("| env | algorithm | joint steps/s | rollout s | train s | vs MAPPO | vs PPO (same minibatches) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| env | algorithm | joint steps/s | rollout s | train s | vs MAPPO | vs PPO (same minibatches) | vs MA3PO |")
+    print("|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         results: dict[str, list[dict[str, float]]] = {algo: [] for algo in args.algos}
         for round_ in range(args.rounds):
@@ -130,7 +130,7 @@ def main() -> None:
             print(
                 f"| {env_id} | {algo} | {np.median([r['total'] for r in runs]):.0f} "
                 f"| {np.median([r['rollout'] for r in runs]):.1f} | {np.median([r['train'] for r in runs]):.1f} "
-                f"| {ratio(algo, 'mappo')} | {ratio(algo, 'ppo-same-minibatches')} |",
+                f"| {ratio(algo, 'mappo')} | {ratio(algo, 'ppo-same-minibatches')} | {ratio(algo, 'ma3po')} |",
                 flush=True,
             )
 
