@@ -60,14 +60,10 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         device: th.device | str = "auto",
         n_agents: int = 1,
         state_dim: int = 1,
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
     ):
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=1)
         self.n_agents, self.state_dim = n_agents, state_dim
-        self.optimize_memory_usage = False
-        self.handle_timeout_termination = True
+        self.handle_timeout_termination = True  # what SB3's load_replay_buffer looks for
         per_agent = (buffer_size, n_agents)
         self.observations = np.zeros((*per_agent, *self.obs_shape), dtype=np.float32)
         self.next_observations = np.zeros_like(self.observations)
@@ -76,7 +72,6 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         self.next_states = np.zeros_like(self.states)
         self.rewards = np.zeros(buffer_size, dtype=np.float32)
         self.dones = np.zeros(buffer_size, dtype=np.float32)
-        self.timeouts = np.zeros(buffer_size, dtype=np.float32)  # kept for SB3's ReplayBuffer interface
 
     def add_joint(
         self,

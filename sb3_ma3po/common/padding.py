@@ -96,11 +96,6 @@ class AgentPadding:
         return int(self.action_space.shape[0])
 
     @property
-    def is_padded(self) -> bool:
-        """Whether any agent's observation or action is smaller than the common one."""
-        return min(self.obs_dims) < self.obs_dim or min(self.act_dims) < self.act_dim
-
-    @property
     def action_mask(self) -> np.ndarray:
         """``(n_agents, act_dim)`` bool: ``True`` where the dimension is the agent's own, ``False`` if padded."""
         return np.arange(self.act_dim)[None, :] < np.asarray(self.act_dims)[:, None]
@@ -109,16 +104,3 @@ class AgentPadding:
     def observation_mask(self) -> np.ndarray:
         """``(n_agents, obs_dim)`` bool: ``True`` where the entry is the agent's own observation."""
         return np.arange(self.obs_dim)[None, :] < np.asarray(self.obs_dims)[:, None]
-
-    def pad_observation(self, agent_idx: int, obs: np.ndarray) -> np.ndarray:
-        """A fresh float32 array of the common size: the agent's observation, then zeros."""
-        dim = self.obs_dims[agent_idx]
-        if dim == self.obs_dim:
-            return np.array(obs, dtype=np.float32)
-        padded = np.zeros(self.obs_dim, dtype=np.float32)
-        padded[:dim] = obs
-        return padded
-
-    def unpad_action(self, agent_idx: int, action: np.ndarray) -> np.ndarray:
-        """The agent's own action dimensions of a padded action (the padding never reaches the env)."""
-        return action[: self.act_dims[agent_idx]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env
@@ -53,8 +54,6 @@ class TeamMixin:
 
     def _predict_team(self, observation: Any, state: Any, episode_start: Any, deterministic: bool) -> tuple[Any, Any]:
         """``predict`` on VecEnv rows, or on a PettingZoo dict ``{agent: observation}`` of one env copy."""
-        import numpy as np
-
         if not isinstance(observation, dict):
             return self.policy.predict(observation, state, episode_start, deterministic)  # type: ignore[attr-defined]
         missing = set(self.agent_names or ()) - set(observation)

@@ -149,9 +149,8 @@ class MultiAgentVecEnv(VecEnv):
             infos = [dict(info) for info in infos]  # ProcConcatVec aliases all empty info dicts
         else:
             obs, rewards, terminations, truncations, infos = self._vec.step(self._actions)
-            for row, info in enumerate(infos):  # SB3 keeps auto-reset infos in reset_infos
-                if "terminal_observation" in info:
-                    self.reset_infos[row] = self._vec.reset_infos[row]
+            for row in np.flatnonzero(terminations | truncations):  # SB3 keeps auto-reset infos in reset_infos
+                self.reset_infos[row] = self._vec.reset_infos[row]
         self._read_states(infos)
         return obs, rewards, terminations | truncations, infos
 
