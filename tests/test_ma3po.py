@@ -422,7 +422,7 @@ def test_bad_arguments():
 # --- learning ---------------------------------------------------------------------------------------
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(1200)  # a hang guard: 17x the ~70 s this takes on an idle 2-core machine
 def test_ma3po_learns_predator_prey_beyond_random():
     """150k joint steps (~70 s here). Measured with this setup, 400 evaluation episodes each: trained
     (deterministic) 3.15, 3.23, 4.33, 3.75, 3.83 for seeds 0-4; the random policy 0.70, 0.68, 1.08, 0.93,
@@ -434,3 +434,60 @@ def test_ma3po_learns_predator_prey_beyond_random():
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
     random, _ = evaluate_policy(RandomTeamPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
     assert trained > random + 1.0, (trained, random)
+
+
+# --- saving and loading: what a shared results folder needs -----------------------------------------
+def test_saved_files_respect_the_umask_and_existing_modes(tmp_path):
+    model = MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=1), n_steps=16, batch_size=16, device="cpu")
+    old_umask = os.umask(0o022)
+    try:
+        model.save(tmp_path / "new.zip")
+        assert (tmp_path / "new.zip").stat().st_mode & 0o777 == 0o644  # what SB3's plain write gives under umask 022
+        (tmp_path / "shared.zip").write_bytes(b"old")
+        os.chmod(tmp_path / "shared.zip", 0o664)
+        model.save(tmp_path / "shared.zip")  # overwriting keeps the file's mode, as open(..., "w") does
+        assert (tmp_path / "shared.zip").stat().st_mode & 0o777 == 0o664
+    finally:
+        os.umask(old_umask)
+
+
+def test_saving_through_a_symlink_writes_its_target(tmp_path):
+    model = MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=1), n_steps=16, batch_size=16, device="cpu")
+    (tmp_path / "store").mkdir()
+    target = tmp_path / "store" / "model.zip"
+    target.write_bytes(b"old")
+    link = tmp_path / "latest.zip"
+    link.symlink_to(target)
+    model.save(link)
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert target.read_bytes()[:2] == b"PK"  # the target now holds the model
+    assert MAPPO.load(link, device="cpu").n_agents == 3
+
+
+@pytest.mark.parametrize("saver, loader", [(MA3PO, MAPPO), (MAPPO, MA3PO)])
+def test_loading_with_the_wrong_class_names_the_saved_one(saver, loader, tmp_path):
+    model = saver("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=1), n_steps=16, batch_size=16, device="cpu")
+    model.save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match=rf"holds a {saver.__name__} model, not a {loader.__name__} one: load it with {saver.__name__}.load"):
+        loader.load(tmp_path / "model.zip", device="cpu")
+    assert type(saver.load(tmp_path / "model")) is saver  # the suffix-less path SB3 accepts
+    with open(tmp_path / "model.zip", "rb") as file:  # and a file object
+        assert type(saver.load(file)) is saver
+
+
+def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path):
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, meta_samples="fresh", seed=0, device="cpu")
+    model.learn(32)  # one iteration: its linearisation waits for the next rollout
+    pending = model._pending_linearization
+    model.save(tmp_path / "model.zip")
+    loaded = MA3PO.load(tmp_path / "model.zip", env=env, device="cpu")
+    restored = loaded._pending_linearization
+    assert restored is not None and restored.step_size == pending.step_size
+    assert th.equal(restored.observations, pending.observations) and th.equal(restored.actions, pending.actions)
+    assert all(th.equal(restored.old_params[n], pending.old_params[n]) for n in pending.old_params)
+    eta = [p.detach().clone() for p in loaded.policy.intrinsic_reward.parameters()]
+    capture_logs(loaded)
+    loaded.learn(32, reset_num_timesteps=False)  # the first iteration after loading takes the pending meta step
+    assert not all(th.equal(a, b) for a, b in zip(eta, loaded.policy.intrinsic_reward.parameters()))
+    assert loaded.logger.name_to_value["train/meta_grad_norm"] > 0

@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import polyak_update, should_collect_more_st
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_ma3po.common.callbacks import JointProgressBarCallback
-from sb3_ma3po.common.save_util import AtomicSaveMixin
+from sb3_ma3po.common.save_util import SaveLoadMixin
 from sb3_ma3po.common.team import TeamMixin
 from sb3_ma3po.common.vec_env import find_ma_vec_env, make_ma_vec_env
 
@@ -121,7 +121,7 @@ class MultiAgentReplayBuffer(ReplayBuffer):
         return MultiAgentReplayBufferSamples(*(self.to_torch(np.asarray(x, dtype=np.float32)) for x in data))
 
 
-class MultiAgentOffPolicyAlgorithm(TeamMixin, AtomicSaveMixin, OffPolicyAlgorithm):
+class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm):
     """Base of MADDPG, FacMADDPG, COVDN and COMIX: SB3's ``OffPolicyAlgorithm`` on a multi-agent VecEnv.
 
     - Rollouts store joint transitions (:class:`MultiAgentReplayBuffer`); ``num_timesteps``,

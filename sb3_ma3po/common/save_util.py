@@ -1,16 +1,58 @@
-"""Saving that never clobbers the previous file."""
+"""Saving that never clobbers the previous file, and loading that checks the algorithm class."""
 
 from __future__ import annotations
 
 import io
+import json
 import os
 import pathlib
+import stat
 import tempfile
+import zipfile
 from collections.abc import Callable, Iterable
+from typing import Any
+
+from stable_baselines3.common.save_util import open_path
+
+# The key under which a model's zip records the class that saved it (in the zip's ``data`` JSON).
+ALGORITHM_KEY = "algorithm_class"
+
+
+def _new_file_mode(path: pathlib.Path) -> int:
+    """The mode a plain ``open(path, "w")`` would leave: the existing file's, else ``0o666`` minus the umask."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def write_atomically(path: str | os.PathLike, content: bytes) -> None:
+    """Put ``content`` into ``path`` with one ``os.replace``: a reader sees the old file or the new one, never a part.
+
+    Like a plain write it follows symlinks (the link's target is replaced, the link stays) and keeps the mode of
+    an existing file (a new one gets ``0o666`` minus the umask, as ``open`` gives).
+    """
+    target = pathlib.Path(os.path.realpath(path))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    mode = _new_file_mode(target)
+    handle, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(handle, "wb") as file:
+            file.write(content)
+            file.flush()
+            os.fsync(file.fileno())
+        os.chmod(tmp_name, mode)
+        os.replace(tmp_name, target)
+    except BaseException:
+        if os.path.exists(tmp_name):
+            os.remove(tmp_name)
+        raise
 
 
 def save_atomically(write: Callable[[io.BytesIO], None], path: str | pathlib.Path | io.BufferedIOBase) -> None:
-    """Run ``write`` into memory, then move the bytes into ``path`` in one ``os.replace``.
+    """Run ``write`` into memory, then move the bytes into ``path`` (:func:`write_atomically`).
 
     If ``write`` fails, ``path`` keeps what it had. Like SB3, a path without a suffix gets ``.zip``.
     File objects are written directly.
@@ -21,22 +63,43 @@ def save_atomically(write: Callable[[io.BytesIO], None], path: str | pathlib.Pat
     path = pathlib.Path(path)
     if path.suffix == "":
         path = path.with_suffix(".zip")
-    path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     write(buffer)
-    handle, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    write_atomically(path, buffer.getvalue())
+
+
+def _zip_data(file: io.IOBase) -> dict[str, Any] | None:
+    """The ``data`` JSON of an SB3 model zip, or ``None`` if it is not one (SB3's own load then gives the error)."""
     try:
-        with os.fdopen(handle, "wb") as file:
-            file.write(buffer.getvalue())
-        os.replace(tmp_name, path)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.remove(tmp_name)
-        raise
+        with zipfile.ZipFile(file) as archive:
+            if "data" not in archive.namelist():
+                return None
+            return json.loads(archive.read("data").decode())
+    except (zipfile.BadZipFile, ValueError):
+        return None
 
 
-class AtomicSaveMixin:
-    """Makes an SB3 algorithm's ``save`` atomic: a save that fails leaves the previous file as it was."""
+def saved_algorithm_class(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
+    """The class name recorded in a model zip by :class:`SaveLoadMixin` (``None`` for zips saved otherwise)."""
+    if isinstance(path, io.IOBase):  # a file object: read it where it stands, leave it open and rewound
+        if not path.seekable():
+            return None
+        start = path.tell()
+        try:
+            data = _zip_data(path)
+        finally:
+            path.seek(start)
+    else:
+        with open_path(path, "r", verbose=0, suffix="zip") as file:
+            data = _zip_data(file)
+    value = (data or {}).get(ALGORITHM_KEY)
+    return value if isinstance(value, str) else None
+
+
+class SaveLoadMixin:
+    """For every algorithm of the package: ``save`` is atomic (a save that fails leaves the previous file as it
+    was) and records the class, and ``load`` refuses a zip saved by another algorithm, naming it (MAPPO's
+    ``load`` would otherwise quietly rebuild an MA3PO model, say)."""
 
     def save(
         self,
@@ -44,4 +107,14 @@ class AtomicSaveMixin:
         exclude: Iterable[str] | None = None,
         include: Iterable[str] | None = None,
     ) -> None:
-        save_atomically(lambda target: super(AtomicSaveMixin, self).save(target, exclude, include), path)  # type: ignore[misc]
+        self.__dict__[ALGORITHM_KEY] = type(self).__name__  # saved with the rest of __dict__
+        save_atomically(lambda target: super(SaveLoadMixin, self).save(target, exclude, include), path)  # type: ignore[misc]
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any) -> Any:
+        saved = saved_algorithm_class(path)
+        if saved is not None and saved != cls.__name__:
+            raise ValueError(
+                f"{path} holds a {saved} model, not a {cls.__name__} one: load it with {saved}.load(...)."
+            )
+        return super().load(path, *args, **kwargs)  # type: ignore[misc]

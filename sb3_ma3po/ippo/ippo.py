@@ -7,13 +7,13 @@ from typing import TypeVar
 from stable_baselines3 import PPO
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_ma3po.common.save_util import AtomicSaveMixin
+from sb3_ma3po.common.save_util import SaveLoadMixin
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 
 SelfIPPO = TypeVar("SelfIPPO", bound="IPPO")
 
 
-class IPPO(AtomicSaveMixin, PPO):
+class IPPO(SaveLoadMixin, PPO):
     """SB3's ``PPO`` unchanged, trained on a :class:`~sb3_ma3po.MultiAgentVecEnv`: every agent row is an
     independent learner sharing one policy and one (decentralised) critic — the IPPO baseline.
 

@@ -27,7 +27,7 @@ from sb3_ma3po.common.meta_gradient import (
     ppo_objective_gradient,
 )
 from sb3_ma3po.common.policies import MA3POPolicy
-from sb3_ma3po.common.save_util import AtomicSaveMixin
+from sb3_ma3po.common.save_util import SaveLoadMixin
 from sb3_ma3po.common.team import TeamMixin
 from sb3_ma3po.common.vec_env import find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.ma3po.policies import MlpPolicy
@@ -45,7 +45,7 @@ class Linearization:
     step_size: float  # α
 
 
-class MA3PO(TeamMixin, AtomicSaveMixin, OnPolicyAlgorithm):
+class MA3PO(TeamMixin, SaveLoadMixin, OnPolicyAlgorithm):
     """Multi-Agent Proxy Proximal Policy Optimization (MA3PO).
 
     Paper: "Meta Proximal Policy Optimization for Cooperative Multi-Agent Continuous Control",
@@ -248,9 +248,6 @@ class MA3PO(TeamMixin, AtomicSaveMixin, OnPolicyAlgorithm):
             callback = CallbackList([callback, JointProgressBarCallback()])
             callback.init_callback(self)
         return callback
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_pending_linearization"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "policy.optimizer"]
