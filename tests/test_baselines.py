@@ -7,7 +7,7 @@ import pytest
 import torch as th
 
 from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
-from sb3_ma3po.common.cem import cem_argmax
+from sb3_ma3po.common.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.evaluation import RandomTeamPolicy
 from sb3_ma3po.common.mixers import QMixer, VDNMixer
 from sb3_ma3po.envs.testing import TeamTestEnv
@@ -21,19 +21,39 @@ def small(cls, env, **kwargs):
 
 # --- CEM and mixers ---------------------------------------------------------------------------------
 def test_cem_finds_the_maximiser_of_a_concave_function_within_bounds():
-    generator = th.Generator().manual_seed(0)
     centres = th.tensor([[0.3, -0.6], [-0.2, 0.1], [0.9, 0.0]])  # three problems, 2-d actions, inside the box
-    found = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), n_samples=256, n_elites=16,
-                       n_iterations=8, generator=generator)  # fmt: skip
+    fine = cem_noise(n_iterations=8, n_samples=256, act_dim=2)
+    found = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), fine, n_elites=16)
     np.testing.assert_allclose(found.numpy(), centres.numpy(), atol=0.02)
     outside = th.tensor([[2.0, -3.0]])  # the maximiser over the box is its corner
-    corner = cem_argmax(lambda u: -((u - outside) ** 2).sum(-1), (1, 2), n_samples=256, n_elites=16, n_iterations=8,
-                        generator=generator)  # fmt: skip
+    corner = cem_argmax(lambda u: -((u - outside) ** 2).sum(-1), (1, 2), fine, n_elites=16)
     assert (corner.abs() <= 1).all()
     np.testing.assert_allclose(corner.numpy(), [[1.0, -1.0]], atol=0.02)
     # FACMAC's budget (64 / 6 / 2) is coarser but still much better than a random action
-    coarse = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), generator=generator)
+    coarse = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), cem_noise(2, 64, 2), n_elites=6)
     assert ((coarse - centres) ** 2).sum(-1).max() < 0.05
+
+
+@pytest.mark.parametrize("cls", [COVDN, COMIX])
+def test_cem_greedy_actions_are_deterministic_and_leave_the_global_rng_alone(cls, tmp_path):
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=3, seed=0)
+    model = small(cls, env)
+    obs = env.reset()
+    th.manual_seed(123)
+    np.random.seed(123)
+    torch_state, numpy_state = th.get_rng_state(), np.random.get_state()
+    first, _ = model.predict(obs, deterministic=True)
+    again, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(first, again)
+    # the same observation in another batch (alone, or behind other copies) gets the same action
+    alone, _ = model.predict(obs[3:6], deterministic=True)
+    np.testing.assert_allclose(alone, first[3:6], rtol=1e-5, atol=1e-6)  # float rounding of another batch shape
+    assert th.equal(th.get_rng_state(), torch_state)
+    assert all(np.array_equal(a, b) for a, b in zip(np.random.get_state()[1:3], numpy_state[1:3]))
+    # and a saved model acts the same after loading
+    model.save(tmp_path / "model.zip")
+    loaded = cls.load(tmp_path / "model.zip", device="cpu")
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], first)
 
 
 def test_qmix_mixer_is_monotonic_in_every_agent_utility():
@@ -159,7 +179,7 @@ LEARNING = {
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1800)  # a hang guard: 10x the 1.5-3 min these take on an idle 2-core machine
 @pytest.mark.parametrize("cls", list(LEARNING), ids=lambda cls: cls.__name__)
 def test_learns_predator_prey_beyond_random(cls):
     """30k joint steps on PredatorPrey-3a (1.5-3 min each on this machine, hence slow). Measured with these

@@ -7,34 +7,46 @@ from collections.abc import Callable
 import torch as th
 
 
+def cem_noise(n_iterations: int, n_samples: int, act_dim: int, seed: int = 0) -> th.Tensor:
+    """The standard-normal draws of every CEM iteration, ``(n_iterations, n_samples, act_dim)``, from a private
+    generator: the greedy action becomes a deterministic function of the observation, and acting never
+    touches the global RNG."""
+    generator = th.Generator().manual_seed(seed)
+    return th.randn((n_iterations, n_samples, act_dim), generator=generator)
+
+
 def cem_argmax(
     score: Callable[[th.Tensor], th.Tensor],
     shape: tuple[int, ...],
-    n_samples: int = 64,
+    noise: th.Tensor,
     n_elites: int = 6,
-    n_iterations: int = 2,
-    device: th.device | str = "cpu",
-    generator: th.Generator | None = None,
 ) -> th.Tensor:
     """Approximately ``argmax_u score(u)`` over ``u`` in ``[-1, 1]^d``, for a batch of independent problems.
 
-    As FACMAC's CEM: a Gaussian over pre-``tanh`` actions starts at mean 0, std 1; each iteration samples
+    As FACMAC's CEM: a Gaussian over pre-``tanh`` actions starts at mean 0, std 1; each iteration makes
     ``n_samples`` candidates, squashes them with ``tanh`` into the box, keeps the ``n_elites`` best and refits
     mean and std to them; the best candidate of the last iteration is returned. FACMAC uses 64 / 6 / 2.
+    Unlike FACMAC's, the draws are fixed (``noise``, the same for every problem of the batch), so the result
+    for one problem does not depend on the RNG, on the batch it is in, or on earlier calls.
 
     :param score: maps candidates ``(n_samples, *shape)`` to scores ``(n_samples, *shape[:-1])``
     :param shape: ``(*batch, d)``: the batch of problems and the action size
+    :param noise: ``(n_iterations, n_samples, d)`` standard-normal draws (:func:`cem_noise`)
+    :param n_elites: elites kept per iteration
     :return: ``(*batch, d)`` actions in ``[-1, 1]``
     """
-    if n_elites > n_samples or n_elites < 1 or n_iterations < 1:
+    n_iterations, n_samples, act_dim = noise.shape
+    if not 1 <= n_elites <= n_samples or n_iterations < 1 or act_dim != shape[-1]:
         raise ValueError(
-            f"Need 1 <= n_elites <= n_samples and n_iterations >= 1, got {n_elites}, {n_samples}, {n_iterations}."
+            f"Need 1 <= n_elites <= n_samples, n_iterations >= 1 and noise of action size {shape[-1]}; got n_elites="
+            f"{n_elites}, noise of shape {tuple(noise.shape)}."
         )
-    mean = th.zeros(shape, device=device)
-    std = th.ones(shape, device=device)
-    for _ in range(n_iterations):
-        noise = th.randn((n_samples, *shape), device=device, generator=generator)
-        raw = mean + std * noise
+    # noise of one iteration, broadcast over the batch: (n_samples, 1, ..., 1, d)
+    batch_dims = (1,) * (len(shape) - 1)
+    mean = th.zeros(shape, device=noise.device)
+    std = th.ones(shape, device=noise.device)
+    for draws in noise:
+        raw = mean + std * draws.reshape(n_samples, *batch_dims, act_dim)
         candidates = th.tanh(raw)
         scores = score(candidates)  # (n_samples, *batch)
         elite_idx = th.topk(scores, n_elites, dim=0).indices  # (n_elites, *batch)

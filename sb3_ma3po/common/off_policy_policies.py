@@ -18,7 +18,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_ma3po.common.cem import cem_argmax
+from sb3_ma3po.common.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.mixers import QMixer, VDNMixer
 from sb3_ma3po.common.policies import AgentMLP, constant_zero, mlp
 
@@ -217,6 +217,8 @@ class CEMQPolicy(_TeamPolicy):
             raise ValueError(f"mixer must be 'vdn' or 'qmix', got {mixer!r}.")
         self.mixer_kind, self.mixer_kwargs = mixer, dict(mixer_kwargs or {})
         self.cem = {"n_samples": cem_samples, "n_elites": cem_elites, "n_iterations": cem_iterations}
+        # fixed CEM draws (saved with the model): greedy actions are a function of the observation alone
+        self.register_buffer("cem_noise", cem_noise(cem_iterations, cem_samples, self.act_dim))
         self.q_net = self._agent_net(self.obs_dim + self.act_dim, 1)
         self.mixer: nn.Module = VDNMixer() if mixer == "vdn" else QMixer(n_agents, state_dim, **self.mixer_kwargs)
         self.q_net_target, self.mixer_target = _frozen_copy(self.q_net), _frozen_copy(self.mixer)
@@ -250,6 +252,6 @@ class CEMQPolicy(_TeamPolicy):
             return cem_argmax(
                 lambda candidates: self.agent_q(expanded.expand(candidates.shape[0], *obs.shape), candidates, target),
                 (*obs.shape[:-1], self.act_dim),
-                device=obs.device,
-                **self.cem,
+                self.cem_noise,
+                n_elites=self.cem["n_elites"],
             )
