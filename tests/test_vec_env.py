@@ -357,3 +357,95 @@ def test_bad_env_argument():
         make_ma_vec_env(lambda: "not an env")
     with pytest.raises(ValueError, match="num_cpus"):
         make_ma_vec_env("PredatorPrey-3a", num_cpus=-1)
+
+
+# --- envs whose state() breaks once agents have left (SISL multiwalker destroys a fallen walker's bodies) ------
+def multiwalker(**kwargs):
+    from pettingzoo.sisl import multiwalker_v9
+
+    return multiwalker_v9.parallel_env(**kwargs)
+
+
+def run_until_episode_ends(vec_env: MultiAgentVecEnv, max_steps: int = 2000) -> tuple[list[np.ndarray], list[dict], list]:
+    """Step copy 0 with random actions until its episode ends; the states before each step, the infos, the dones."""
+    rng = np.random.default_rng(0)
+    states, infos_seen, dones_seen = [], [], []
+    vec_env.reset()
+    for _ in range(max_steps):
+        states.append(vec_env.states[0].copy())
+        _, _, dones, infos = vec_env.step(random_actions(vec_env, rng))
+        infos_seen.append(infos)
+        dones_seen.append(dones)
+        if dones[0]:
+            return states, infos_seen, dones_seen
+    raise AssertionError("the episode did not end")
+
+
+def test_multiwalker_with_default_arguments_falls_and_the_layer_carries_on():
+    vec_env = make_ma_vec_env(multiwalker, n_envs=1, seed=0)  # its default: a fallen walker ends the episode
+    probe = multiwalker()
+    probe.reset(seed=0)
+    assert vec_env.n_agents == 3 and vec_env.state_dim == probe.state().size != 3 * 31  # multiwalker's own state()
+    with pytest.warns(UserWarning, match="state\\(\\) raised AttributeError"):
+        states, infos, _ = run_until_episode_ends(vec_env)
+    final = infos[-1]
+    assert not final[0]["TimeLimit.truncated"]  # a fall is a termination
+    # the env cannot give its state after the fall: terminal_state is the last one it gave, the state before the fall
+    np.testing.assert_array_equal(final[0]["terminal_state"], states[-1])
+    assert all(np.array_equal(final[k]["terminal_state"], states[-1]) for k in range(3))
+    # after the auto-reset the states come from the env again, in step with the observations
+    np.testing.assert_array_equal(vec_env.states[0], vec_env._vec.envs[0].state())
+
+
+def test_multiwalker_walkers_leaving_mid_episode_and_global_state_observations():
+    vec_env = make_ma_vec_env(multiwalker, n_envs=1, seed=1, terminate_on_fall=False)
+    with pytest.warns(UserWarning, match="global_state='observations'"):
+        states, infos, dones = run_until_episode_ends(vec_env)
+    # with the state from the observations nothing goes stale: states are the agents' observations, in step
+    vec_env = make_ma_vec_env(multiwalker, n_envs=1, seed=1, terminate_on_fall=False, global_state="observations")
+    assert vec_env.state_dim == 3 * 31
+    rng = np.random.default_rng(0)
+    obs = vec_env.reset()
+    for _ in range(300):
+        np.testing.assert_array_equal(vec_env.states[0], obs[:3].ravel())
+        obs, _, dones, infos = vec_env.step(random_actions(vec_env, rng))
+        if dones[0]:
+            np.testing.assert_array_equal(infos[0]["terminal_state"], np.concatenate([i["terminal_observation"] for i in infos]))
+
+
+def test_ma3po_learns_on_multiwalker_through_falls():
+    from sb3_ma3po import MA3PO
+
+    env = make_ma_vec_env(multiwalker, n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    with pytest.warns(UserWarning, match="state\\(\\) raised"):
+        model.learn(512)
+    assert model.num_timesteps == 512 and len(model.ep_info_buffer) > 0
+
+
+def test_bad_global_state_argument():
+    with pytest.raises(ValueError, match="global_state must be one of"):
+        make_ma_vec_env("PredatorPrey-3a", global_state="team")
+    with pytest.raises(ValueError, match="global_state='env' but TeamTestEnv has no state"):
+        make_ma_vec_env(TeamTestEnv, global_state="env", with_state=False)
+
+
+# --- bad actions --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("shape", [(5, 2), (6,), (7, 2), (6, 3), (6, 1)])
+def test_actions_of_the_wrong_shape_name_expected_and_received(shape):
+    vec_env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=0)  # 6 rows, act_dim 2
+    vec_env.reset()
+    with pytest.raises(ValueError, match=rf"shape \(num_envs, act_dim\) = \(6, 2\).*got shape \({shape[0]},{' ' + str(shape[1]) if len(shape) > 1 else ''}\)"):
+        vec_env.step(np.zeros(shape, dtype=np.float32))
+
+
+def test_non_finite_actions_name_their_rows():
+    vec_env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+    vec_env.reset()
+    actions = np.zeros((6, 1), dtype=np.float32)
+    actions[4] = np.nan
+    actions[1] = np.inf
+    with pytest.raises(ValueError, match=r"rows \[1, 4\] hold NaN or inf"):
+        vec_env.step(actions)
+    obs, _, _, _ = vec_env.step(np.zeros((6, 1), dtype=np.float32))  # nothing reached the env: it steps on normally
+    assert np.isfinite(obs).all() and np.isfinite(vec_env.states).all()

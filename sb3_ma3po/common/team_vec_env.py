@@ -35,6 +35,7 @@ step of ~155 µs, which alone caps throughput at ~0.72x of the raw env; this pas
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -45,6 +46,9 @@ from pettingzoo.utils.env import ParallelEnv
 from sb3_ma3po.common.padding import AgentPadding
 
 ParallelEnvFactory = Callable[[], ParallelEnv]
+# Where the global state comes from: the env's state() if it has one ("auto"), always ("env"), or the agents'
+# own observations concatenated ("observations").
+GLOBAL_STATES = ("auto", "env", "observations")
 
 
 def _state_space_of(env: ParallelEnv) -> spaces.Box | None:
@@ -66,9 +70,15 @@ class TeamVectorEnv:
     :param env_fn: builds one PettingZoo ``ParallelEnv``
     :param n_copies: number of env copies (0 builds none: a template that only knows the spaces)
     :param probe: an env already built by ``env_fn``; it reads the spaces and becomes copy 0
+    :param global_state: ``"auto"`` (``env.state()`` if the env has one, else the agents' observations
+        concatenated), ``"env"`` (``env.state()``; an error if there is none) or ``"observations"``
     """
 
-    def __init__(self, env_fn: ParallelEnvFactory, n_copies: int, probe: ParallelEnv | None = None) -> None:
+    def __init__(
+        self, env_fn: ParallelEnvFactory, n_copies: int, probe: ParallelEnv | None = None, global_state: str = "auto"
+    ) -> None:
+        if global_state not in GLOBAL_STATES:
+            raise ValueError(f"global_state must be one of {GLOBAL_STATES}, got {global_state!r}.")
         self._env_fn = env_fn
         env = env_fn() if probe is None else probe
         if not isinstance(env, ParallelEnv):
@@ -90,7 +100,12 @@ class TeamVectorEnv:
         self.action_space = self.padding.action_space
         self.metadata = dict(getattr(env, "metadata", None) or {})
         self.render_mode = getattr(env, "render_mode", None)
-        env_state_space = _state_space_of(env)
+        env_state_space = None if global_state == "observations" else _state_space_of(env)
+        if global_state == "env" and env_state_space is None:
+            raise ValueError(
+                f"global_state='env' but {type(env).__name__} has no state(); use 'auto' or 'observations' (the agents' "
+                "observations concatenated)."
+            )
         self._use_env_state = env_state_space is not None
         self.state_space = env_state_space or spaces.Box(
             -np.inf, np.inf, shape=(sum(self.padding.obs_dims),), dtype=np.float32
@@ -104,6 +119,8 @@ class TeamVectorEnv:
         self._probe: ParallelEnv | None = env if self.n_copies > 0 else None
         if self._probe is None:
             env.close()
+        self._last_states = np.zeros((self.n_copies, self.state_space.shape[0]), dtype=np.float32)
+        self._warned_stale_state = False
         self._returns = np.zeros(self.n_copies)
         self._lengths = np.zeros(self.n_copies, dtype=np.int64)
         self._t_start = time.time()
@@ -129,11 +146,34 @@ class TeamVectorEnv:
         return self._envs
 
     # --- the global state ---------------------------------------------------------------------------
-    def _state(self, env: ParallelEnv, rows: np.ndarray) -> np.ndarray:
-        """``env.state()`` where the env has it, else the agents' own observation entries concatenated."""
-        if self._use_env_state:
-            return np.asarray(env.state(), dtype=np.float32).ravel()
-        return rows[self._observation_mask]
+    def _state(self, c: int, env: ParallelEnv, rows: np.ndarray) -> np.ndarray:
+        """Copy ``c``'s global state: ``env.state()`` where the env has it, else the agents' own observation
+        entries concatenated.
+
+        Some envs cannot give their state once an agent has left or the episode is over (SISL's multiwalker
+        destroys a fallen walker's bodies, and its ``state()`` then raises). There, and only there, the copy
+        keeps the last state the env gave (and a warning says so once): a ``terminal_state`` is then the state
+        before the episode's last step, and the states of a team playing on after a departure stay frozen —
+        ``global_state="observations"`` avoids both.
+        """
+        if not self._use_env_state:
+            return rows[self._observation_mask]
+        try:
+            state = np.asarray(env.state(), dtype=np.float32).ravel()
+        except Exception as error:
+            if len(env.agents) == self.n_agents:  # every agent is in the episode: a real failure of the env
+                raise
+            if not self._warned_stale_state:
+                self._warned_stale_state = True
+                warnings.warn(
+                    f"{type(env).__name__}.state() raised {type(error).__name__}: {error} once agents had left its "
+                    "episode; the global state stays at the last one it gave until the episode ends. Pass "
+                    "global_state='observations' to make_ma_vec_env to use the agents' observations instead.",
+                    stacklevel=2,
+                )
+            return self._last_states[c].copy()
+        self._last_states[c] = state
+        return state
 
     # --- reset and step -----------------------------------------------------------------------------
     def reset(
@@ -153,7 +193,7 @@ class TeamVectorEnv:
             rows = obs[c * n : (c + 1) * n]
             self._write_observations(observations, rows)
             copy_infos = [dict(env_infos.get(a, ())) for a in self.possible_agents]
-            copy_infos[0]["state"] = self._state(env, rows)
+            copy_infos[0]["state"] = self._state(c, env, rows)
             infos.extend(copy_infos)
         self._returns[:] = 0.0
         self._lengths[:] = 0
@@ -190,7 +230,7 @@ class TeamVectorEnv:
             self._returns[c] += sum(env_rewards.get(name, 0.0) for name in names) / n
             self._lengths[c] += 1
             if env.agents:  # black death: an agent that is done while its team plays on stays "not done"
-                copy_infos[0]["state"] = self._state(env, rows)
+                copy_infos[0]["state"] = self._state(c, env, rows)
             else:
                 self._end_episode(c, env, rows, observations, env_terms, env_truncs, copy_infos, terminations, truncations)
             infos.extend(copy_infos)
@@ -210,7 +250,7 @@ class TeamVectorEnv:
     ) -> None:
         """Mark the copy's rows done, attach the terminal data, auto-reset, write the new first observations."""
         first = c * self.n_agents
-        terminal_state = self._state(env, rows)
+        terminal_state = self._state(c, env, rows)
         for k, name in enumerate(self.possible_agents):
             # Agents that left earlier ended by termination; the others report what the env said.
             terminated = bool(env_terms.get(name, name not in observations))
@@ -231,7 +271,7 @@ class TeamVectorEnv:
         new_observations, reset_infos = env.reset()
         rows[:] = 0.0
         self._write_observations(new_observations, rows)
-        copy_infos[0]["state"] = self._state(env, rows)
+        copy_infos[0]["state"] = self._state(c, env, rows)
         for k, name in enumerate(self.possible_agents):
             self.reset_infos[first + k] = dict(reset_infos.get(name, ()))
 

@@ -137,7 +137,23 @@ class MultiAgentVecEnv(VecEnv):
         self.states = states
 
     # --- stepping -----------------------------------------------------------------------------------
+    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` as an ``(num_envs, act_dim)`` array; a ``ValueError`` saying what is wrong otherwise."""
+        actions = np.asarray(actions)
+        expected = (self.num_envs, self.padding.act_dim)
+        if actions.shape != expected:
+            raise ValueError(
+                f"actions must have shape (num_envs, act_dim) = {expected}: one row per (env copy, agent), "
+                f"row i = copy i // {self.n_agents}, agent i % {self.n_agents}; got shape {actions.shape}."
+            )
+        finite = np.isfinite(actions)
+        if not finite.all():
+            rows = np.flatnonzero(~finite.all(axis=1))
+            raise ValueError(f"actions must be finite; rows {rows.tolist()} hold NaN or inf: {actions[rows].tolist()}.")
+        return actions
+
     def step_async(self, actions: np.ndarray) -> None:
+        actions = self._check_actions(actions)
         if self._multiprocess:
             self._vec.step_async(actions)
         else:
@@ -234,6 +250,7 @@ def make_ma_vec_env(
     n_envs: int = 1,
     seed: int | None = None,
     num_cpus: int = 0,
+    global_state: str = "auto",
     **env_kwargs: Any,
 ) -> MultiAgentVecEnv:
     """Build a :class:`MultiAgentVecEnv` of ``n_envs`` copies of a cooperative multi-agent env.
@@ -245,6 +262,10 @@ def make_ma_vec_env(
     :param seed: seed of the first reset (copy ``c`` gets ``seed + c``); ``None`` for random
     :param num_cpus: 0 or 1 steps every copy in this process; more spreads the copies over that many
         subprocesses (SuperSuit's ``ProcConcatVec``, shared-memory observations)
+    :param global_state: where :attr:`~MultiAgentVecEnv.states` come from: ``"auto"`` (the env's ``state()`` if
+        it has one, else the agents' observations concatenated), ``"env"`` (``state()``, required) or
+        ``"observations"`` (always the agents' observations, zeros for agents that left — for envs whose
+        ``state()`` breaks once agents leave)
     :param env_kwargs: passed to the env factory (e.g. ``agent_obsk=0``, ``view_radius=1.0``)
     :return: the vectorized env
     """
@@ -266,13 +287,13 @@ def make_ma_vec_env(
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)
     if n_workers <= 1:
-        vec: TeamVectorEnv | ProcConcatVec = TeamVectorEnv(factory, n_envs, probe=probe)
+        vec: TeamVectorEnv | ProcConcatVec = TeamVectorEnv(factory, n_envs, probe=probe, global_state=global_state)
         template = vec
     else:
-        template = TeamVectorEnv(factory, 0, probe=probe)
+        template = TeamVectorEnv(factory, 0, probe=probe, global_state=global_state)
         sizes = _worker_sizes(n_envs, n_workers)
         vec = ProcConcatVec(
-            [functools.partial(TeamVectorEnv, factory, size) for size in sizes],
+            [functools.partial(TeamVectorEnv, factory, size, global_state=global_state) for size in sizes],
             template.observation_space,
             template.action_space,
             n_envs * template.n_agents,
