@@ -468,7 +468,9 @@ def test_saving_through_a_symlink_writes_its_target(tmp_path):
 def test_loading_with_the_wrong_class_names_the_saved_one(saver, loader, tmp_path):
     model = saver("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=1), n_steps=16, batch_size=16, device="cpu")
     model.save(tmp_path / "model.zip")
-    with pytest.raises(ValueError, match=rf"holds a {saver.__name__} model, not a {loader.__name__} one: load it with {saver.__name__}.load"):
+    with pytest.raises(
+        ValueError, match=rf"holds a {saver.__name__} model, not a {loader.__name__} one: load it with {saver.__name__}.load"
+    ):
         loader.load(tmp_path / "model.zip", device="cpu")
     assert type(saver.load(tmp_path / "model")) is saver  # the suffix-less path SB3 accepts
     with open(tmp_path / "model.zip", "rb") as file:  # and a file object

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 
 import gymnasium
 import numpy as np
@@ -410,7 +411,9 @@ def test_multiwalker_walkers_leaving_mid_episode_and_global_state_observations()
         np.testing.assert_array_equal(vec_env.states[0], obs[:3].ravel())
         obs, _, dones, infos = vec_env.step(random_actions(vec_env, rng))
         if dones[0]:
-            np.testing.assert_array_equal(infos[0]["terminal_state"], np.concatenate([i["terminal_observation"] for i in infos]))
+            np.testing.assert_array_equal(
+                infos[0]["terminal_state"], np.concatenate([i["terminal_observation"] for i in infos])
+            )
 
 
 def test_ma3po_learns_on_multiwalker_through_falls():
@@ -435,7 +438,8 @@ def test_bad_global_state_argument():
 def test_actions_of_the_wrong_shape_name_expected_and_received(shape):
     vec_env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=0)  # 6 rows, act_dim 2
     vec_env.reset()
-    with pytest.raises(ValueError, match=rf"shape \(num_envs, act_dim\) = \(6, 2\).*got shape \({shape[0]},{' ' + str(shape[1]) if len(shape) > 1 else ''}\)"):
+    received = re.escape(str(shape))
+    with pytest.raises(ValueError, match=rf"shape \(num_envs, act_dim\) = \(6, 2\).*got shape {received}"):
         vec_env.step(np.zeros(shape, dtype=np.float32))
 
 

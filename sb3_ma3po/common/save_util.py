@@ -114,7 +114,5 @@ class SaveLoadMixin:
     def load(cls, path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any) -> Any:
         saved = saved_algorithm_class(path)
         if saved is not None and saved != cls.__name__:
-            raise ValueError(
-                f"{path} holds a {saved} model, not a {cls.__name__} one: load it with {saved}.load(...)."
-            )
+            raise ValueError(f"{path} holds a {saved} model, not a {cls.__name__} one: load it with {saved}.load(...).")
         return super().load(path, *args, **kwargs)  # type: ignore[misc]

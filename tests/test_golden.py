@@ -1,0 +1,76 @@
+"""Golden parameters: a short seeded ``learn`` of every algorithm gives the parameters recorded in
+``tests/data/golden_parameters.npz``.
+
+Refactorings must keep them (they change no behaviour); a change that alters behaviour on purpose
+regenerates the file in the same commit and says why:
+
+    SB3_MA3PO_WRITE_GOLDEN=1 python -m pytest tests/test_golden.py
+
+The comparison allows float rounding only (rtol 1e-5): any change of what the algorithms compute moves
+these parameters by orders of magnitude more.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_ma3po import COMIX, COVDN, IPPO, MA3PO, MADDPG, MAPPO, FacMADDPG, make_ma_vec_env
+
+GOLDEN = Path(__file__).parent / "data" / "golden_parameters.npz"
+WRITE = os.environ.get("SB3_MA3PO_WRITE_GOLDEN") == "1"
+
+ON_POLICY = dict(n_steps=16, batch_size=16, n_epochs=2, policy_kwargs=dict(net_arch=[16]))
+OFF_POLICY = dict(learning_starts=32, batch_size=16, buffer_size=1000, train_freq=2, policy_kwargs=dict(net_arch=[16, 16]))
+SMALL_MIXER = dict(mixer_kwargs=dict(embed_dim=8, hypernet_embed=8))
+CASES = {
+    "ma3po-predator-prey": (MA3PO, "PredatorPrey-3a", ON_POLICY),
+    "ma3po-fresh-hopper": (MA3PO, "MaMuJoCo-Hopper-3x1", {**ON_POLICY, "meta_samples": "fresh"}),
+    "ma3po-unshared-humanoid": (MA3PO, "MaMuJoCo-Humanoid-9_8", {**ON_POLICY, "share_parameters": False}),
+    "mappo-hopper": (MAPPO, "MaMuJoCo-Hopper-3x1", ON_POLICY),
+    "mappo-predator-prey": (MAPPO, "PredatorPrey-3a", ON_POLICY),
+    "ippo-hopper": (
+        IPPO,
+        "MaMuJoCo-Hopper-3x1",
+        {"n_steps": 16, "batch_size": 48, "n_epochs": 2, "policy_kwargs": {"net_arch": [16]}},
+    ),
+    "maddpg-predator-prey": (MADDPG, "PredatorPrey-3a", OFF_POLICY),
+    "facmaddpg-hopper": (
+        FacMADDPG,
+        "MaMuJoCo-Hopper-3x1",
+        {**OFF_POLICY, "policy_kwargs": {"net_arch": [16, 16], **SMALL_MIXER}},
+    ),
+    "covdn-predator-prey": (COVDN, "PredatorPrey-3a", OFF_POLICY),
+    "comix-hopper": (COMIX, "MaMuJoCo-Hopper-3x1", {**OFF_POLICY, "policy_kwargs": {"net_arch": [16, 16], **SMALL_MIXER}}),
+}
+JOINT_STEPS = 96  # 3 rollouts of 16 steps of 2 copies; the off-policy ones train from step 32 on
+
+
+def learned_parameters(name: str) -> dict[str, np.ndarray]:
+    cls, env_id, kwargs = CASES[name]
+    model = cls("MlpPolicy", make_ma_vec_env(env_id, n_envs=2, seed=1), seed=7, device="cpu", **kwargs)
+    model.learn(JOINT_STEPS)
+    return {f"{name}/{key}": value.detach().cpu().numpy() for key, value in model.policy.state_dict().items()}
+
+
+@pytest.mark.skipif(not WRITE, reason="writes the golden file (SB3_MA3PO_WRITE_GOLDEN=1)")
+def test_write_golden_parameters():
+    arrays: dict[str, np.ndarray] = {}
+    for name in CASES:
+        arrays.update(learned_parameters(name))
+    GOLDEN.parent.mkdir(exist_ok=True)
+    np.savez_compressed(GOLDEN, **arrays)
+
+
+@pytest.mark.skipif(WRITE, reason="the golden file is being rewritten")
+@pytest.mark.parametrize("name", list(CASES))
+def test_learned_parameters_equal_the_golden_ones(name):
+    golden = np.load(GOLDEN)
+    expected = {key: golden[key] for key in golden.files if key.startswith(f"{name}/")}
+    actual = learned_parameters(name)
+    assert sorted(actual) == sorted(expected)
+    for key, value in expected.items():
+        np.testing.assert_allclose(actual[key], value, rtol=1e-5, atol=1e-7, err_msg=key)
