@@ -348,11 +348,12 @@ class MA3PO(TeamMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
     # --- training ---------------------------------------------------------------------------------
     def _extrinsic_advantages(self, flat: dict[str, th.Tensor]) -> th.Tensor:
-        """``Â^ex`` per agent sample ``(N, n_agents)``, normalised over the batch if ``normalize_advantage``."""
-        advantages = flat["extrinsic_advantages"]
+        """``Â^ex`` per agent sample ``(N, n_agents)``, normalised over the batch's agent samples if
+        ``normalize_advantage`` (as the policy phase normalises its minibatches)."""
+        advantages = flat["extrinsic_advantages"][:, None].expand_as(flat["old_log_prob"])
         if self.normalize_advantage and advantages.numel() > 1:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        return advantages[:, None].expand_as(flat["old_log_prob"])
+        return advantages
 
     def _meta_step(self, flat: dict[str, th.Tensor], linearization: Linearization, clip_range: float) -> None:
         """Step ``η`` along ``∇_η J^PPO`` (SPEC step 5): ``d`` on ``flat`` at the current actor, chained
