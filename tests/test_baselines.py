@@ -7,9 +7,9 @@ import pytest
 import torch as th
 
 from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
-from sb3_ma3po.common.cem import cem_argmax, cem_noise
+from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.evaluation import RandomTeamPolicy
-from sb3_ma3po.common.mixers import QMixer, VDNMixer
+from sb3_ma3po.common.off_policy.mixers import QMixer, VDNMixer
 from sb3_ma3po.envs.testing import TeamTestEnv
 
 BASELINES = [MADDPG, FacMADDPG, COVDN, COMIX]
@@ -69,21 +69,28 @@ def test_qmix_mixer_is_monotonic_in_every_agent_utility():
 
 
 # --- algorithms -------------------------------------------------------------------------------------
+def online_target_pairs(model) -> list[tuple[th.nn.Module, th.nn.Module]]:
+    if isinstance(model, MADDPG):
+        return [(model.actor, model.actor_target), (model.critic, model.critic_target)]
+    return [(model.q_net, model.q_net_target), (model.mixer, model.mixer_target)]
+
+
 @pytest.mark.parametrize("cls", BASELINES)
-def test_target_networks_follow_tau(cls):
+def test_every_gradient_step_moves_every_target_network_by_tau(cls):
     model = small(cls, make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), tau=0.05)
-    pairs = (
-        [(model.actor, model.actor_target), (model.critic, model.critic_target)]
-        if isinstance(model, MADDPG)
-        else [(model.q_net, model.q_net_target), (model.mixer, model.mixer_target)]
-    )
-    online, target = pairs[0]
-    for p in target.parameters():
-        p.data.add_(1.0)  # make the target differ from the online network
-    before = [p.detach().clone() for p in target.parameters()]
-    model._soft_update(online, target)
-    for old, new, source in zip(before, target.parameters(), online.parameters()):
-        th.testing.assert_close(new, 0.95 * old + 0.05 * source)
+    model.learn(64)  # fills the buffer up to learning_starts; no training yet
+    assert model._n_updates == 0
+    pairs = online_target_pairs(model)
+    for _, target in pairs:
+        for p in target.parameters():
+            p.data.add_(1.0)  # make every target differ from its online network
+    targets_before = [[p.detach().clone() for p in target.parameters()] for _, target in pairs]
+    model.train(gradient_steps=1, batch_size=32)
+    assert sum(len(before) for before in targets_before) >= 4  # (VDN's mixer has no parameters)
+    for (online, target), before in zip(pairs, targets_before):
+        for old, new, source in zip(before, target.parameters(), online.parameters()):
+            th.testing.assert_close(new, 0.95 * old + 0.05 * source.detach())  # Polyak after the step
+            assert not th.equal(new, old)
 
 
 @pytest.mark.parametrize("cls", BASELINES)
@@ -151,7 +158,7 @@ def test_padded_action_dims_do_not_reach_the_critics():
         policy = small(cls, env).policy
         obs = th.as_tensor(env.reset()).reshape(1, 2, -1)
         states = th.as_tensor(env.states)
-        value = policy.q_value if cls in (MADDPG, FacMADDPG) else policy.q_total
+        value = policy.q_total
         actions = th.zeros(1, 2, 9)
         base = value(obs, actions, states)
         actions[0, 1, 8] = 1.0  # the lower body's padded dimension
@@ -165,7 +172,9 @@ def test_predict_per_agent_dict():
     observations, _ = TeamTestEnv().reset(seed=0)
     actions, _ = model.predict(observations)
     assert actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
-    assert all((np.abs(a) <= 1).all() for a in actions.values())
+    rows, _ = model.predict(model.env.reset())  # the same observations as VecEnv rows (seed 0), padded
+    np.testing.assert_allclose(actions["agent_0"], rows[0], rtol=1e-6)
+    np.testing.assert_allclose(actions["agent_1"], rows[1, :1], rtol=1e-6)
 
 
 # --- learning ---------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from torch.func import functional_call
 
 from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomTeamPolicy
-from sb3_ma3po.common.meta_gradient import clipped_surrogate
+from sb3_ma3po.mappo.mappo import clipped_surrogate
 from sb3_ma3po.envs.testing import TeamTestEnv
 
 
@@ -92,8 +92,9 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
     assert truncated.any() and terminated.any(), "the rollout must contain both kinds of episode end"
 
     with th.no_grad():
-        values = np.array([policy.predict_values(th.as_tensor(s["states"])).numpy() for s in recorder.steps])
-        last_values = policy.predict_values(th.as_tensor(recorder.last_states)).numpy()
+        # the centralised critic gives each copy one value (repeated for its agents)
+        values = np.array([policy.predict_values(th.as_tensor(s["states"]))[:, 0].numpy() for s in recorder.steps])
+        last_values = policy.predict_values(th.as_tensor(recorder.last_states))[:, 0].numpy()
         proxy_values = np.array(
             [policy.predict_proxy_values(th.as_tensor(s["obs"]).reshape(2, A, -1)).numpy() for s in recorder.steps]
         )
@@ -105,13 +106,13 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
     for t, s in enumerate(recorder.steps):
         for c in np.flatnonzero(truncated[t]):  # bootstrap the time limit from the terminal state / observations
             with th.no_grad():
-                rewards[t, c] += gamma * policy.predict_values(th.as_tensor(s["infos"][c * A]["terminal_state"])).item()
+                rewards[t, c] += gamma * policy.predict_values(th.as_tensor(s["infos"][c * A]["terminal_state"]))[0].item()
                 terminal_obs = np.stack([s["infos"][c * A + k]["terminal_observation"] for k in range(A)])
                 proxy_rewards[t, c] += gamma * policy.predict_proxy_values(th.as_tensor(terminal_obs)).numpy()
 
-    expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)
+    expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)[..., None].repeat(A, axis=-1)
     np.testing.assert_allclose(buffer.advantages, expected, rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(buffer.returns, expected + values, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(buffer.returns, expected + values[..., None], rtol=1e-4, atol=1e-5)
     expected_proxy = gae_by_hand(proxy_rewards, proxy_values, dones[..., None], last_proxy, gamma, lam)
     np.testing.assert_allclose(buffer.proxy_advantages, expected_proxy, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(buffer.proxy_returns, expected_proxy + proxy_values, rtol=1e-4, atol=1e-5)
@@ -176,7 +177,7 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     ratio = th.exp(functional_call(actor, theta, (obs, actions)) - old_log_prob)
     grads = th.autograd.grad(-(ratio * proxy_advantage).mean(), list(theta.values()), create_graph=True)
     theta_upd = {n: p - model.lr_schedule(1) * g for (n, p), g in zip(theta.items(), grads)}
-    extrinsic = t(buffer.advantages)[..., None].expand_as(old_log_prob)
+    extrinsic = t(buffer.advantages)  # per agent sample
     outer = clipped_surrogate(functional_call(actor, theta_upd, (obs, actions)), old_log_prob, extrinsic, model.clip_range(1))
     grad_eta = th.autograd.grad(outer, list(eta.values()))
     return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
@@ -226,18 +227,51 @@ def test_fresh_meta_samples_step_eta_from_the_second_iteration_on():
     assert model.logger.name_to_value["train/meta_grad_norm"] > 0
 
 
-# --- MAPPO is MA3PO without the intrinsic part ------------------------------------------------------
-def test_mappo_builds_no_intrinsic_reward_and_no_proxy_critic():
+# --- MAPPO, and MA3PO as MAPPO plus the intrinsic part -----------------------------------------------
+def test_mappo_holds_nothing_of_the_intrinsic_part():
     model = MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), n_steps=16, batch_size=16, device="cpu")
-    assert isinstance(model, MA3PO) and not model.use_intrinsic
+    assert issubclass(MA3PO, MAPPO) and not isinstance(model, MA3PO)
     assert not hasattr(model.policy, "intrinsic_reward") and not hasattr(model.policy, "proxy_critic")
     assert not any("intrinsic" in k or "proxy" in k for k in model.policy.state_dict())
     assert model._get_torch_save_params()[0] == ["policy", "policy.optimizer"]
     model.learn(32)
-    buffer = model.rollout_buffer
-    np.testing.assert_array_equal(buffer.actor_advantages, np.broadcast_to(buffer.advantages[..., None], (16, 2, 3)))
-    with pytest.raises(TypeError, match="MAPPO has no 'intrinsic_coef'"):
+    assert not any("proxy" in name or "intrinsic" in name for name in vars(model.rollout_buffer))
+    with pytest.raises(TypeError, match="intrinsic_coef"):
         MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a"), intrinsic_coef=0.1)
+
+
+@pytest.mark.parametrize("cls, field", [(MAPPO, "advantages"), (MA3PO, "proxy_advantages")])
+def test_the_actors_follow_their_advantage(cls, field):
+    """One full-batch SGD step without clipping or normalisation: the actor moves by ``α ∇ mean(log π · A)`` with
+    MAPPO's centralised GAE (MAPPO) or the proxy GAE (MA3PO), computed here from the buffer by autograd."""
+    kwargs = {"intrinsic_coef": 0.5} if cls is MA3PO else {}
+    model = cls(
+        "MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), n_steps=16, batch_size=32, n_epochs=1,
+        normalize_advantage=False, ent_coef=0.0, vf_coef=0.0, max_grad_norm=1e9, learning_rate=0.05, seed=0, device="cpu",
+        policy_kwargs=dict(optimizer_class=th.optim.SGD), **kwargs,
+    )  # fmt: skip
+    snapshot = SnapshotBeforeTraining() if cls is MA3PO else None
+    before = {}
+
+    class Before(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            before.update({n: p.detach().clone() for n, p in self.model.policy.actor.named_parameters()})
+
+    model.learn(32, callback=[Before()] + ([snapshot] if snapshot else []))
+    buffer = model.rollout_buffer
+    actor = copy.deepcopy(model.policy.actor)
+    params = {n: v.clone().requires_grad_(True) for n, v in before.items()}
+    log_prob = functional_call(actor, params, (th.as_tensor(buffer.observations), th.as_tensor(buffer.actions)))
+    advantages = th.as_tensor(getattr(buffer, field))
+    grads = th.autograd.grad((log_prob * advantages).mean(), list(params.values()))
+    for (name, old), grad in zip(before.items(), grads):
+        expected = old + 0.05 * grad
+        np.testing.assert_allclose(dict(model.policy.actor.named_parameters())[name].detach(), expected, atol=1e-6)
+    if cls is MA3PO:  # the proxy advantage differs from the extrinsic one, so the check tells them apart
+        assert not np.allclose(buffer.proxy_advantages, buffer.advantages, atol=1e-3)
 
 
 # --- SB3 integration --------------------------------------------------------------------------------
@@ -383,7 +417,7 @@ def test_vec_normalize():
 
 def test_env_id_string():
     model = MA3PO("MlpPolicy", "PredatorPrey-3a", n_steps=16, batch_size=16, device="cpu")
-    assert model.n_agents == 3 and model.n_env_copies == 1
+    assert model.n_agents == 3 and model.rollout_buffer.n_envs == 1
 
 
 # --- bad input --------------------------------------------------------------------------------------

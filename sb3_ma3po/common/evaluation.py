@@ -11,8 +11,8 @@ from gymnasium import spaces
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ma3po.common.indexing import first_row_of_copy
 from sb3_ma3po.common.vec_env import find_ma_vec_env
+from sb3_ma3po.common.vec_env.indexing import first_row_of_copy
 
 
 def evaluate_policy(

@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
-from sb3_ma3po.common.off_policy_policies import CEMQPolicy
+from sb3_ma3po.covdn.policies import CEMQPolicy, MlpPolicy
 
 
 class COVDN(MultiAgentOffPolicyAlgorithm):
@@ -18,27 +18,18 @@ class COVDN(MultiAgentOffPolicyAlgorithm):
 
     Paper: "Deep Multi-Agent Reinforcement Learning for Decentralized Continuous Cooperative Control",
     de Witt et al. 2020. There is no actor: each agent acts (and forms its target) by maximising its own
-    ``Q^a`` over the action box with CEM (:func:`~sb3_ma3po.common.cem.cem_argmax`; 64 samples, 6 elites,
+    ``Q^a`` over the action box with CEM (:func:`~sb3_ma3po.common.off_policy.cem.cem_argmax`; 64 samples, 6 elites,
     2 iterations as FACMAC), which maximises ``Q_tot`` because the mixing is monotonic.
     ``y = r + γ (1 − done) Q'_tot(s', z', CEM-argmax Q'^a(z'^a, ·))`` with target networks (Polyak ``tau``).
 
-    Arguments: those of :class:`~sb3_ma3po.common.off_policy.MultiAgentOffPolicyAlgorithm`; ``policy_kwargs``
-    go to :class:`~sb3_ma3po.common.off_policy_policies.CEMQPolicy`.
+    Arguments: those of :class:`~sb3_ma3po.common.off_policy.base.MultiAgentOffPolicyAlgorithm`; ``policy_kwargs``
+    go to :class:`~sb3_ma3po.covdn.policies.CEMQPolicy`.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": CEMQPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
     policy: CEMQPolicy
-    mixer_kind = "vdn"
-
-    def _extra_policy_kwargs(self) -> dict[str, Any]:
-        return {"mixer": self.mixer_kind}
-
-    def _create_aliases(self) -> None:
-        self.q_net, self.q_net_target = self.policy.q_net, self.policy.q_net_target
-        self.mixer, self.mixer_target = self.policy.mixer, self.policy.mixer_target
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target", "mixer", "mixer_target"]
+    fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"mixer": "vdn"}
+    aliases: ClassVar[tuple[str, ...]] = ("q_net", "q_net_target", "mixer", "mixer_target")
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
@@ -50,11 +41,7 @@ class COVDN(MultiAgentOffPolicyAlgorithm):
         losses = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            with th.no_grad():
-                next_actions = policy.greedy_scaled_actions(data.next_observations, target=True)
-                next_q = policy.q_total(data.next_observations, next_actions, data.next_states, target=True)
-                target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
-            loss = F.mse_loss(policy.q_total(data.observations, data.actions, data.states), target_q)
+            loss = F.mse_loss(policy.q_total(data.observations, data.actions, data.states), self._td_target(data))
             policy.optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_([*self.q_net.parameters(), *self.mixer.parameters()], self.max_grad_norm)
@@ -71,4 +58,4 @@ class COMIX(COVDN):
     """COMIX (de Witt et al. 2020): COVDN with the monotonic QMIX mixer on the state instead of the sum
     (``policy_kwargs=dict(mixer_kwargs=...)``: ``embed_dim``, ``hypernet_layers``, ``hypernet_embed``)."""
 
-    mixer_kind = "qmix"
+    fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"mixer": "qmix"}

@@ -17,16 +17,10 @@ class IPPO(SaveLoadMixin, PPO):
     """SB3's ``PPO`` unchanged, trained on a :class:`~sb3_ma3po.MultiAgentVecEnv`: every agent row is an
     independent learner sharing one policy and one (decentralised) critic — the IPPO baseline.
 
-    The differences: ``learn(total_timesteps)`` counts **joint** env steps, like MA3PO and MAPPO
-    (PPO itself counts agent rows, ``n_agents`` times more; ``num_timesteps`` keeps PPO's count, and
-    :attr:`joint_timesteps` gives the joint one), and ``save`` is atomic. ``batch_size`` keeps PPO's
-    meaning (agent rows).
+    The differences: ``learn(total_timesteps)`` counts **joint** env steps, like MA3PO and MAPPO (PPO itself
+    counts agent rows, ``n_agents`` times more, and ``num_timesteps`` keeps PPO's count), and ``save`` is atomic.
+    ``batch_size`` keeps PPO's meaning (agent rows).
     """
-
-    @property
-    def joint_timesteps(self) -> int:
-        """Joint env steps done (``num_timesteps`` counts agent rows)."""
-        return self.num_timesteps // find_ma_vec_env(self.env).n_agents if self.env is not None else self.num_timesteps
 
     def learn(
         self: SelfIPPO,

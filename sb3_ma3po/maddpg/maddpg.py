@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
-from sb3_ma3po.common.off_policy_policies import MADDPGPolicy
+from sb3_ma3po.maddpg.policies import MADDPGPolicy, MlpPolicy
 
 
 class MADDPG(MultiAgentOffPolicyAlgorithm):
@@ -26,26 +26,17 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
       replay buffer (MADDPG's per-agent gradient), all agents in one batched critic call;
     - targets: Polyak averaging with ``tau`` after every gradient step.
 
-    Arguments: those of :class:`~sb3_ma3po.common.off_policy.MultiAgentOffPolicyAlgorithm`; ``policy_kwargs``
-    go to :class:`~sb3_ma3po.common.off_policy_policies.MADDPGPolicy`.
+    Arguments: those of :class:`~sb3_ma3po.common.off_policy.base.MultiAgentOffPolicyAlgorithm`; ``policy_kwargs``
+    go to :class:`~sb3_ma3po.maddpg.policies.MADDPGPolicy`.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
     policy: MADDPGPolicy
-    critic_kind = "centralized"
-
-    def _extra_policy_kwargs(self) -> dict[str, Any]:
-        return {"critic": self.critic_kind}
-
-    def _create_aliases(self) -> None:
-        self.actor, self.critic = self.policy.actor, self.policy.critic
-        self.actor_target, self.critic_target = self.policy.actor_target, self.policy.critic_target
+    fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"critic": "centralized"}
+    aliases: ClassVar[tuple[str, ...]] = ("actor", "critic", "actor_target", "critic_target")
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "actor_target", "critic_target"]
 
     def _step(self, optimizer: th.optim.Optimizer, loss: th.Tensor, module: th.nn.Module) -> None:
         optimizer.zero_grad()
@@ -62,11 +53,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
         critic_losses, actor_losses = [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            with th.no_grad():
-                next_actions = policy.greedy_scaled_actions(data.next_observations, target=True)
-                next_q = policy.q_value(data.next_observations, next_actions, data.next_states, target=True)
-                target_q = data.rewards + (1.0 - data.dones) * self.gamma * next_q
-            critic_loss = F.mse_loss(policy.q_value(data.observations, data.actions, data.states), target_q)
+            critic_loss = F.mse_loss(policy.q_total(data.observations, data.actions, data.states), self._td_target(data))
             self._step(self.critic.optimizer, critic_loss, self.critic)
 
             # Variant a replaces agent a's buffer action by μ^a(z^a): (B, A variants, A agents, act_dim).
@@ -77,7 +64,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
                 joint,
                 data.states.unsqueeze(1).expand(-1, A, -1),
             )
-            actor_loss = -policy.q_value(*variants).mean()
+            actor_loss = -policy.q_total(*variants).mean()
             self._step(self.actor.optimizer, actor_loss, self.actor)
 
             self._soft_update(self.critic, self.critic_target)
@@ -96,4 +83,4 @@ class FacMADDPG(MADDPG):
     (``policy_kwargs=dict(mixer_kwargs=...)`` sets the mixer: ``embed_dim``, ``hypernet_layers``, ``hypernet_embed``).
     """
 
-    critic_kind = "factored"
+    fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"critic": "factored"}

@@ -1,4 +1,4 @@
-from sb3_ma3po.ma3po.policies import MlpPolicy
 from sb3_ma3po.mappo.mappo import MAPPO
+from sb3_ma3po.mappo.policies import MlpPolicy
 
 __all__ = ["MAPPO", "MlpPolicy"]

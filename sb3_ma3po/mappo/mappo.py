@@ -1,46 +1,400 @@
-"""MAPPO: MA3PO with the intrinsic part switched off (the same code path, not a copy)."""
+"""MAPPO: Multi-Agent PPO with decentralised actors and a centralised critic on the global state."""
 
 from __future__ import annotations
 
 from typing import Any, ClassVar, TypeVar
 
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, explained_variance
+from stable_baselines3.common.vec_env import VecEnv
+from torch.nn import functional as F
 
-from sb3_ma3po.common.policies import MA3POPolicy
-from sb3_ma3po.ma3po.ma3po import MA3PO
+from sb3_ma3po.common.base_class import MultiAgentMixin
+from sb3_ma3po.common.save_util import SaveLoadMixin
+from sb3_ma3po.common.vec_env import find_ma_vec_env
+from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
+from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
+from sb3_ma3po.mappo.policies import MAPPOPolicy, MlpPolicy
 
 SelfMAPPO = TypeVar("SelfMAPPO", bound="MAPPO")
 
 
-class MAPPO(MA3PO):
-    """Multi-Agent PPO (Yu et al. 2021, "The Surprising Effectiveness of PPO in Cooperative Multi-Agent Games").
+def clipped_surrogate(log_prob: th.Tensor, old_log_prob: th.Tensor, advantages: th.Tensor, clip_range: float) -> th.Tensor:
+    """PPO's clipped objective ``mean min(c·A, clip(c, 1 ± ε)·A)`` with ``c = π / π_old`` (thesis eq. 3.1)."""
+    ratio = th.exp(log_prob - old_log_prob)
+    return th.min(ratio * advantages, th.clamp(ratio, 1 - clip_range, 1 + clip_range) * advantages).mean()
 
-    :class:`~sb3_ma3po.MA3PO` with ``use_intrinsic=False``: decentralised actors trained with PPO on the
-    advantage of a centralised critic ``V(s)``; no intrinsic reward ``η``, no proxy critics, no meta step.
-    Every argument is MA3PO's (the intrinsic ones do not exist here); timesteps count joint env steps.
+
+def value_loss(values: th.Tensor, old_values: th.Tensor, returns: th.Tensor, clip_range_vf: float | None) -> th.Tensor:
+    """The critic's regression loss, with SB3's optional value clipping around the rollout's values."""
+    if clip_range_vf is not None:
+        values = old_values + th.clamp(values - old_values, -clip_range_vf, clip_range_vf)
+    return F.mse_loss(returns, values)
+
+
+class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
+    """Multi-Agent PPO (MAPPO).
+
+    Paper: "The Surprising Effectiveness of PPO in Cooperative Multi-Agent Games", Yu et al. 2022.
+    Decentralised Gaussian actors ``π_θ(u^a|z^a)`` act on their own observations (one shared network with an
+    agent one-hot, or one per agent); a centralised critic ``V_ϕ(s)`` on the global state gives the GAE
+    advantage that trains every actor with PPO's clipped objective. It is MA3PO without the intrinsic part
+    (``docs/algorithm.md``, §MAPPO and IPPO); :class:`~sb3_ma3po.MA3PO` subclasses it.
+
+    **Counting**: ``total_timesteps``, ``num_timesteps``, ``n_steps`` and ``batch_size`` count *joint*
+    environment steps / transitions — one step of one env copy, all agents together — as MARL papers do:
+    ``learn(1_000_000)`` samples 10^6 joint steps whatever the number of agents. A rollout holds
+    ``n_steps * n_envs`` joint transitions (``n_envs`` env copies); a minibatch of ``batch_size`` of them trains
+    the actors on their ``batch_size * n_agents`` agent samples and the critic on their states.
 
     :param policy: the policy model (``"MlpPolicy"``)
-    :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` or a registered env id
-    :param kwargs: MA3PO's / PPO's arguments (``learning_rate``, ``n_steps``, ``batch_size``, ...,
-        ``share_parameters``)
+    :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` (from :func:`~sb3_ma3po.make_ma_vec_env`, possibly in
+        ``VecNormalize``) or a registered env id
+    :param learning_rate: α, learning rate of actors and critic (float or schedule)
+    :param n_steps: steps per env copy per rollout
+    :param batch_size: minibatch size, in joint transitions
+    :param n_epochs: epochs of the policy phase
+    :param gamma: discount factor
+    :param gae_lambda: λ of GAE
+    :param clip_range: PPO clipping ε (float or schedule)
+    :param clip_range_vf: value clipping (``None``: no clipping)
+    :param normalize_advantage: normalise the advantages of each minibatch (over its agent samples)
+    :param ent_coef: entropy coefficient
+    :param vf_coef: value-loss coefficient
+    :param max_grad_norm: gradient clipping of the policy phase
+    :param use_sde: not supported (must be ``False``; kept for SB3's signature)
+    :param sde_sample_freq: unused
+    :param rollout_buffer_class: the buffer class (default :class:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer`)
+    :param rollout_buffer_kwargs: its extra keyword arguments
+    :param target_kl: early stopping of the policy phase at this approximate KL
+    :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` (team returns)
+    :param tensorboard_log: tensorboard log folder
+    :param policy_kwargs: extra arguments of the policy (see :class:`~sb3_ma3po.mappo.policies.MAPPOPolicy`)
+    :param verbose: 0, 1 or 2
+    :param seed: random seed (torch, numpy, the env copies)
+    :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``
+    :param share_parameters: one actor for all agents with an agent one-hot (default, as MAPPO and the
+        thesis' ablation 5.1.1) or one per agent (batched, no Python loop over agents)
+    :param _init_setup_model: whether to build the networks at creation
     """
 
-    # MA3PO's arguments that MAPPO does not have
-    intrinsic_arguments: ClassVar[tuple[str, ...]] = ("use_intrinsic", "intrinsic_coef", "intrinsic_lr", "meta_samples")
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    default_rollout_buffer_class: ClassVar[type[MAPPORolloutBuffer]] = MAPPORolloutBuffer
+    policy: MAPPOPolicy
+    rollout_buffer: MAPPORolloutBuffer
 
-    def __init__(self, policy: str | type[MA3POPolicy], env: GymEnv | str, **kwargs: Any):
-        for name in self.intrinsic_arguments:
-            if name in kwargs:
-                raise TypeError(f"MAPPO has no {name!r}: it is MA3PO without the intrinsic part (use MA3PO for that).")
-        super().__init__(policy, env, use_intrinsic=False, **kwargs)
+    def __init__(
+        self,
+        policy: str | type[MAPPOPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        share_parameters: bool = True,
+        _init_setup_model: bool = True,
+    ):
+        env, ma_env = self._team_env(env, seed)
+        if use_sde:
+            raise ValueError(f"{type(self).__name__} does not support gSDE (use_sde=True); its actors are Gaussian.")
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=ent_coef,
+            vf_coef=vf_coef,
+            max_grad_norm=max_grad_norm,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            rollout_buffer_class=rollout_buffer_class,
+            rollout_buffer_kwargs=rollout_buffer_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            monitor_wrapper=False,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            _init_setup_model=False,
+            supported_action_spaces=(spaces.Box,),
+        )
+        self.batch_size = batch_size
+        self.n_epochs = n_epochs
+        self.clip_range = clip_range
+        self.clip_range_vf = clip_range_vf
+        self.normalize_advantage = normalize_advantage
+        self.target_kl = target_kl
+        self.share_parameters = share_parameters
+        self._set_team(ma_env)
+        if ma_env is not None:
+            rollout_size = n_steps * ma_env.n_envs
+            if batch_size < 1 or (normalize_advantage and batch_size < 2):
+                raise ValueError(f"batch_size must be at least {2 if normalize_advantage else 1}, got {batch_size}.")
+            if batch_size > rollout_size:
+                raise ValueError(
+                    f"batch_size={batch_size} is larger than the rollout: n_steps * n_envs = {n_steps} * {ma_env.n_envs} "
+                    f"= {rollout_size} joint transitions. Lower batch_size or raise n_steps / n_envs."
+                )
+        if _init_setup_model:
+            self._setup_model()
+
+    # --- setup ------------------------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        self._setup_team_model()
+        self.clip_range = FloatSchedule(self.clip_range)
+        if self.clip_range_vf is not None:
+            if isinstance(self.clip_range_vf, (float, int)) and self.clip_range_vf <= 0:
+                raise ValueError("clip_range_vf must be positive, pass None to deactivate value clipping.")
+            self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+        buffer_class = self.rollout_buffer_class or self.default_rollout_buffer_class
+        self.rollout_buffer = buffer_class(
+            self.n_steps,
+            self.observation_space,
+            self.action_space,
+            device=self.device,
+            gamma=self.gamma,
+            gae_lambda=self.gae_lambda,
+            n_envs=self.n_envs // self.n_agents,  # env copies (SB3's n_envs counts VecEnv rows)
+            n_agents=self.n_agents,
+            state_dim=self.state_dim,
+            **self._rollout_buffer_kwargs(),
+        )
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space,
+            self.action_space,
+            self.lr_schedule,
+            share_parameters=self.share_parameters,
+            **self._team_policy_kwargs(),
+            **self.policy_kwargs,
+        )
+        self.policy = self.policy.to(self.device)
+
+    def _rollout_buffer_kwargs(self) -> dict[str, Any]:
+        """The buffer's keyword arguments: the user's ``rollout_buffer_kwargs`` (subclasses add theirs)."""
+        return dict(self.rollout_buffer_kwargs)
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], []
+
+    # --- rollouts ---------------------------------------------------------------------------------
+    def _obs_tensor(self, obs: np.ndarray) -> th.Tensor:
+        """VecEnv rows ``(n_envs * n_agents, obs_dim)`` → ``(n_envs, n_agents, obs_dim)`` tensor."""
+        return rows_to_copies(th.as_tensor(obs, dtype=th.float32, device=self.device), self.n_agents)  # type: ignore[arg-type]
+
+    def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
+        """The critics' values the buffer stores for a step, by :meth:`MAPPORolloutBuffer.add` argument."""
+        return {"value": self.policy.predict_values(states)}
+
+    def _time_limit_truncations(self, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+        """``(n_envs, n_agents)``: whether each row's episode ended at a time limit in this step."""
+        if not dones.any():
+            return np.zeros((len(dones) // self.n_agents, self.n_agents), dtype=bool)  # type: ignore[operator]
+        truncated = np.array([bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos)])
+        return rows_to_copies(truncated, self.n_agents)  # type: ignore[arg-type]
+
+    def _time_limit_bootstrap(self, truncated: np.ndarray, infos: list[dict]) -> dict[str, np.ndarray]:
+        """``γ V(terminal state)`` of every agent of a copy whose episode hit its time limit (else 0).
+
+        :param truncated: ``(n_envs, n_agents)`` whether the agent's row reports a time-limit truncation
+        """
+        bootstrap = np.zeros(truncated.shape, dtype=np.float32)
+        copies = np.flatnonzero(truncated.any(axis=1))
+        if copies.size:
+            states = np.stack([infos[c * self.n_agents]["terminal_state"] for c in copies])
+            with th.no_grad():
+                values = self.policy.predict_values(th.as_tensor(states, device=self.device))
+            bootstrap[copies] = self.gamma * values.cpu().numpy()
+        return {"bootstrap": bootstrap}
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        n_rollout_steps: int,
+    ) -> bool:
+        """Fill the buffer with ``n_rollout_steps`` steps of every env copy (joint transitions).
+
+        Unlike SB3's loop, the values come from the centralised critic on the global states that go with the
+        observations, the buffer gets one team reward per copy, and ``num_timesteps`` counts joint steps.
+        """
+        assert self._last_obs is not None, "No previous observation was provided"
+        assert isinstance(rollout_buffer, MAPPORolloutBuffer)
+        ma_env = find_ma_vec_env(env)
+        policy = self.policy
+        policy.set_training_mode(False)
+        low, high = self.action_space.low, self.action_space.high
+        n_steps = 0
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        while n_steps < n_rollout_steps:
+            states = ma_env.states  # the global states that go with self._last_obs
+            with th.no_grad():
+                obs_tensor = self._obs_tensor(self._last_obs)  # type: ignore[arg-type]
+                actions_tensor, log_probs = policy.actor.sample(obs_tensor)
+                values = self._rollout_values(obs_tensor, th.as_tensor(states, device=self.device))
+            actions = actions_tensor.cpu().numpy()
+            new_obs, rewards, dones, infos = env.step(np.clip(copies_to_rows(actions), low, high))
+            self.num_timesteps += ma_env.n_envs  # joint env steps
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+
+            truncated = self._time_limit_truncations(dones, infos)
+            rollout_buffer.add(
+                rows_to_copies(self._last_obs, self.n_agents),  # type: ignore[arg-type]
+                actions,
+                ma_env.team_rewards(rewards),
+                first_rows(self._last_episode_starts, self.n_agents),  # type: ignore[arg-type]
+                log_probs,
+                states,
+                **values,
+                **self._time_limit_bootstrap(truncated, infos),
+            )
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+
+        with th.no_grad():
+            last_values = self._rollout_values(self._obs_tensor(new_obs), th.as_tensor(ma_env.states, device=self.device))
+        rollout_buffer.compute_returns_and_advantage(last_values, first_rows(dones, self.n_agents))
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    # --- training ---------------------------------------------------------------------------------
+    def _before_policy_phase(self) -> None:
+        """Hook: runs at the start of :meth:`train`, before the PPO epochs (MA3PO: intrinsic rewards, proxy GAE)."""
+
+    def _actor_advantages(self, batch: Any) -> th.Tensor:
+        """Hook: the ``(B, n_agents)`` advantages that train the actors (MAPPO: the centralised critic's GAE)."""
+        return batch.advantages
+
+    def _extra_loss(self, batch: Any, clip_range_vf: float | None) -> th.Tensor | None:
+        """Hook: a loss added to each minibatch's PPO loss (MA3PO: its proxy critics' regression)."""
+        return None
+
+    def _after_policy_phase(self) -> None:
+        """Hook: runs after the PPO epochs, before the logging (MA3PO: the meta step on ``η``)."""
+
+    def train(self) -> None:
+        """The PPO epochs: each minibatch of joint transitions trains every actor and the centralised critic."""
+        policy = self.policy
+        buffer = self.rollout_buffer
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        clip_range_vf = (
+            self.clip_range_vf(self._current_progress_remaining) if self.clip_range_vf is not None else None  # type: ignore[operator]
+        )
+        self._before_policy_phase()
+
+        entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
+        approx_kl_divs: list[float] = []
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for batch in buffer.get(self.batch_size):
+                # Actors: the clipped surrogate on every agent sample of the minibatch
+                mean, log_std = policy.actor.distribution(batch.observations)
+                log_prob = policy.actor.log_prob_of(mean, log_std, batch.actions)
+                advantages = self._actor_advantages(batch)
+                if self.normalize_advantage and advantages.numel() > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                policy_loss = -clipped_surrogate(log_prob, batch.old_log_prob, advantages, clip_range)
+                entropy_loss = -policy.actor.entropy().mean()
+                # Centralised critic: regression on the GAE returns
+                critic_loss = value_loss(policy.predict_values(batch.states), batch.old_values, batch.returns, clip_range_vf)
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * critic_loss
+                extra = self._extra_loss(batch, clip_range_vf)
+                if extra is not None:
+                    loss = loss + extra
+
+                # Early stopping on the approximate KL (SB3's estimator), before the step
+                with th.no_grad():
+                    log_ratio = log_prob - batch.old_log_prob
+                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).item()
+                    clip_fractions.append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()).item())
+                approx_kl_divs.append(approx_kl_div)
+                pg_losses.append(policy_loss.item())
+                value_losses.append(critic_loss.item())
+                entropy_losses.append(entropy_loss.item())
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                    break
+
+                # One clipped gradient step on actors and critic(s)
+                policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(policy.policy_phase_parameters(), self.max_grad_norm)
+                policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+
+        self._after_policy_phase()
+
+        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+        self.logger.record("train/value_loss", np.mean(value_losses))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance", explained_variance(buffer.values.ravel(), buffer.returns.ravel()))
+        self.logger.record("train/std", th.exp(policy.actor.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
 
     def learn(
         self: SelfMAPPO,
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 1,
-        tb_log_name: str = "MAPPO",
+        tb_log_name: str = "",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMAPPO:
-        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        """Train for ``total_timesteps`` **joint** env steps (one step of one env copy, all agents)."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )

@@ -1,11 +1,11 @@
 """Env copies of a PettingZoo ``ParallelEnv`` as one vector env with a row per (copy, agent).
 
-:class:`TeamVectorEnv` does what SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` do
+:class:`ParallelEnvCopies` does what SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` do
 (same row layout, same auto-reset, same ``terminal_observation``), fixes what they get wrong for
-centralised training (``shared/ANCHORS.md``, "SuperSuit 3.11 + SB3 2.9.2"), and does it in one pass over
+centralised training (``docs/algorithm.md``, §SuperSuit and SB3), and does it in one pass over
 the agents instead of three layers:
 
-- unequal agent spaces are padded in place (:mod:`sb3_ma3po.common.padding`), no AEC round trip, and
+- unequal agent spaces are padded in place (:mod:`sb3_ma3po.common.vec_env.padding`), no AEC round trip, and
   the padded action dimensions are cut off before the env sees them;
 - every row gets its own ``info`` dict (MaMuJoCo hands one shared dict to all agents, so SuperSuit's
   ``terminal_observation`` was the last agent's for everybody);
@@ -43,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 
-from sb3_ma3po.common.padding import AgentPadding
+from sb3_ma3po.common.vec_env.padding import AgentPadding
 
 ParallelEnvFactory = Callable[[], ParallelEnv]
 # Where the global state comes from: the env's state() if it has one ("auto"), always ("env"), or the agents'
@@ -64,18 +64,18 @@ def _state_space_of(env: ParallelEnv) -> spaces.Box | None:
     return spaces.Box(-np.inf, np.inf, shape=(state.size,), dtype=np.float32)
 
 
-class TeamVectorEnv:
-    """``n_copies`` copies of a cooperative parallel env; row ``c * n_agents + k`` is agent ``k`` of copy ``c``.
+class ParallelEnvCopies:
+    """``n_envs`` copies of a cooperative parallel env; row ``c * n_agents + k`` is agent ``k`` of copy ``c``.
 
     :param env_fn: builds one PettingZoo ``ParallelEnv``
-    :param n_copies: number of env copies (0 builds none: a template that only knows the spaces)
+    :param n_envs: number of env copies (0 builds none: a template that only knows the spaces)
     :param probe: an env already built by ``env_fn``; it reads the spaces and becomes copy 0
     :param global_state: ``"auto"`` (``env.state()`` if the env has one, else the agents' observations
         concatenated), ``"env"`` (``env.state()``; an error if there is none) or ``"observations"``
     """
 
     def __init__(
-        self, env_fn: ParallelEnvFactory, n_copies: int, probe: ParallelEnv | None = None, global_state: str = "auto"
+        self, env_fn: ParallelEnvFactory, n_envs: int, probe: ParallelEnv | None = None, global_state: str = "auto"
     ) -> None:
         if global_state not in GLOBAL_STATES:
             raise ValueError(f"global_state must be one of {GLOBAL_STATES}, got {global_state!r}.")
@@ -94,8 +94,8 @@ class TeamVectorEnv:
         )
         self.possible_agents = names
         self.n_agents = len(names)
-        self.n_copies = int(n_copies)
-        self.num_envs = self.n_copies * self.n_agents
+        self.n_envs = int(n_envs)
+        self.num_envs = self.n_envs * self.n_agents
         self.observation_space = self.padding.observation_space
         self.action_space = self.padding.action_space
         self.metadata = dict(getattr(env, "metadata", None) or {})
@@ -111,18 +111,15 @@ class TeamVectorEnv:
             -np.inf, np.inf, shape=(sum(self.padding.obs_dims),), dtype=np.float32
         )
         self.reset_infos: list[dict] = [{} for _ in range(self.num_envs)]
-        self._agent_slots = [(name, k, dim) for k, (name, dim) in enumerate(zip(names, self.padding.obs_dims))]
-        self._action_lengths = dict(zip(names, self.padding.act_dims))
-        self._agent_row = {name: k for k, name in enumerate(names)}
         self._observation_mask = self.padding.observation_mask
         self._envs: list[ParallelEnv] | None = None
-        self._probe: ParallelEnv | None = env if self.n_copies > 0 else None
+        self._probe: ParallelEnv | None = env if self.n_envs > 0 else None
         if self._probe is None:
             env.close()
-        self._last_states = np.zeros((self.n_copies, self.state_space.shape[0]), dtype=np.float32)
+        self._last_states = np.zeros((self.n_envs, self.state_space.shape[0]), dtype=np.float32)
         self._warned_stale_state = False
-        self._returns = np.zeros(self.n_copies)
-        self._lengths = np.zeros(self.n_copies, dtype=np.int64)
+        self._returns = np.zeros(self.n_envs)
+        self._lengths = np.zeros(self.n_envs, dtype=np.int64)
         self._t_start = time.time()
 
     # --- lazily built envs, never pickled -----------------------------------------------------------
@@ -137,7 +134,7 @@ class TeamVectorEnv:
         """The env copies (built on first use)."""
         if self._envs is None:
             first = [self._probe] if self._probe is not None else []
-            self._envs = first + [self._env_fn() for _ in range(self.n_copies - len(first))]
+            self._envs = first + [self._env_fn() for _ in range(self.n_envs - len(first))]
             self._probe = None
             for env in self._envs:
                 if list(env.possible_agents) != self.possible_agents:
@@ -182,7 +179,7 @@ class TeamVectorEnv:
         """Reset every copy; copy ``c`` gets ``seed + c`` (or ``seed[c]`` for a list of seeds)."""
         envs = self.envs
         if seed is None or isinstance(seed, (int, np.integer)):
-            seeds = [None if seed is None else int(seed) + c for c in range(self.n_copies)]
+            seeds = [None if seed is None else int(seed) + c for c in range(self.n_envs)]
         else:
             seeds = list(seed)
         n = self.n_agents
@@ -191,7 +188,7 @@ class TeamVectorEnv:
         for c, env in enumerate(envs):
             observations, env_infos = env.reset(seed=seeds[c], options=options)
             rows = obs[c * n : (c + 1) * n]
-            self._write_observations(observations, rows)
+            self.padding.write_observations(observations, rows)
             copy_infos = [dict(env_infos.get(a, ())) for a in self.possible_agents]
             copy_infos[0]["state"] = self._state(c, env, rows)
             infos.extend(copy_infos)
@@ -200,18 +197,11 @@ class TeamVectorEnv:
         self.reset_infos = infos
         return obs, infos
 
-    def _write_observations(self, observations: dict, rows: np.ndarray) -> None:
-        for name, k, dim in self._agent_slots:
-            observation = observations.get(name)
-            if observation is not None:  # an agent that left keeps a zero row (black death)
-                rows[k, :dim] = observation
-
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         actions = np.asarray(actions)
         n = self.n_agents
         names = self.possible_agents
-        action_lengths = self._action_lengths
-        agent_row = self._agent_row
+        padding = self.padding
         obs = np.zeros((self.num_envs, self.padding.obs_dim), dtype=np.float32)
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         terminations = np.zeros(self.num_envs, dtype=bool)
@@ -219,10 +209,10 @@ class TeamVectorEnv:
         infos: list[dict] = []
         for c, env in enumerate(self.envs):
             first = c * n
-            env_actions = {a: actions[first + agent_row[a], : action_lengths[a]] for a in env.agents}
+            env_actions = padding.agent_actions(actions[first : first + n], env.agents)  # padding cut off
             observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
             rows = obs[first : first + n]
-            self._write_observations(observations, rows)
+            padding.write_observations(observations, rows)  # an agent that left keeps a zero row (black death)
             copy_rewards = rewards[first : first + n]
             for k, name in enumerate(names):
                 copy_rewards[k] = env_rewards.get(name, 0.0)
@@ -270,7 +260,7 @@ class TeamVectorEnv:
         self._lengths[c] = 0
         new_observations, reset_infos = env.reset()
         rows[:] = 0.0
-        self._write_observations(new_observations, rows)
+        self.padding.write_observations(new_observations, rows)
         copy_infos[0]["state"] = self._state(c, env, rows)
         for k, name in enumerate(self.possible_agents):
             self.reset_infos[first + k] = dict(reset_infos.get(name, ()))

@@ -1,6 +1,6 @@
 """The meta-gradient of MA3PO: how the intrinsic reward ``η`` should change to increase ``J^PPO``.
 
-``shared/SPEC.md``, "One iteration", step 5 (thesis eq. 4.5-4.7):
+``docs/algorithm.md``, §Meta-gradient (thesis eq. 4.5-4.7):
 
 1. ``d = ∇_θ J^PPO(θ_upd)``: the gradient of the clipped surrogate with the *extrinsic* advantage
    ``Â^ex``, ratio ``π_θupd / π_θold`` (eq. 4.6 is exactly this gradient) — :func:`ppo_objective_gradient`;
@@ -16,17 +16,31 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch as th
 from torch import nn
 from torch.func import functional_call, jvp
 
+from sb3_ma3po.mappo.mappo import clipped_surrogate
+
 Parameters = dict[str, th.Tensor]
 
 
-def clipped_surrogate(log_prob: th.Tensor, old_log_prob: th.Tensor, advantages: th.Tensor, clip_range: float) -> th.Tensor:
-    """PPO's clipped objective ``mean min(c·A, clip(c, 1 ± ε)·A)`` with ``c = π / π_old`` (thesis eq. 3.1)."""
-    ratio = th.exp(log_prob - old_log_prob)
-    return th.min(ratio * advantages, th.clamp(ratio, 1 - clip_range, 1 + clip_range) * advantages).mean()
+@dataclass
+class Linearization:
+    """The policy step linearised around ``θ_old``: what the meta-gradient differentiates (step 2 above).
+
+    :param old_params: ``θ_old``, the actor's parameters that collected the samples (by name)
+    :param observations: ``(N, n_agents, obs_dim)`` the samples' observations
+    :param actions: ``(N, n_agents, act_dim)`` their actions
+    :param step_size: ``α``, the learning rate of the policy step
+    """
+
+    old_params: Parameters
+    observations: th.Tensor
+    actions: th.Tensor
+    step_size: float
 
 
 def ppo_objective_gradient(

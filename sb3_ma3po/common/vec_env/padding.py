@@ -9,12 +9,14 @@ padded to the largest agent:
   policies mask out of log-probabilities and entropy (``action_mask``).
 
 SuperSuit's ``pad_observations_v0`` / ``pad_action_space_v0`` do the same through a parallel→AEC→parallel
-round trip that costs 2.8x throughput on Hopper 3x1 (``shared/ANCHORS.md``); this module pads in place.
+round trip that costs 2.8x throughput on Hopper 3x1 (``docs/algorithm.md``, §SuperSuit and SB3); this module
+pads in place.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,3 +106,39 @@ class AgentPadding:
     def observation_mask(self) -> np.ndarray:
         """``(n_agents, obs_dim)`` bool: ``True`` where the entry is the agent's own observation."""
         return np.arange(self.obs_dim)[None, :] < np.asarray(self.obs_dims)[:, None]
+
+    # --- per-agent dicts <-> padded rows ---------------------------------------------------------------
+    def write_observations(self, observations: Mapping[str, np.ndarray], rows: np.ndarray) -> None:
+        """Write one env copy's ``{agent: observation}`` into its ``(n_agents, obs_dim)`` rows, zero-padded.
+
+        An agent missing from ``observations`` (one that left the episode) keeps its row as it is.
+        """
+        for k, (name, dim) in enumerate(zip(self.agent_names, self.obs_dims)):
+            observation = observations.get(name)
+            if observation is not None:
+                rows[k, :dim] = observation
+
+    def observation_rows(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """One env copy's ``{agent: observation}`` (every agent) as ``(n_agents, obs_dim)`` padded rows."""
+        missing = set(self.agent_names) - set(observations)
+        if missing:
+            raise ValueError(f"Need an observation for every agent; missing {sorted(missing)}.")
+        rows = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
+        self.write_observations(observations, rows)
+        return rows
+
+    def agent_actions(self, rows: np.ndarray, agents: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """One env copy's ``(n_agents, act_dim)`` padded action rows as ``{agent: action}``, padding cut off.
+
+        :param agents: the agents to include (those still in the episode); default every agent
+        """
+        index = self._agent_index
+        return {name: rows[index[name], : self._act_dim_of[name]] for name in (self.agent_names if agents is None else agents)}
+
+    @functools.cached_property
+    def _agent_index(self) -> dict[str, int]:
+        return {name: k for k, name in enumerate(self.agent_names)}
+
+    @functools.cached_property
+    def _act_dim_of(self) -> dict[str, int]:
+        return dict(zip(self.agent_names, self.act_dims))

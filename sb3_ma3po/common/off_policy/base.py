@@ -1,127 +1,31 @@
-"""The shared machinery of the off-policy baselines: a joint-transition replay buffer and the algorithm base."""
+"""The base of the off-policy baselines (MADDPG, FacMADDPG, COVDN, COMIX): SB3's ``OffPolicyAlgorithm`` on a team."""
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import polyak_update, should_collect_more_steps
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ma3po.common.callbacks import JointProgressBarCallback
+from sb3_ma3po.common.base_class import MultiAgentMixin
+from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
+from sb3_ma3po.common.off_policy.type_aliases import MultiAgentReplayBufferSamples
 from sb3_ma3po.common.save_util import SaveLoadMixin
-from sb3_ma3po.common.team import TeamMixin
-from sb3_ma3po.common.vec_env import find_ma_vec_env, make_ma_vec_env
+from sb3_ma3po.common.vec_env import find_ma_vec_env
+from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 
 SelfMultiAgentOffPolicy = TypeVar("SelfMultiAgentOffPolicy", bound="MultiAgentOffPolicyAlgorithm")
 
 
-class MultiAgentReplayBufferSamples(NamedTuple):
-    """``B`` joint transitions: per agent ``(B, n_agents, ...)``, per copy ``(B, ...)``."""
-
-    observations: th.Tensor
-    actions: th.Tensor  # scaled to [-1, 1]
-    next_observations: th.Tensor
-    states: th.Tensor
-    next_states: th.Tensor
-    rewards: th.Tensor  # team rewards
-    dones: th.Tensor  # 1 where the episode terminated (not at time limits)
-
-
-class MultiAgentReplayBuffer(ReplayBuffer):
-    """Replay buffer of joint transitions: every agent's observation and action, the global state before and
-    after, the team reward and a truncation-aware ``done``.
-
-    ``done`` is 1 only for terminations; at a time limit it is 0 and the next observation / state are the
-    terminal ones, so targets bootstrap through time limits (SB3's ``handle_timeout_termination``).
-    ``buffer_size`` counts joint transitions. Observations and rewards are stored unnormalised and
-    normalised at sampling time when the env is a ``VecNormalize`` (as SB3 does).
-
-    :param buffer_size: capacity in joint transitions
-    :param observation_space: the common (padded) per-agent observation space
-    :param action_space: the common (padded) per-agent action space
-    :param device: PyTorch device
-    :param n_agents: number of agents
-    :param state_dim: size of the global state
-    """
-
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_agents: int = 1,
-        state_dim: int = 1,
-    ):
-        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=1)
-        self.n_agents, self.state_dim = n_agents, state_dim
-        self.handle_timeout_termination = True  # what SB3's load_replay_buffer looks for
-        per_agent = (buffer_size, n_agents)
-        self.observations = np.zeros((*per_agent, *self.obs_shape), dtype=np.float32)
-        self.next_observations = np.zeros_like(self.observations)
-        self.actions = np.zeros((*per_agent, self.action_dim), dtype=np.float32)
-        self.states = np.zeros((buffer_size, state_dim), dtype=np.float32)
-        self.next_states = np.zeros_like(self.states)
-        self.rewards = np.zeros(buffer_size, dtype=np.float32)
-        self.dones = np.zeros(buffer_size, dtype=np.float32)
-
-    def add_joint(
-        self,
-        obs: np.ndarray,
-        next_obs: np.ndarray,
-        actions: np.ndarray,
-        states: np.ndarray,
-        next_states: np.ndarray,
-        rewards: np.ndarray,
-        dones: np.ndarray,
-    ) -> None:
-        """Store one step of ``E`` env copies: per agent ``(E, n_agents, ...)``, per copy ``(E, ...)``."""
-        n = len(rewards)
-        idx = (self.pos + np.arange(n)) % self.buffer_size
-        self.observations[idx] = obs
-        self.next_observations[idx] = next_obs
-        self.actions[idx] = actions
-        self.states[idx] = states
-        self.next_states[idx] = next_states
-        self.rewards[idx] = rewards
-        self.dones[idx] = dones
-        if self.pos + n >= self.buffer_size:
-            self.full = True
-        self.pos = (self.pos + n) % self.buffer_size
-
-    def add(self, *args: Any, **kwargs: Any) -> None:
-        raise TypeError("MultiAgentReplayBuffer stores joint transitions: use add_joint.")
-
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:  # type: ignore[override]
-        upper = self.buffer_size if self.full else self.pos
-        return self._get_samples(np.random.randint(0, upper, size=batch_size), env)
-
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiAgentReplayBufferSamples:  # type: ignore[override]
-        obs, next_obs, rewards = self.observations[batch_inds], self.next_observations[batch_inds], self.rewards[batch_inds]
-        if env is not None:
-            obs, next_obs = env.normalize_obs(obs), env.normalize_obs(next_obs)
-            rewards = env.normalize_reward(rewards).astype(np.float32)
-        data = (
-            obs,
-            self.actions[batch_inds],
-            next_obs,
-            self.states[batch_inds],
-            self.next_states[batch_inds],
-            rewards,
-            self.dones[batch_inds],
-        )
-        return MultiAgentReplayBufferSamples(*(self.to_torch(np.asarray(x, dtype=np.float32)) for x in data))
-
-
-class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm):
+class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgorithm):
     """Base of MADDPG, FacMADDPG, COVDN and COMIX: SB3's ``OffPolicyAlgorithm`` on a multi-agent VecEnv.
 
     - Rollouts store joint transitions (:class:`MultiAgentReplayBuffer`); ``num_timesteps``,
@@ -131,7 +35,9 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
     - Targets follow the online networks by Polyak averaging with ``tau`` after every gradient step.
     - ``train_freq`` counts env steps (each is one step of every copy), ``gradient_steps`` per training.
 
-    Subclasses set ``policy_aliases`` and implement ``train``.
+    Subclasses set ``policy_aliases``, :attr:`fixed_policy_kwargs` (what the algorithm fixes in its policy, e.g.
+    FacMADDPG's factored critic) and :attr:`aliases` (the policy's networks it reaches by name), and implement
+    ``train``.
 
     :param policy: ``"MlpPolicy"``
     :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` or a registered env id
@@ -155,6 +61,8 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
     :param _init_setup_model: whether to build the networks at creation
     """
 
+    fixed_policy_kwargs: ClassVar[dict[str, Any]] = {}
+    aliases: ClassVar[tuple[str, ...]] = ()
     policy: Any
     replay_buffer: MultiAgentReplayBuffer
 
@@ -181,9 +89,7 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        if isinstance(env, str):
-            env = make_ma_vec_env(env, n_envs=1, seed=seed)
-        ma_env = self._ma_env_of(env) if env is not None else None
+        env, ma_env = self._team_env(env, seed)
         super().__init__(
             policy,
             env,
@@ -217,10 +123,7 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
             self._setup_model()
 
     def _setup_model(self) -> None:
-        self._setup_lr_schedule()
-        self.set_random_seed(self.seed)
-        if self.env is not None:
-            self._check_team(self.env)
+        self._setup_team_model()
         self.replay_buffer = MultiAgentReplayBuffer(
             self.buffer_size,
             self.observation_space,
@@ -233,49 +136,26 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
             self.observation_space,
             self.action_space,
             self.lr_schedule,
-            n_agents=self.n_agents,
-            state_dim=self.state_dim,
-            action_mask=self.action_mask,
             share_parameters=self.share_parameters,
-            **self._extra_policy_kwargs(),
+            **self._team_policy_kwargs(),
+            **self.fixed_policy_kwargs,
             **self.policy_kwargs,
         ).to(self.device)
         self._convert_train_freq()
-        self._create_aliases()
+        for name in self.aliases:  # e.g. self.actor is self.policy.actor
+            setattr(self, name, getattr(self.policy, name))
 
-    def _create_aliases(self) -> None:
-        """Subclasses point ``self.actor`` / ``self.critic`` etc. at the policy's modules."""
-
-    def _extra_policy_kwargs(self) -> dict[str, Any]:
-        """What the algorithm fixes in its policy (e.g. FacMADDPG's factored critic)."""
-        return {}
-
-    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
-        callback = super()._init_callback(callback, progress_bar=False)
-        if progress_bar:  # SB3's bar counts rows; ours counts joint env steps
-            callback = CallbackList([callback, JointProgressBarCallback()])
-            callback.init_callback(self)
-        return callback
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), *self.aliases]
 
     # --- acting -----------------------------------------------------------------------------------
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray | dict[str, np.ndarray], tuple[np.ndarray, ...] | None]:
-        """Greedy decentralised actions (VecEnv rows, or a PettingZoo dict of one env copy); no exploration noise."""
-        return self._predict_team(observation, state, episode_start, deterministic)
-
     def _exploring_actions(self, n_rows: int) -> np.ndarray:
         """Scaled ``[-1, 1]`` actions: uniform before ``learning_starts``, then greedy + Gaussian noise."""
         if self.num_timesteps < self.learning_starts:
             return np.random.uniform(-1.0, 1.0, size=(n_rows, *self.action_space.shape)).astype(np.float32)
         with th.no_grad():
             obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
-            scaled = self.policy.greedy_scaled_actions(obs.reshape(-1, self.n_agents, obs.shape[-1]))
-        scaled = scaled.reshape(n_rows, -1).cpu().numpy()
+            scaled = copies_to_rows(self.policy.greedy_scaled_actions(rows_to_copies(obs, self.n_agents))).cpu().numpy()
         if self.exploration_noise > 0:
             scaled = scaled + self.exploration_noise * np.random.randn(*scaled.shape).astype(np.float32)
         return np.clip(scaled, -1.0, 1.0)
@@ -320,7 +200,7 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
             next_obs = np.array(next_obs, dtype=np.float32)
             next_states = ma_env.states.copy()
             terminated = np.zeros(n, dtype=np.float32)
-            for c in np.flatnonzero(dones.reshape(n, A)[:, 0]):
+            for c in np.flatnonzero(first_rows(dones, A)):
                 first = c * A
                 for row in range(first, first + A):
                     terminal = infos[row]["terminal_observation"]
@@ -330,9 +210,9 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
                 num_collected_episodes += 1
                 self._episode_num += 1
             replay_buffer.add_joint(  # type: ignore[attr-defined]
-                np.asarray(last_obs, dtype=np.float32).reshape(n, A, -1),
-                next_obs.reshape(n, A, -1),
-                scaled_actions.reshape(n, A, -1),
+                rows_to_copies(np.asarray(last_obs, dtype=np.float32), A),
+                rows_to_copies(next_obs, A),
+                rows_to_copies(scaled_actions, A),
                 states,
                 next_states,
                 ma_env.team_rewards(np.asarray(rewards)),
@@ -347,6 +227,16 @@ class MultiAgentOffPolicyAlgorithm(TeamMixin, SaveLoadMixin, OffPolicyAlgorithm)
                 self.dump_logs()
         callback.on_rollout_end()
         return RolloutReturn(num_collected_steps * n, num_collected_episodes, continue_training)
+
+    # --- training ---------------------------------------------------------------------------------
+    def _td_target(self, data: MultiAgentReplayBufferSamples) -> th.Tensor:
+        """``y = r + γ (1 − done) Q'_tot(s', z', greedy'(z'))`` from the target networks (``done`` only at
+        terminations: time limits bootstrap)."""
+        policy = self.policy
+        with th.no_grad():
+            next_actions = policy.greedy_scaled_actions(data.next_observations, target=True)
+            next_q = policy.q_total(data.next_observations, next_actions, data.next_states, target=True)
+            return data.rewards + (1.0 - data.dones) * self.gamma * next_q
 
     def _soft_update(self, online: th.nn.Module, target: th.nn.Module) -> None:
         polyak_update(online.parameters(), target.parameters(), self.tau)

@@ -13,9 +13,9 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
-from sb3_ma3po.common.indexing import copy_of_row, first_row_of_copy
-from sb3_ma3po.common.padding import AgentPadding
-from sb3_ma3po.common.team_vec_env import TeamVectorEnv
+from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
+from sb3_ma3po.common.vec_env.padding import AgentPadding
+from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
 
 # Attributes that are the same in every copy, answered from the template (also in subprocess mode).
 _STATIC_ATTRIBUTES = ("render_mode", "metadata", "possible_agents", "state_space", "padding")
@@ -25,7 +25,7 @@ class MultiAgentVecEnv(VecEnv):
     """An SB3 ``VecEnv`` over ``n_envs`` copies of a cooperative multi-agent env, one row per (copy, agent).
 
     Build it with :func:`make_ma_vec_env`. Row ``i`` is env copy ``i // n_agents``, agent ``i % n_agents``
-    (SuperSuit's layout; see :mod:`sb3_ma3po.common.indexing`), so ``num_envs == n_envs * n_agents`` and
+    (SuperSuit's layout; see :mod:`sb3_ma3po.common.vec_env.indexing`), so ``num_envs == n_envs * n_agents`` and
     any SB3 algorithm sees one single-agent env per row (parameter-shared independent learning). On top of
     that it gives a centralised critic what it needs:
 
@@ -39,14 +39,16 @@ class MultiAgentVecEnv(VecEnv):
       to each agent (padded action dimensions never reach the env);
     - :meth:`seed` / ``reset(seed=...)``: copy ``c`` is seeded with ``seed + c``.
 
-    :param vec: the copies: a :class:`TeamVectorEnv` (in process) or SuperSuit's ``ProcConcatVec`` of
+    :param vec: the copies: a :class:`ParallelEnvCopies` (in process) or SuperSuit's ``ProcConcatVec`` of
         them (subprocesses)
-    :param template: a :class:`TeamVectorEnv` of the same env, for the spaces
+    :param template: a :class:`ParallelEnvCopies` of the same env, for the spaces
     :param n_envs: number of env copies
     :param env_id: the registered id it was built from, if any
     """
 
-    def __init__(self, vec: TeamVectorEnv | ProcConcatVec, template: TeamVectorEnv, n_envs: int, env_id: str | None = None):
+    def __init__(
+        self, vec: ParallelEnvCopies | ProcConcatVec, template: ParallelEnvCopies, n_envs: int, env_id: str | None = None
+    ):
         self._vec = vec
         self._template = template
         self._multiprocess = isinstance(vec, ProcConcatVec)
@@ -79,7 +81,7 @@ class MultiAgentVecEnv(VecEnv):
 
     def team_rewards(self, rewards: np.ndarray) -> np.ndarray:
         """The team reward of each copy, ``(n_envs,)``, from the per-row rewards of a step (their mean)."""
-        return rewards.reshape(self.n_envs, self.n_agents).mean(axis=1)
+        return rows_to_copies(rewards, self.n_agents).mean(axis=1)
 
     def __repr__(self) -> str:
         return (
@@ -117,7 +119,7 @@ class MultiAgentVecEnv(VecEnv):
 
     def _reset_subprocesses(self, seeds: list[int | None], options: dict | None) -> tuple[np.ndarray, list[dict]]:
         # SuperSuit's ProcConcatVec.reset seeds worker p with seed + p, so copies of different workers
-        # collide; each worker here is a TeamVectorEnv seeding its copies first + j: send it its first seed.
+        # collide; each worker here is a ParallelEnvCopies seeding its copies first + j: send it its first seed.
         proc = self._vec
         for worker, pipe in enumerate(proc.pipes):
             first, end = (copy_of_row(row, self.n_agents) for row in proc.idx_starts[worker : worker + 2])
@@ -287,13 +289,13 @@ def make_ma_vec_env(
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)
     if n_workers <= 1:
-        vec: TeamVectorEnv | ProcConcatVec = TeamVectorEnv(factory, n_envs, probe=probe, global_state=global_state)
+        vec: ParallelEnvCopies | ProcConcatVec = ParallelEnvCopies(factory, n_envs, probe=probe, global_state=global_state)
         template = vec
     else:
-        template = TeamVectorEnv(factory, 0, probe=probe, global_state=global_state)
+        template = ParallelEnvCopies(factory, 0, probe=probe, global_state=global_state)
         sizes = _worker_sizes(n_envs, n_workers)
         vec = ProcConcatVec(
-            [functools.partial(TeamVectorEnv, factory, size, global_state=global_state) for size in sizes],
+            [functools.partial(ParallelEnvCopies, factory, size, global_state=global_state) for size in sizes],
             template.observation_space,
             template.action_space,
             n_envs * template.n_agents,

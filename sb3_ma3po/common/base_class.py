@@ -1,0 +1,119 @@
+"""What every algorithm of the package knows of its team: set-up from a multi-agent env, checks, acting."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+
+from sb3_ma3po.common.callbacks import JointProgressBarCallback
+from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
+from sb3_ma3po.common.vec_env.padding import AgentPadding
+
+
+class MultiAgentMixin:
+    """For SB3 algorithms on a :class:`~sb3_ma3po.MultiAgentVecEnv` (it comes before the SB3 base class).
+
+    - :meth:`_team_env`: a registered env id becomes a one-copy env; anything but a multi-agent env is refused;
+    - the team's sizes (agent count and names, per-agent observation / action sizes, state size, action
+      mask) are taken from the env at creation, saved with the model and checked against every new env;
+    - ``predict`` takes VecEnv rows or a PettingZoo dict ``{agent: observation}`` of one env copy;
+    - ``progress_bar=True`` counts joint env steps.
+
+    SB3's own ``n_envs`` keeps its meaning, VecEnv rows (``n_envs * n_agents`` of the env's copies).
+    """
+
+    n_agents: int | None
+    policy: Any
+    observation_space: Any
+
+    @staticmethod
+    def _ma_env_of(env: GymEnv) -> MultiAgentVecEnv:
+        try:
+            return find_ma_vec_env(env)  # type: ignore[arg-type]
+        except TypeError:
+            raise TypeError(
+                f"This algorithm needs a multi-agent env, got {type(env).__name__}: build it with "
+                "sb3_ma3po.make_ma_vec_env(env_id_or_parallel_env_factory, n_envs=...) (it may be wrapped, e.g. "
+                "in VecNormalize). For single-agent envs use SB3's own algorithms."
+            ) from None
+
+    @classmethod
+    def _team_env(cls, env: GymEnv | str | None, seed: int | None) -> tuple[GymEnv | None, MultiAgentVecEnv | None]:
+        """The env to give SB3 (a registered id becomes a one-copy env) and the multi-agent env inside it."""
+        if isinstance(env, str):
+            env = make_ma_vec_env(env, n_envs=1, seed=seed)
+        return env, (cls._ma_env_of(env) if env is not None else None)
+
+    def _set_team(self, ma_env: MultiAgentVecEnv | None) -> None:
+        self.n_agents = ma_env.n_agents if ma_env else None
+        self.agent_names = ma_env.agent_names if ma_env else None
+        self.agent_obs_dims = ma_env.padding.obs_dims if ma_env else None
+        self.agent_act_dims = ma_env.padding.act_dims if ma_env else None
+        self.state_dim = ma_env.state_dim if ma_env else None
+        self.action_mask = ma_env.action_mask if ma_env else None
+
+    def _check_team(self, env: GymEnv) -> MultiAgentVecEnv:
+        ma_env = self._ma_env_of(env)
+        saved = (self.n_agents, tuple(self.agent_obs_dims or ()), tuple(self.agent_act_dims or ()), self.state_dim)
+        given = (ma_env.n_agents, ma_env.padding.obs_dims, ma_env.padding.act_dims, ma_env.state_dim)
+        if saved != given:
+            raise ValueError(
+                "The env does not fit this model: the model has (n_agents, observation sizes, action sizes, state size) "
+                f"= {saved}, the env has {given}."
+            )
+        return ma_env
+
+    def _setup_team_model(self) -> None:
+        """The first steps of every ``_setup_model``: learning-rate schedule, seeding, the env's team checked."""
+        self._setup_lr_schedule()  # type: ignore[attr-defined]
+        self.set_random_seed(self.seed)  # type: ignore[attr-defined]
+        if self.env is not None:  # type: ignore[attr-defined]
+            self._check_team(self.env)  # type: ignore[attr-defined]
+
+    def _team_policy_kwargs(self) -> dict[str, Any]:
+        """What every team policy is built with, besides the spaces and the learning-rate schedule."""
+        return {"n_agents": self.n_agents, "state_dim": self.state_dim, "action_mask": self.action_mask}
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        self._check_team(env)
+        super().set_env(env, force_reset)  # type: ignore[misc]
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        callback = super()._init_callback(callback, progress_bar=False)  # type: ignore[misc]
+        if progress_bar:  # SB3's bar counts rows; ours counts joint env steps
+            callback = CallbackList([callback, JointProgressBarCallback()])
+            callback.init_callback(self)  # type: ignore[arg-type]
+        return callback
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], tuple[np.ndarray, ...] | None]:
+        """Decentralised actions from per-agent observations (no exploration noise for the off-policy ones).
+
+        :param observation: rows in the VecEnv's layout ``(n_envs * n_agents, obs_dim)`` (agent ``i % n_agents``),
+            or a PettingZoo-style dict ``{agent: observation}`` of one env (unpadded observations)
+        :return: actions in the same form (a dict holds each agent's own, unpadded action), and ``None``
+        """
+        if not isinstance(observation, dict):
+            return self.policy.predict(observation, state, episode_start, deterministic)
+        padding = self._padding()
+        rows, _ = self.policy.predict(padding.observation_rows(observation), deterministic=deterministic)
+        return padding.agent_actions(rows), None
+
+    def _padding(self) -> AgentPadding:
+        """The team's padding, from the saved sizes (so a model loaded without an env can act on dicts)."""
+        assert self.agent_names is not None and self.agent_obs_dims is not None and self.agent_act_dims is not None
+        return AgentPadding(
+            agent_names=tuple(self.agent_names),
+            obs_dims=tuple(self.agent_obs_dims),
+            act_dims=tuple(self.agent_act_dims),
+            observation_space=self.observation_space,
+            action_space=self.action_space,  # type: ignore[attr-defined]
+        )

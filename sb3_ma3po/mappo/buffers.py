@@ -1,0 +1,192 @@
+"""MAPPO's rollout buffer: per-agent observations and actions, the global state, the centralised critic's GAE."""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_ma3po.mappo.type_aliases import MAPPORolloutBufferSamples
+
+
+def generalized_advantages(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_non_terminal: np.ndarray,
+    last_values: np.ndarray,
+    gamma: float,
+    gae_lambda: float,
+) -> np.ndarray:
+    """GAE(λ) (Schulman et al. 2016) over the first axis (time).
+
+    :param rewards: ``(T, ...)`` rewards, time-limit bootstraps already added
+    :param values: ``(T, ...)`` value estimates of the visited states
+    :param next_non_terminal: ``(T, ...)`` 0 where step ``t`` ended an episode, else 1 (broadcastable)
+    :param last_values: ``(...)`` value of the observation after the last step
+    :return: ``(T, ...)`` advantages; the returns are ``advantages + values``
+    """
+    advantages = np.zeros_like(values)
+    last_gae_lam = np.zeros_like(last_values)
+    next_values = last_values
+    for step in reversed(range(len(rewards))):
+        delta = rewards[step] + gamma * next_values * next_non_terminal[step] - values[step]
+        last_gae_lam = delta + gamma * gae_lambda * next_non_terminal[step] * last_gae_lam
+        advantages[step] = last_gae_lam
+        next_values = values[step]
+    return advantages
+
+
+class MAPPORolloutBuffer(RolloutBuffer):
+    """Rollout buffer of MAPPO: ``buffer_size`` steps of ``n_envs`` env copies of ``n_agents`` agents.
+
+    Per agent ``(T, n_envs, n_agents, ...)``: observations, actions, log-probabilities and the centralised
+    critic's values, advantages and returns; per copy ``(T, n_envs, ...)``: the global state, the team
+    reward, episode starts. The advantage is GAE from the centralised critic on the team reward
+    (:meth:`compute_returns_and_advantage`); time-limit truncations are bootstrapped from the value of the
+    terminal state, as SB3's PPO does (the algorithm passes ``γ·V(terminal)`` for truncated steps to
+    :meth:`add`). Minibatches are sets of joint transitions (one copy at one step, every agent), so
+    ``batch_size`` counts joint transitions, like every step counter of this package.
+
+    :param buffer_size: steps per env copy (``n_steps``)
+    :param observation_space: the common (padded) per-agent observation space
+    :param action_space: the common (padded) per-agent action space
+    :param device: PyTorch device
+    :param gae_lambda: λ of GAE
+    :param gamma: discount factor
+    :param n_envs: number of env copies
+    :param n_agents: number of agents
+    :param state_dim: size of the global state
+    """
+
+    samples_class: ClassVar[type] = MAPPORolloutBufferSamples
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        gae_lambda: float = 1,
+        gamma: float = 0.99,
+        n_envs: int = 1,
+        n_agents: int = 1,
+        state_dim: int = 1,
+    ):
+        self.n_agents = n_agents
+        self.state_dim = state_dim
+        super().__init__(buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs)
+
+    def reset(self) -> None:
+        per_copy = (self.buffer_size, self.n_envs)
+        per_agent = (*per_copy, self.n_agents)
+        self.observations = np.zeros((*per_agent, *self.obs_shape), dtype=np.float32)
+        self.actions = np.zeros((*per_agent, self.action_dim), dtype=np.float32)
+        self.log_probs = np.zeros(per_agent, dtype=np.float32)
+        self.states = np.zeros((*per_copy, self.state_dim), dtype=np.float32)
+        self.rewards = np.zeros(per_copy, dtype=np.float32)  # team reward
+        self.episode_starts = np.zeros(per_copy, dtype=np.float32)
+        self.values = np.zeros(per_agent, dtype=np.float32)
+        self.bootstrap = np.zeros(per_agent, dtype=np.float32)  # γ V(terminal state) at truncations
+        self.advantages = np.zeros(per_agent, dtype=np.float32)
+        self.returns = np.zeros(per_agent, dtype=np.float32)
+        self.last_dones = np.zeros(self.n_envs, dtype=np.float32)
+        self._flat: dict[str, th.Tensor] | None = None
+        self.generator_ready = False
+        self.pos = 0
+        self.full = False
+
+    def add(  # type: ignore[override]
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        episode_start: np.ndarray,
+        log_prob: th.Tensor,
+        state: np.ndarray,
+        value: th.Tensor,
+        bootstrap: np.ndarray,
+    ) -> None:
+        """Store one step of every copy.
+
+        :param obs: ``(n_envs, n_agents, obs_dim)`` observations
+        :param action: ``(n_envs, n_agents, act_dim)`` sampled (unclipped) actions
+        :param reward: ``(n_envs,)`` team rewards
+        :param episode_start: ``(n_envs,)`` whether ``obs`` starts an episode
+        :param log_prob: ``(n_envs, n_agents)`` log-probabilities of the actions
+        :param state: ``(n_envs, state_dim)`` global states
+        :param value: ``(n_envs, n_agents)`` centralised values
+        :param bootstrap: ``(n_envs, n_agents)`` ``γ V(terminal state)`` where the step hit a time limit, else 0
+        """
+        pos = self.pos
+        self.observations[pos] = obs
+        self.actions[pos] = action
+        self.log_probs[pos] = log_prob.cpu().numpy()
+        self.states[pos] = state
+        self.rewards[pos] = reward
+        self.episode_starts[pos] = episode_start
+        self.values[pos] = value.cpu().numpy()
+        self.bootstrap[pos] = bootstrap
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
+
+    def next_non_terminal(self) -> np.ndarray:
+        """``(T, n_envs, 1)``: 0 where step ``t`` ended the copy's episode, else 1."""
+        return 1.0 - np.concatenate([self.episode_starts[1:], self.last_dones[None]], axis=0)[..., None]
+
+    def compute_returns_and_advantage(self, last_values: dict[str, th.Tensor], dones: np.ndarray) -> None:  # type: ignore[override]
+        """The centralised critic's GAE and returns.
+
+        :param last_values: the algorithm's rollout values of the step after the last (``"value"``:
+            ``(n_envs, n_agents)``)
+        :param dones: ``(n_envs,)`` whether the last step ended an episode
+        """
+        self.last_dones = dones.astype(np.float32)
+        self.advantages = generalized_advantages(
+            self.rewards[..., None] + self.bootstrap,
+            self.values,
+            self.next_non_terminal(),
+            last_values["value"].cpu().numpy().astype(np.float32),
+            self.gamma,
+            self.gae_lambda,
+        )
+        self.returns = self.advantages + self.values
+        self._flat = None
+
+    def _flat_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of :attr:`samples_class`'s fields, ``(T, n_envs, ...)``."""
+        return {
+            "observations": self.observations,
+            "actions": self.actions,
+            "old_log_prob": self.log_probs,
+            "states": self.states,
+            "advantages": self.advantages,
+            "old_values": self.values,
+            "returns": self.returns,
+        }
+
+    def flat_tensors(self) -> dict[str, th.Tensor]:
+        """Every sample field as a tensor over the ``N = buffer_size * n_envs`` joint transitions (cached)."""
+        if self._flat is None:
+            n = self.buffer_size * self.n_envs
+            self._flat = {name: self.to_torch(a.reshape(n, *a.shape[2:])) for name, a in self._flat_arrays().items()}
+        return self._flat
+
+    def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:  # type: ignore[override]
+        """Minibatches of ``batch_size`` joint transitions, in a random order (all of them if ``None``)."""
+        assert self.full, "The rollout buffer is not full"
+        n = self.buffer_size * self.n_envs
+        self.flat_tensors()
+        indices = th.randperm(n, device=self.device)
+        batch_size = n if batch_size is None else batch_size
+        for start in range(0, n, batch_size):
+            yield self._get_samples(indices[start : start + batch_size])
+
+    def _get_samples(self, batch_inds: th.Tensor, env: VecNormalize | None = None) -> Any:  # type: ignore[override]
+        flat = self.flat_tensors()
+        return self.samples_class(*(flat[name][batch_inds] for name in self.samples_class._fields))
