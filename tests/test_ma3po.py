@@ -93,8 +93,15 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
 
     with th.no_grad():
         # the centralised critic gives each copy one value (repeated for its agents)
-        values = np.array([policy.predict_values(th.as_tensor(s["states"]))[:, 0].numpy() for s in recorder.steps])
-        last_values = policy.predict_values(th.as_tensor(recorder.last_states))[:, 0].numpy()
+        values = np.array(
+            [
+                policy.predict_values(th.as_tensor(s["states"]), th.as_tensor(s["obs"]).reshape(2, A, -1))[:, 0].numpy()
+                for s in recorder.steps
+            ]
+        )
+        last_values = policy.predict_values(
+            th.as_tensor(recorder.last_states), th.as_tensor(recorder.last_obs).reshape(2, A, -1)
+        )[:, 0].numpy()
         proxy_values = np.array(
             [policy.predict_proxy_values(th.as_tensor(s["obs"]).reshape(2, A, -1)).numpy() for s in recorder.steps]
         )
@@ -106,8 +113,9 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
     for t, s in enumerate(recorder.steps):
         for c in np.flatnonzero(truncated[t]):  # bootstrap the time limit from the terminal state / observations
             with th.no_grad():
-                rewards[t, c] += gamma * policy.predict_values(th.as_tensor(s["infos"][c * A]["terminal_state"]))[0].item()
                 terminal_obs = np.stack([s["infos"][c * A + k]["terminal_observation"] for k in range(A)])
+                terminal_state = th.as_tensor(s["infos"][c * A]["terminal_state"])
+                rewards[t, c] += gamma * policy.predict_values(terminal_state, th.as_tensor(terminal_obs))[0].item()
                 proxy_rewards[t, c] += gamma * policy.predict_proxy_values(th.as_tensor(terminal_obs)).numpy()
 
     expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)[..., None].repeat(A, axis=-1)

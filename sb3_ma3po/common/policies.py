@@ -70,11 +70,20 @@ class MultiAgentPolicy(BasePolicy):
         self.net_arch = net_arch
         self.activation_fn = activation_fn
 
-    def agent_mlp(self, in_features: int, out_features: int, hidden: list[int], output_gain: float = 1.0) -> AgentMLP:
+    def agent_mlp(
+        self,
+        in_features: int,
+        out_features: int,
+        hidden: list[int],
+        output_gain: float = 1.0,
+        ortho_init: bool = True,
+        input_layer_norm: bool = False,
+    ) -> AgentMLP:
         """A per-agent MLP of this team (shared with an agent id, or one per agent)."""
         return AgentMLP(
-            in_features, out_features, hidden, self.activation_fn, self.n_agents, self.share_parameters, output_gain
-        )
+            in_features, out_features, hidden, self.activation_fn, self.n_agents, self.share_parameters, output_gain,
+            ortho_init, input_layer_norm,
+        )  # fmt: skip
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -212,7 +212,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
         """The critics' values the buffer stores for a step, by :meth:`MAPPORolloutBuffer.add` argument."""
-        return {"value": self.policy.predict_values(states)}
+        return {"value": self.policy.predict_values(states, obs)}
 
     def _time_limit_truncations(self, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
         """``(n_envs, n_agents)``: whether each row's episode ended at a time limit in this step."""
@@ -220,6 +220,13 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             return np.zeros((len(dones) // self.n_agents, self.n_agents), dtype=bool)  # type: ignore[operator]
         truncated = np.array([bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos)])
         return rows_to_copies(truncated, self.n_agents)  # type: ignore[arg-type]
+
+    def _terminal_tensors(self, copies: np.ndarray, infos: list[dict]) -> tuple[th.Tensor, th.Tensor]:
+        """The terminal observations ``(k, n_agents, obs_dim)`` and states ``(k, state_dim)`` of ``copies``."""
+        A = self.n_agents
+        obs = np.stack([[infos[c * A + k]["terminal_observation"] for k in range(A)] for c in copies])
+        states = np.stack([infos[c * A]["terminal_state"] for c in copies])
+        return th.as_tensor(obs, dtype=th.float32, device=self.device), th.as_tensor(states, device=self.device)
 
     def _time_limit_bootstrap(self, truncated: np.ndarray, infos: list[dict]) -> dict[str, np.ndarray]:
         """``γ V(terminal state)`` of every agent of a copy whose episode hit its time limit (else 0).
@@ -229,9 +236,9 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         bootstrap = np.zeros(truncated.shape, dtype=np.float32)
         copies = np.flatnonzero(truncated.any(axis=1))
         if copies.size:
-            states = np.stack([infos[c * self.n_agents]["terminal_state"] for c in copies])
+            obs, states = self._terminal_tensors(copies, infos)
             with th.no_grad():
-                values = self.policy.predict_values(th.as_tensor(states, device=self.device))
+                values = self.policy.predict_values(states, obs)
             bootstrap[copies] = self.gamma * values.cpu().numpy()
         return {"bootstrap": bootstrap}
 
@@ -256,12 +263,16 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         n_steps = 0
         rollout_buffer.reset()
         callback.on_rollout_start()
+        state_normalizer = policy.centralized_critic.state_normalizer
         while n_steps < n_rollout_steps:
             states = ma_env.states  # the global states that go with self._last_obs
+            states_tensor = th.as_tensor(states, device=self.device)
+            if state_normalizer is not None:
+                state_normalizer.update(states_tensor)
             with th.no_grad():
                 obs_tensor = self._obs_tensor(self._last_obs)  # type: ignore[arg-type]
                 actions_tensor, log_probs = policy.actor.sample(obs_tensor)
-                values = self._rollout_values(obs_tensor, th.as_tensor(states, device=self.device))
+                values = self._rollout_values(obs_tensor, states_tensor)
             actions = actions_tensor.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(np.clip(copies_to_rows(actions), low, high))
             self.num_timesteps += ma_env.n_envs  # joint env steps
@@ -319,6 +330,9 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             self.clip_range_vf(self._current_progress_remaining) if self.clip_range_vf is not None else None  # type: ignore[operator]
         )
         self._before_policy_phase()
+        critic = policy.centralized_critic
+        if critic.value_normalizer is not None:  # ValueNorm: the statistics of this rollout's returns join in
+            critic.value_normalizer.update(th.as_tensor(buffer.returns, device=self.device))
 
         entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
         approx_kl_divs: list[float] = []
@@ -334,8 +348,13 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
                 policy_loss = -clipped_surrogate(log_prob, batch.old_log_prob, advantages, clip_range)
                 entropy_loss = -policy.actor.entropy().mean()
-                # Centralised critic: regression on the GAE returns
-                critic_loss = value_loss(policy.predict_values(batch.states), batch.old_values, batch.returns, clip_range_vf)
+                # Centralised critic: regression on the GAE returns (in its normalised units with ValueNorm)
+                critic_loss = value_loss(
+                    critic(batch.states, batch.observations),
+                    critic.normalize(batch.old_values),
+                    critic.normalize(batch.returns),
+                    clip_range_vf,
+                )
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * critic_loss
                 extra = self._extra_loss(batch, clip_range_vf)
                 if extra is not None:

@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_ma3po.common.policies import MultiAgentPolicy
-from sb3_ma3po.common.torch_layers import AgentMLP, mlp
+from sb3_ma3po.common.torch_layers import AgentMLP, RunningNormalizer, mlp
 
 LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -66,6 +66,75 @@ class GaussianActor(nn.Module):
         return actions, log_prob
 
 
+CRITIC_INPUTS = ("state", "agent_specific")
+
+
+class CentralizedCritic(nn.Module):
+    """The centralised critic ``V_ϕ``: one network for the whole team, one value per agent ``(..., n_agents)``.
+
+    Its input is the global state (``"state"``: every agent of a copy gets the same value) or the agent-specific
+    global state ``s ⊕ z^a ⊕ onehot(a)`` (``"agent_specific"``, Yu et al. 2022; the one-hot is the first layer's
+    learned agent bias). Optionally the state is normalised by running statistics (``normalize_state``: the
+    critic sees the raw state even under ``VecNormalize``, which normalises observations only) and the values
+    by running statistics of the returns (``normalize_value``, MAPPO's ValueNorm): the network then predicts
+    normalised values, :meth:`values` gives them in reward units.
+
+    :param state_dim: size of the global state
+    :param obs_dim: (padded) observation size
+    :param n_agents: number of agents
+    :param hidden: hidden layer sizes
+    :param activation_fn: activation
+    :param critic_input: ``"state"`` or ``"agent_specific"``
+    :param normalize_state: running normalisation of the state input (clipped to ±10, as VecNormalize)
+    :param normalize_value: running normalisation of the value targets
+    :param ortho_init: orthogonal init (SB3's gains) or PyTorch's default
+    :param layer_norm: a ``LayerNorm`` on the network's input
+    """
+
+    def __init__(
+        self,
+        state_dim: int,
+        obs_dim: int,
+        n_agents: int,
+        hidden: list[int],
+        activation_fn: type[nn.Module],
+        critic_input: str = "state",
+        normalize_state: bool = False,
+        normalize_value: bool = False,
+        ortho_init: bool = True,
+        layer_norm: bool = False,
+    ):
+        super().__init__()
+        if critic_input not in CRITIC_INPUTS:
+            raise ValueError(f"critic_input must be one of {CRITIC_INPUTS}, got {critic_input!r}.")
+        self.critic_input, self.n_agents = critic_input, n_agents
+        if critic_input == "state":
+            self.net: nn.Module = mlp(state_dim, 1, hidden, activation_fn, 1.0, ortho_init, layer_norm)
+        else:
+            self.net = AgentMLP(state_dim + obs_dim, 1, hidden, activation_fn, n_agents, True, 1.0, ortho_init, layer_norm)
+        self.state_normalizer = RunningNormalizer(state_dim, clip=10.0) if normalize_state else None
+        self.value_normalizer = RunningNormalizer(1) if normalize_value else None
+
+    def forward(self, states: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """The network's output ``(..., n_agents)`` for states ``(..., state_dim)`` and observations
+        ``(..., n_agents, obs_dim)``: normalised values if ``normalize_value``."""
+        if self.state_normalizer is not None:
+            states = self.state_normalizer(states)
+        if self.critic_input == "state":
+            return self.net(states).expand(*states.shape[:-1], self.n_agents)
+        per_agent = states.unsqueeze(-2).expand(*obs.shape[:-1], states.shape[-1])
+        return self.net(th.cat([per_agent, obs], dim=-1)).squeeze(-1)
+
+    def values(self, states: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """``V(s)`` per agent in reward units."""
+        out = self(states, obs)
+        return out if self.value_normalizer is None else self.value_normalizer.denormalize(out)
+
+    def normalize(self, values: th.Tensor) -> th.Tensor:
+        """Values (or returns) in the network's output units."""
+        return values if self.value_normalizer is None else self.value_normalizer(values)
+
+
 class MAPPOPolicy(MultiAgentPolicy):
     """Actors ``π_θ(u|z)`` and the centralised critic ``V_ϕ(s)`` in one module, trained by ``optimizer`` (α).
 
@@ -78,6 +147,13 @@ class MAPPOPolicy(MultiAgentPolicy):
     :param net_arch: hidden sizes, a ``list`` for every network or a ``dict`` keyed by :attr:`networks`
         (``pi``, ``vf``); default one hidden layer of 64 units (the thesis, Section 5.0.2)
     :param log_std_init: initial log standard deviation of the actions
+    :param critic_input: the centralised critic's input: ``"state"`` (the global state) or ``"agent_specific"``
+        (``s ⊕ z^a ⊕ onehot(a)``, one value per agent); see :class:`CentralizedCritic`
+    :param normalize_state: running normalisation of the critic's state input (saved with the model)
+    :param normalize_value: running normalisation of the value targets (MAPPO's ValueNorm; saved with the model)
+    :param ortho_init: orthogonal initialisation with SB3's gains (``sqrt(2)`` hidden, 0.01 actions, 1 values), or
+        PyTorch's default
+    :param layer_norm: a ``LayerNorm`` on the input of the actors and the critic (HARL's feature normalisation)
     :param optimizer_class: optimizer of actors and critic
     :param optimizer_kwargs: its keyword arguments (default ``eps=1e-5`` for Adam, as SB3's PPO, fused kernel)
     :param kwargs: :class:`~sb3_ma3po.common.policies.MultiAgentPolicy`'s team arguments: ``n_agents``,
@@ -95,6 +171,11 @@ class MAPPOPolicy(MultiAgentPolicy):
         lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         log_std_init: float = 0.0,
+        critic_input: str = "state",
+        normalize_state: bool = False,
+        normalize_value: bool = False,
+        ortho_init: bool = True,
+        layer_norm: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
@@ -111,6 +192,8 @@ class MAPPOPolicy(MultiAgentPolicy):
             **kwargs,
         )
         self.log_std_init = log_std_init
+        self.critic_input, self.normalize_state, self.normalize_value = critic_input, normalize_state, normalize_value
+        self.ortho_init, self.layer_norm = ortho_init, layer_norm
         if isinstance(net_arch, dict):
             unknown = set(net_arch) - set(self.networks)
             if unknown:
@@ -124,12 +207,15 @@ class MAPPOPolicy(MultiAgentPolicy):
     def _build_networks(self) -> None:
         hidden = self.hidden_sizes
         self.actor = GaussianActor(
-            self.agent_mlp(self.obs_dim, self.act_dim, hidden["pi"], output_gain=0.01),
+            self.agent_mlp(self.obs_dim, self.act_dim, hidden["pi"], 0.01, self.ortho_init, self.layer_norm),
             self.action_mask_array,
             self.share_parameters,
             self.log_std_init,
         )
-        self.centralized_critic = mlp(self.state_dim, 1, hidden["vf"], self.activation_fn, output_gain=1.0)
+        self.centralized_critic = CentralizedCritic(
+            self.state_dim, self.obs_dim, self.n_agents, hidden["vf"], self.activation_fn, self.critic_input,
+            self.normalize_state, self.normalize_value, self.ortho_init, self.layer_norm,
+        )  # fmt: skip
 
     def policy_phase_parameters(self) -> list[nn.Parameter]:
         """What ``optimizer`` trains and the policy phase clips: the actors and the critic(s)."""
@@ -140,12 +226,20 @@ class MAPPOPolicy(MultiAgentPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(log_std_init=self.log_std_init)
+        data.update(
+            log_std_init=self.log_std_init,
+            critic_input=self.critic_input,
+            normalize_state=self.normalize_state,
+            normalize_value=self.normalize_value,
+            ortho_init=self.ortho_init,
+            layer_norm=self.layer_norm,
+        )
         return data
 
-    def predict_values(self, states: th.Tensor) -> th.Tensor:
-        """Centralised values ``V(s)`` for states ``(..., state_dim)``, one per agent: ``(..., n_agents)``."""
-        return self.centralized_critic(states).expand(*states.shape[:-1], self.n_agents)
+    def predict_values(self, states: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """Centralised values ``V(s)`` (reward units), one per agent ``(..., n_agents)``, for states
+        ``(..., state_dim)`` and observations ``(..., n_agents, obs_dim)``."""
+        return self.centralized_critic.values(states, obs)
 
     def team_actions(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self.actor.sample(obs, deterministic=deterministic)[0]
