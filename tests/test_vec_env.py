@@ -453,3 +453,51 @@ def test_non_finite_actions_name_their_rows():
         vec_env.step(actions)
     obs, _, _, _ = vec_env.step(np.zeros((6, 1), dtype=np.float32))  # nothing reached the env: it steps on normally
     assert np.isfinite(obs).all() and np.isfinite(vec_env.states).all()
+
+
+# --- observe_state (HARL's setting) and reward_delay (LIRPG's protocol) ---------------------------------
+def test_observe_state_gives_every_agent_the_state_and_its_id_through_resets():
+    vec_env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0, observe_state=True, max_episode_steps=7)
+    assert vec_env.observation_space.shape == (11 + 3,) and vec_env.state_dim == 11
+    obs = vec_env.reset()
+    rng = np.random.default_rng(0)
+    for step in range(20):
+        for c in range(2):
+            np.testing.assert_array_equal(obs[3 * c : 3 * c + 3, :11], np.repeat(vec_env.states[c][None], 3, axis=0))
+            np.testing.assert_array_equal(obs[3 * c : 3 * c + 3, 11:], np.eye(3))
+        obs, _, dones, infos = vec_env.step(random_actions(vec_env, rng))
+        for row in np.flatnonzero(dones):
+            np.testing.assert_array_equal(infos[row]["terminal_observation"][:11], infos[row]["terminal_state"])
+    with pytest.raises(ValueError, match="observe_state=True needs an env with state"):
+        make_ma_vec_env(TeamTestEnv, observe_state=True, with_state=False)
+
+
+@pytest.mark.parametrize("env_id, delay", [("PredatorPrey-3a", 20), ("MaMuJoCo-Hopper-3x1", 7)])
+def test_delayed_rewards_are_paid_every_k_steps_and_at_the_end_with_unchanged_episode_sums(env_id, delay):
+    def run(**kwargs):
+        limit = {"max_episode_steps": 30} if env_id.startswith("MaMuJoCo") else {}
+        vec_env = make_ma_vec_env(env_id, n_envs=4, seed=3, **limit, **kwargs)
+        vec_env.reset()
+        rng = np.random.default_rng(1)
+        rewards, dones, returns = [], [], []
+        for _ in range(150):
+            _, r, d, infos = vec_env.step(random_actions(vec_env, rng))
+            rewards.append(r)
+            dones.append(d)
+            returns += [info["episode"]["r"] for info in infos if "episode" in info]
+        return np.array(rewards), np.array(dones), returns
+
+    dense, dense_dones, dense_returns = run()
+    delayed, delayed_dones, delayed_returns = run(reward_delay=delay)
+    np.testing.assert_array_equal(dense_dones, delayed_dones)  # same seeds and actions: the same episodes
+    assert len(delayed_returns) >= 4
+    np.testing.assert_allclose(delayed_returns, dense_returns, rtol=1e-5)  # the sums are kept
+    t_in_episode = np.zeros(dense.shape[1], dtype=int)
+    for t in range(len(dense)):
+        t_in_episode += 1
+        paid = (t_in_episode % delay == 0) | delayed_dones[t]
+        assert not delayed[t][~paid].any()  # nothing is paid between pay days
+        t_in_episode[delayed_dones[t]] = 0
+    assert np.abs(delayed).sum() > 0 and not np.array_equal(dense, delayed)
+    with pytest.raises(ValueError, match="reward_delay must be a positive integer"):
+        make_ma_vec_env(env_id, reward_delay=0)

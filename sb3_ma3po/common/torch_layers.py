@@ -165,7 +165,9 @@ class RunningNormalizer(nn.Module):
         delta = batch_mean - self.mean
         total = self.count + batch_count
         self.mean += delta * batch_count / total
-        self.var.copy_((self.var * self.count + batch_var * batch_count + delta.square() * self.count * batch_count / total) / total)
+        self.var.copy_(
+            (self.var * self.count + batch_var * batch_count + delta.square() * self.count * batch_count / total) / total
+        )
         self.count.copy_(total)
 
     def forward(self, x: th.Tensor) -> th.Tensor:

@@ -16,6 +16,7 @@ from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
+from sb3_ma3po.envs.wrappers import DelayedReward, StateObservation
 
 # Attributes that are the same in every copy, answered from the template (also in subprocess mode).
 _STATIC_ATTRIBUTES = ("render_mode", "metadata", "possible_agents", "state_space", "padding")
@@ -247,12 +248,24 @@ def _worker_sizes(n_envs: int, n_workers: int) -> list[int]:
     return sizes
 
 
+def _wrapped_env(factory: Callable[[], ParallelEnv], observe_state: bool, reward_delay: int) -> ParallelEnv:
+    """``factory()`` in the wrappers ``make_ma_vec_env``'s options ask for (picklable, for subprocesses)."""
+    env = factory()
+    if observe_state:
+        env = StateObservation(env)
+    if reward_delay != 1:
+        env = DelayedReward(env, reward_delay)
+    return env
+
+
 def make_ma_vec_env(
     env: str | Callable[..., ParallelEnv],
     n_envs: int = 1,
     seed: int | None = None,
     num_cpus: int = 0,
     global_state: str = "auto",
+    observe_state: bool = False,
+    reward_delay: int = 1,
     **env_kwargs: Any,
 ) -> MultiAgentVecEnv:
     """Build a :class:`MultiAgentVecEnv` of ``n_envs`` copies of a cooperative multi-agent env.
@@ -268,6 +281,10 @@ def make_ma_vec_env(
         it has one, else the agents' observations concatenated), ``"env"`` (``state()``, required) or
         ``"observations"`` (always the agents' observations, zeros for agents that left — for envs whose
         ``state()`` breaks once agents leave)
+    :param observe_state: every agent observes the global state and its one-hot id instead of its own
+        observation (HARL's MaMuJoCo setting; :class:`~sb3_ma3po.envs.wrappers.StateObservation`)
+    :param reward_delay: pay the rewards every ``reward_delay`` steps and at the episode's end, episode sums
+        unchanged (LIRPG's delayed-reward protocol; :class:`~sb3_ma3po.envs.wrappers.DelayedReward`); 1: as the env
     :param env_kwargs: passed to the env factory (e.g. ``agent_obsk=0``, ``view_radius=1.0``)
     :return: the vectorized env
     """
@@ -286,6 +303,9 @@ def make_ma_vec_env(
         factory = functools.partial(env, **env_kwargs)
     else:
         raise TypeError(f"env must be a registered env id or a callable returning a PettingZoo ParallelEnv, got {env!r}.")
+    if observe_state or reward_delay != 1:
+        DelayedReward(None, reward_delay)  # type: ignore[arg-type]  # a bad reward_delay fails before any env is built
+        factory = functools.partial(_wrapped_env, factory, observe_state, reward_delay)
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)
     if n_workers <= 1:
