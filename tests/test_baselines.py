@@ -7,8 +7,8 @@ import pytest
 import torch as th
 
 from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
-from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.evaluation import RandomTeamPolicy
+from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.off_policy.mixers import QMixer, VDNMixer
 from sb3_ma3po.envs.testing import TeamTestEnv
 

@@ -15,8 +15,8 @@ from torch.func import functional_call
 
 from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomTeamPolicy
-from sb3_ma3po.mappo.mappo import clipped_surrogate
 from sb3_ma3po.envs.testing import TeamTestEnv
+from sb3_ma3po.mappo.mappo import clipped_surrogate
 
 
 class Capture(KVWriter):

@@ -461,7 +461,7 @@ def test_observe_state_gives_every_agent_the_state_and_its_id_through_resets():
     assert vec_env.observation_space.shape == (11 + 3,) and vec_env.state_dim == 11
     obs = vec_env.reset()
     rng = np.random.default_rng(0)
-    for step in range(20):
+    for _ in range(20):
         for c in range(2):
             np.testing.assert_array_equal(obs[3 * c : 3 * c + 3, :11], np.repeat(vec_env.states[c][None], 3, axis=0))
             np.testing.assert_array_equal(obs[3 * c : 3 * c + 3, 11:], np.eye(3))
