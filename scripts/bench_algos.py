@@ -1,23 +1,25 @@
-"""End-to-end training throughput of MA3PO, MAPPO and SB3's PPO (parameter-shared IPPO), in one invocation.
+"""End-to-end training throughput of the package's algorithms against single-agent SB3 PPO, in one invocation.
 
-All train on the same ``make_ma_vec_env`` env with the same ``n_steps``, ``n_epochs`` and networks (one
-hidden layer of 64 ReLU units, the thesis' size). Figures are joint env steps per second (one step of one
-env copy, all agents), end to end, split into rollout and training time. Each round trains every
-algorithm once, one after the other; ratios are medians of per-round ratios (noise hits all alike).
+Every algorithm trains on the same ``make_ma_vec_env`` env with the same ``n_envs``, ``n_steps``, ``n_epochs``
+and networks (one hidden layer of 64 ReLU units, the thesis' size); the baseline row, ``sb3-ppo``, is SB3's own
+PPO on the single-agent Gymnasium robot the MaMuJoCo task splits up (``Hopper-v5`` for
+``MaMuJoCo-Hopper-3x1``), with the same settings and ``batch_size`` samples per minibatch. Figures are joint env
+steps per second (one step of one env copy, all agents; for ``sb3-ppo`` one env step), end to end, split into
+rollout and training time. Each round trains every algorithm once, one after the other; ratios are medians of
+per-round ratios (noise on this shared machine hits all alike), and ``best`` is the best round's.
 
-``batch_size`` means joint transitions for MA3PO/MAPPO (a minibatch of 64 holds 64 * n_agents agent
-samples) but agent rows for SB3's PPO, so PPO runs twice: with the literal same number (``batch_size``
-rows: n_agents times more, smaller minibatches) and with ``batch_size * n_agents`` rows (the same agent
-samples per minibatch and the same number of gradient steps: the like-for-like comparison, which the
-target refers to).
+``batch_size`` means joint transitions for MA3PO/MAPPO (a minibatch of 256 holds 256 * n_agents agent samples);
+IPPO (``ppo``, SB3's PPO on the agent rows) gets ``batch_size * n_agents`` rows, so every algorithm makes the
+same number of gradient steps on the same agent samples.
 
-    python scripts/bench_algos.py                                   # Hopper 3x1 and predator-prey
-    python scripts/bench_algos.py --envs PredatorPrey-3a --rounds 5 --iterations 4
+    python scripts/bench_algos.py                                  # Hopper 3x1, the issue's settings
+    python scripts/bench_algos.py --envs MaMuJoCo-Hopper-3x1 PredatorPrey-3a --rounds 3
+    python scripts/bench_algos.py --algos covdn comix maddpg facmaddpg --iterations 1
 
-The off-policy baselines (``--algos maddpg facmaddpg covdn comix``) run with one gradient step of 100
-joint transitions per env step of every copy (FACMAC's MaMuJoCo rate per copy) and two hidden layers of 64.
+The off-policy baselines run one gradient step of 100 joint transitions per env step of every copy (FACMAC's
+MaMuJoCo rate per copy) with two hidden layers of 64.
 
-Targets (issue 3): MA3PO >= 0.85x MAPPO; MAPPO >= 1.0x PPO (same minibatches).
+Targets (throughput issue): MA3PO >= 1.0x and MAPPO >= 1.15x ``sb3-ppo``; MA3PO >= 0.9x MAPPO.
 """
 
 from __future__ import annotations
@@ -27,13 +29,18 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium
 import numpy as np
+import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
-from sb3_ma3po import COMIX, COVDN, MA3PO, MADDPG, MAPPO, FacMADDPG, make_ma_vec_env
+from sb3_ma3po import make_ma_vec_env
+from sb3_ma3po.algorithms import ALGORITHMS
+from sb3_ma3po.envs import parse_mamujoco_id
 
-OFF_POLICY = {"maddpg": MADDPG, "facmaddpg": FacMADDPG, "covdn": COVDN, "comix": COMIX}
+BASELINE = "sb3-ppo"
 
 
 def timed(model: Any) -> dict[str, float]:
@@ -57,80 +64,96 @@ def timed(model: Any) -> dict[str, float]:
     return clock
 
 
-def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str, float]:
-    env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=seed)
-    n_agents = env.n_agents
-    common = dict(n_steps=args.n_steps, n_epochs=args.n_epochs, seed=seed, device="cpu", verbose=0)
+def single_agent_id(env_id: str) -> str | None:
+    """The Gymnasium robot a MaMuJoCo id splits up (``None`` for other envs)."""
+    try:
+        scenario, _ = parse_mamujoco_id(env_id)
+    except ValueError:
+        return None
+    candidate = f"{scenario}-v5"
+    return candidate if candidate in gymnasium.registry else None
+
+
+def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[Any, int, int]:
+    """The model, the ``learn`` budget in its own units, and the joint env steps that budget is."""
     joint_steps = args.iterations * args.n_steps * args.n_envs
-    if algo in ("ma3po", "mappo"):
-        cls = MA3PO if algo == "ma3po" else MAPPO
-        model = cls("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common)
-        total_timesteps = joint_steps
-    elif algo in OFF_POLICY:
-        # One gradient step (batch 100, FACMAC's MaMuJoCo setting) per env step of every copy, from the start.
-        model = OFF_POLICY[algo](
+    common = dict(n_steps=args.n_steps, n_epochs=args.n_epochs, seed=seed, device="cpu", verbose=0)
+    small = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
+    if algo == BASELINE:
+        env = make_vec_env(single_agent_id(env_id), n_envs=args.n_envs, seed=seed)
+        return PPO("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=small, **common), joint_steps, joint_steps
+    entry = ALGORITHMS[algo]
+    env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=seed)
+    if entry.off_policy:
+        model = entry.cls(
             "MlpPolicy", env, learning_starts=0, batch_size=100, buffer_size=100_000, train_freq=1, gradient_steps=1,
-            policy_kwargs=dict(net_arch=[64, 64]), seed=seed, device="cpu",
+            policy_kwargs=dict(net_arch=[64, 64]), seed=seed, device="cpu", **entry.overrides,
         )  # fmt: skip
-        total_timesteps = joint_steps
-    else:
-        rows = args.batch_size if algo == "ppo-literal" else args.batch_size * n_agents
-        model = PPO(
-            "MlpPolicy",
-            env,
-            batch_size=rows,
-            policy_kwargs=dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU),
-            **common,
+        return model, joint_steps, joint_steps
+    if algo == "ppo":  # IPPO: SB3's PPO on the agent rows, budgets in joint steps
+        return (
+            entry.cls("MlpPolicy", env, batch_size=args.batch_size * env.n_agents, policy_kwargs=small, **common),
+            joint_steps,
+            joint_steps,
         )
-        total_timesteps = joint_steps * n_agents  # SB3 counts rows
+    model = entry.cls(
+        "MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common, **entry.overrides
+    )
+    return model, joint_steps, joint_steps
+
+
+def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str, float]:
+    model, budget, joint_steps = build(algo, env_id, args, seed)
     clock = timed(model)
     start = time.perf_counter()
-    model.learn(total_timesteps)
+    model.learn(budget)
     elapsed = time.perf_counter() - start
-    env.close()
-    return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"], "elapsed": elapsed}
-
-
-ALGOS = ("ma3po", "mappo", "ppo-same-minibatches", "ppo-literal", *OFF_POLICY)
+    model.env.close()
+    return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"]}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
-    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo-same-minibatches", "ppo-literal"], choices=ALGOS)
+    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1"])
+    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=[*ALGORITHMS, BASELINE])
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=512)
-    parser.add_argument("--batch-size", type=int, default=64, help="joint transitions (x n_agents rows for PPO)")
+    parser.add_argument("--batch-size", type=int, default=256, help="joint transitions (x n_agents rows for IPPO)")
     parser.add_argument("--n-epochs", type=int, default=10)
     parser.add_argument("--iterations", type=int, default=3, help="rollout + train iterations per timed run")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    th.set_num_threads(1)
 
     print(
         f"n_envs={args.n_envs} n_steps={args.n_steps} batch_size={args.batch_size} n_epochs={args.n_epochs} "
-        f"iterations={args.iterations} rounds={args.rounds}\n"
+        f"iterations={args.iterations} rounds={args.rounds}, one torch thread\n"
     )
-    print("| env | algorithm | joint steps/s | rollout s | train s | vs MAPPO | vs PPO (same minibatches) | vs MA3PO |")
+    print(f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO |")
     print("|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
-        results: dict[str, list[dict[str, float]]] = {algo: [] for algo in args.algos}
+        algos = ([BASELINE] if single_agent_id(env_id) and BASELINE not in args.algos else []) + list(args.algos)
+        results: dict[str, list[dict[str, float]]] = {algo: [] for algo in algos}
         for round_ in range(args.rounds):
-            for algo in args.algos:
+            for algo in algos:
                 results[algo].append(run(algo, env_id, args, args.seed + round_))
 
-        def ratio(algo: str, baseline: str, results: dict[str, list[dict[str, float]]] = results) -> str:
+        def ratio(algo: str, baseline: str, best: bool = False, results: dict = results) -> str:
             if baseline not in results:
                 return "-"
             per_round = [a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])]
-            return f"{np.median(per_round):.2f}"
+            text = f"{np.median(per_round):.2f}"
+            if best:
+                text += f" ({max(r['total'] for r in results[algo]) / max(r['total'] for r in results[baseline]):.2f})"
+            return text
 
-        for algo in args.algos:
+        for algo in algos:
             runs = results[algo]
             print(
                 f"| {env_id} | {algo} | {np.median([r['total'] for r in runs]):.0f} "
                 f"| {np.median([r['rollout'] for r in runs]):.1f} | {np.median([r['train'] for r in runs]):.1f} "
-                f"| {ratio(algo, 'mappo')} | {ratio(algo, 'ppo-same-minibatches')} | {ratio(algo, 'ma3po')} |",
+                f"| {ratio(algo, BASELINE, best=True)} | {ratio(algo, 'mappo')} | {ratio(algo, 'ma3po')} |",
                 flush=True,
             )
 

@@ -111,7 +111,7 @@ class MA3PO(MAPPO):
         if copies.size:
             A = self.n_agents
             terminal_obs = np.stack([[infos[c * A + k]["terminal_observation"] for k in range(A)] for c in copies])
-            with th.no_grad():
+            with th.inference_mode():
                 values = self.policy.predict_proxy_values(th.as_tensor(terminal_obs, dtype=th.float32, device=self.device))
             proxy_bootstrap[copies] = np.where(truncated[copies], self.gamma * values.cpu().numpy(), 0.0)
         return {**bootstrap, "proxy_bootstrap": proxy_bootstrap}
@@ -134,7 +134,7 @@ class MA3PO(MAPPO):
         self.logger.record("train/intrinsic_reward_mean", float(intrinsic_rewards.mean()))
         self.logger.record("train/intrinsic_reward_std", float(intrinsic_rewards.std()))
         self._old_actor_params = {name: p.detach().clone() for name, p in policy.actor.named_parameters()}
-        self._proxy_value_losses: list[float] = []
+        self._proxy_value_losses: list[th.Tensor] = []
 
     def _actor_advantages(self, batch: MA3PORolloutBufferSamples) -> th.Tensor:
         """The actors follow the proxy advantage (eq. 4.2)."""
@@ -145,7 +145,7 @@ class MA3PO(MAPPO):
         loss = value_loss(
             self.policy.predict_proxy_values(batch.observations), batch.old_proxy_values, batch.proxy_returns, clip_range_vf
         )
-        self._proxy_value_losses.append(loss.item())
+        self._proxy_value_losses.append(loss.detach())
         return self.vf_coef * loss
 
     def _after_policy_phase(self) -> None:
@@ -156,7 +156,7 @@ class MA3PO(MAPPO):
         if self.meta_samples == "importance":
             self._meta_step()
         buffer = self.rollout_buffer
-        self.logger.record("train/proxy_value_loss", np.mean(self._proxy_value_losses))
+        self.logger.record("train/proxy_value_loss", th.stack(self._proxy_value_losses).mean().item())
         self.logger.record(
             "train/proxy_explained_variance", explained_variance(buffer.proxy_values.ravel(), buffer.proxy_returns.ravel())
         )

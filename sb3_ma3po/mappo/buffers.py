@@ -171,11 +171,26 @@ class MAPPORolloutBuffer(RolloutBuffer):
         }
 
     def flat_tensors(self) -> dict[str, th.Tensor]:
-        """Every sample field as a tensor over the ``N = buffer_size * n_envs`` joint transitions (cached)."""
+        """Every sample field as a tensor over the ``N = buffer_size * n_envs`` joint transitions (cached).
+
+        They are views into one packed ``(N, features)`` tensor, so a minibatch is one gather (:meth:`get`).
+        """
         if self._flat is None:
             n = self.buffer_size * self.n_envs
-            self._flat = {name: self.to_torch(a.reshape(n, *a.shape[2:])) for name, a in self._flat_arrays().items()}
+            arrays = {name: a.reshape(n, *a.shape[2:]) for name, a in self._flat_arrays().items()}
+            widths = [int(np.prod(a.shape[1:], dtype=np.int64)) for a in arrays.values()]
+            self._packed = self.to_torch(np.concatenate([a.reshape(n, -1) for a in arrays.values()], axis=1))
+            self._layout = [(name, a.shape[1:], width) for (name, a), width in zip(arrays.items(), widths)]
+            self._flat = self._unpack(self._packed)
         return self._flat
+
+    def _unpack(self, packed: th.Tensor) -> dict[str, th.Tensor]:
+        """Views of the fields in rows of the packed tensor."""
+        fields, start = {}, 0
+        for name, shape, width in self._layout:
+            fields[name] = packed[:, start : start + width].reshape(packed.shape[0], *shape)
+            start += width
+        return fields
 
     def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:  # type: ignore[override]
         """Minibatches of ``batch_size`` joint transitions, in a random order (all of them if ``None``)."""
@@ -188,5 +203,6 @@ class MAPPORolloutBuffer(RolloutBuffer):
             yield self._get_samples(indices[start : start + batch_size])
 
     def _get_samples(self, batch_inds: th.Tensor, env: VecNormalize | None = None) -> Any:  # type: ignore[override]
-        flat = self.flat_tensors()
-        return self.samples_class(*(flat[name][batch_inds] for name in self.samples_class._fields))
+        self.flat_tensors()
+        fields = self._unpack(self._packed[batch_inds])  # one gather for every field
+        return self.samples_class(*(fields[name] for name in self.samples_class._fields))

@@ -237,7 +237,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         copies = np.flatnonzero(truncated.any(axis=1))
         if copies.size:
             obs, states = self._terminal_tensors(copies, infos)
-            with th.no_grad():
+            with th.inference_mode():
                 values = self.policy.predict_values(states, obs)
             bootstrap[copies] = self.gamma * values.cpu().numpy()
         return {"bootstrap": bootstrap}
@@ -269,7 +269,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             states_tensor = th.as_tensor(states, device=self.device)
             if state_normalizer is not None:
                 state_normalizer.update(states_tensor)
-            with th.no_grad():
+            with th.inference_mode():  # one forward of the actors and the critic(s), no autograd bookkeeping
                 obs_tensor = self._obs_tensor(self._last_obs)  # type: ignore[arg-type]
                 actions_tensor, log_probs = policy.actor.sample(obs_tensor)
                 values = self._rollout_values(obs_tensor, states_tensor)
@@ -297,7 +297,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
 
-        with th.no_grad():
+        with th.inference_mode():
             last_values = self._rollout_values(self._obs_tensor(new_obs), th.as_tensor(ma_env.states, device=self.device))
         rollout_buffer.compute_returns_and_advantage(last_values, first_rows(dones, self.n_agents))
         callback.update_locals(locals())
@@ -334,8 +334,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         if critic.value_normalizer is not None:  # ValueNorm: the statistics of this rollout's returns join in
             critic.value_normalizer.update(th.as_tensor(buffer.returns, device=self.device))
 
-        entropy_losses, pg_losses, value_losses, clip_fractions = [], [], [], []
-        approx_kl_divs: list[float] = []
+        losses: list[th.Tensor] = []  # per minibatch: policy, value and entropy losses, clip fraction (no syncs)
+        approx_kl_divs: list[th.Tensor] = []
         continue_training = True
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
@@ -363,22 +363,20 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
                 # Early stopping on the approximate KL (SB3's estimator), before the step
                 with th.no_grad():
                     log_ratio = log_prob - batch.old_log_prob
-                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).item()
-                    clip_fractions.append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()).item())
+                    approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio)
+                    clip_fraction = th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float())
                 approx_kl_divs.append(approx_kl_div)
-                pg_losses.append(policy_loss.item())
-                value_losses.append(critic_loss.item())
-                entropy_losses.append(entropy_loss.item())
-                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                losses.append(th.stack([policy_loss.detach(), critic_loss.detach(), entropy_loss.detach(), clip_fraction]))
+                if self.target_kl is not None and approx_kl_div.item() > 1.5 * self.target_kl:
                     continue_training = False
                     if self.verbose >= 1:
-                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div:.2f}")
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div.item():.2f}")
                     break
 
                 # One clipped gradient step on actors and critic(s)
                 policy.optimizer.zero_grad()
                 loss.backward()
-                th.nn.utils.clip_grad_norm_(policy.policy_phase_parameters(), self.max_grad_norm)
+                th.nn.utils.clip_grad_norm_(policy.optimized_parameters, self.max_grad_norm)
                 policy.optimizer.step()
             self._n_updates += 1
             if not continue_training:
@@ -386,11 +384,12 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
         self._after_policy_phase()
 
-        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
-        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
-        self.logger.record("train/value_loss", np.mean(value_losses))
-        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
-        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        pg_loss, critic_loss_mean, entropy_loss_mean, clip_fraction_mean = th.stack(losses).mean(0).tolist()
+        self.logger.record("train/entropy_loss", entropy_loss_mean)
+        self.logger.record("train/policy_gradient_loss", pg_loss)
+        self.logger.record("train/value_loss", critic_loss_mean)
+        self.logger.record("train/approx_kl", th.stack(approx_kl_divs).mean().item() if approx_kl_divs else float("nan"))
+        self.logger.record("train/clip_fraction", clip_fraction_mean)
         self.logger.record("train/loss", loss.item())
         self.logger.record("train/explained_variance", explained_variance(buffer.values.ravel(), buffer.returns.ravel()))
         self.logger.record("train/std", th.exp(policy.actor.log_std).mean().item())

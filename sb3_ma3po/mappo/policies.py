@@ -223,6 +223,7 @@ class MAPPOPolicy(MultiAgentPolicy):
 
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
         self.optimizer = self.optimizer_class(self.policy_phase_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.optimized_parameters = [p for group in self.optimizer.param_groups for p in group["params"]]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
