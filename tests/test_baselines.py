@@ -76,8 +76,8 @@ def online_target_pairs(model) -> list[tuple[th.nn.Module, th.nn.Module]]:
 
 
 @pytest.mark.parametrize("cls", BASELINES)
-def test_every_gradient_step_moves_every_target_network_by_tau(cls):
-    model = small(cls, make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), tau=0.05)
+def test_every_gradient_step_moves_every_target_network_by_tau(cls, predator_prey):
+    model = small(cls, predator_prey, tau=0.05)
     model.learn(64)  # fills the buffer up to learning_starts; no training yet
     assert model._n_updates == 0
     pairs = online_target_pairs(model)
@@ -94,8 +94,8 @@ def test_every_gradient_step_moves_every_target_network_by_tau(cls):
 
 
 @pytest.mark.parametrize("cls", BASELINES)
-def test_joint_step_counting_training_and_logging(cls):
-    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+def test_joint_step_counting_training_and_logging(cls, predator_prey):
+    env = predator_prey
     model = small(cls, env, train_freq=5, gradient_steps=2)
     model.learn(200)
     assert model.num_timesteps == 200 and model.replay_buffer.pos == 200  # joint transitions, not rows
@@ -123,8 +123,8 @@ def test_replay_buffer_is_truncation_aware():
 
 
 @pytest.mark.parametrize("cls", BASELINES)
-def test_save_load_round_trip_with_replay_buffer(cls, tmp_path):
-    env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+def test_save_load_round_trip_with_replay_buffer(cls, tmp_path, hopper):
+    env = hopper
     model = small(cls, env)
     model.learn(160)
     model.save(tmp_path / "model.zip")

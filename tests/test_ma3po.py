@@ -75,7 +75,7 @@ def gae_by_hand(rewards, values, dones, last_values, gamma, lam):
     return advantages
 
 
-def test_gae_of_both_critics_by_hand_with_truncation_and_termination():
+def test_gae_of_both_critics_by_hand_with_truncation_and_termination(predator_prey):
     env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0, max_episode_steps=12)
     model = MA3PO("MlpPolicy", env, n_steps=48, batch_size=48, n_epochs=1, gamma=0.9, gae_lambda=0.8, seed=0, device="cpu")
     recorder = RecordRollout()
@@ -222,8 +222,8 @@ def test_zero_intrinsic_coef_gives_eta_no_gradient():
         assert th.equal(old, param.detach())
 
 
-def test_fresh_meta_samples_step_eta_from_the_second_iteration_on():
-    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+def test_fresh_meta_samples_step_eta_from_the_second_iteration_on(predator_prey):
+    env = predator_prey
     model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, meta_samples="fresh", seed=0, device="cpu")
     capture_logs(model)
     eta = [p.detach().clone() for p in model.policy.intrinsic_reward.parameters()]
@@ -236,8 +236,8 @@ def test_fresh_meta_samples_step_eta_from_the_second_iteration_on():
 
 
 # --- MAPPO, and MA3PO as MAPPO plus the intrinsic part -----------------------------------------------
-def test_mappo_holds_nothing_of_the_intrinsic_part():
-    model = MAPPO("MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), n_steps=16, batch_size=16, device="cpu")
+def test_mappo_holds_nothing_of_the_intrinsic_part(predator_prey):
+    model = MAPPO("MlpPolicy", predator_prey, n_steps=16, batch_size=16, device="cpu")
     assert issubclass(MA3PO, MAPPO) and not isinstance(model, MA3PO)
     assert not hasattr(model.policy, "intrinsic_reward") and not hasattr(model.policy, "proxy_critic")
     assert not any("intrinsic" in k or "proxy" in k for k in model.policy.state_dict())
@@ -249,12 +249,12 @@ def test_mappo_holds_nothing_of_the_intrinsic_part():
 
 
 @pytest.mark.parametrize("cls, field", [(MAPPO, "advantages"), (MA3PO, "proxy_advantages")])
-def test_the_actors_follow_their_advantage(cls, field):
+def test_the_actors_follow_their_advantage(cls, field, hopper):
     """One full-batch SGD step without clipping or normalisation: the actor moves by ``α ∇ mean(log π · A)`` with
     MAPPO's centralised GAE (MAPPO) or the proxy GAE (MA3PO), computed here from the buffer by autograd."""
     kwargs = {"intrinsic_coef": 0.5} if cls is MA3PO else {}
     model = cls(
-        "MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), n_steps=16, batch_size=32, n_epochs=1,
+        "MlpPolicy", hopper, n_steps=16, batch_size=32, n_epochs=1,
         normalize_advantage=False, ent_coef=0.0, vf_coef=0.0, max_grad_norm=1e9, learning_rate=0.05, seed=0, device="cpu",
         policy_kwargs=dict(optimizer_class=th.optim.SGD), **kwargs,
     )  # fmt: skip
@@ -304,8 +304,8 @@ def test_logged_keys_and_joint_timestep_counting():
     assert len(model.ep_info_buffer) == 2 * 4  # 50 steps per copy = 2 team episodes per copy
 
 
-def test_share_parameters_false_stacks_one_network_per_agent():
-    env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+def test_share_parameters_false_stacks_one_network_per_agent(hopper):
+    env = hopper
     model = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, share_parameters=False, seed=0, device="cpu")
     first = model.policy.actor.mean_net.net[0]
     assert first.weight.shape == (3, 9, 64) and model.policy.actor.log_std.shape == (3, 1)
@@ -334,8 +334,8 @@ def test_padded_action_dims_do_not_enter_log_probs_or_entropy():
     assert th.equal(reward(obs, actions), reward(obs, th.where(th.arange(9) == 8, 0.0, actions)))
 
 
-def test_save_load_restores_every_tensor_and_optimizer_and_resumes(tmp_path):
-    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+def test_save_load_restores_every_tensor_and_optimizer_and_resumes(tmp_path, predator_prey):
+    env = predator_prey
     model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, seed=0, device="cpu")
     model.learn(64)
     path = tmp_path / "model.zip"
@@ -416,8 +416,8 @@ def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
     assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
 
 
-def test_vec_normalize():
-    env = VecNormalize(make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0))
+def test_vec_normalize(predator_prey):
+    env = VecNormalize(predator_prey)
     model = MAPPO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu")
     model.learn(64)
     assert model.get_vec_normalize_env() is env and env.obs_rms.count > 1
@@ -519,8 +519,8 @@ def test_loading_with_the_wrong_class_names_the_saved_one(saver, loader, tmp_pat
         assert type(saver.load(file)) is saver
 
 
-def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path):
-    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path, predator_prey):
+    env = predator_prey
     model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, meta_samples="fresh", seed=0, device="cpu")
     model.learn(32)  # one iteration: its linearisation waits for the next rollout
     pending = model._pending_linearization

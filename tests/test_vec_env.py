@@ -175,9 +175,9 @@ def test_seeding():
     assert env.seed(10) == [10, 10, 11, 11]
 
 
-def test_sb3_ppo_trains_with_seed_and_is_deterministic():
+def test_sb3_ppo_trains_with_seed_and_is_deterministic(hopper):
     def train():
-        env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+        env = hopper
         model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
         model.learn(total_timesteps=2 * 64 * env.num_envs)
         return model
@@ -308,8 +308,8 @@ def test_per_copy_attributes_and_methods():
     assert env.get_attr("render_mode") == [None] * 4
 
 
-def test_vec_normalize_and_find_ma_vec_env():
-    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+def test_vec_normalize_and_find_ma_vec_env(predator_prey):
+    env = predator_prey
     wrapped = VecNormalize(env)
     wrapped.reset()
     obs, rewards, dones, infos = wrapped.step(np.zeros((6, 2), dtype=np.float32))
@@ -443,8 +443,8 @@ def test_actions_of_the_wrong_shape_name_expected_and_received(shape):
         vec_env.step(np.zeros(shape, dtype=np.float32))
 
 
-def test_non_finite_actions_name_their_rows():
-    vec_env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)
+def test_non_finite_actions_name_their_rows(hopper):
+    vec_env = hopper
     vec_env.reset()
     actions = np.zeros((6, 1), dtype=np.float32)
     actions[4] = np.nan
