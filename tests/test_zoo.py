@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -13,10 +14,11 @@ import optuna
 import pytest
 import yaml
 from rl_zoo3.utils import SimpleLinearSchedule
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma3po import THESIS_ENV_IDS, MultiAgentVecEnv, find_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
-from sb3_ma3po.zoo import ALGORITHMS, TeamExperimentManager, hyperparams_folder, register
+from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, TeamExperimentManager, hyperparams_folder, register
 from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
 
@@ -103,6 +105,14 @@ def test_yamls_cover_the_thesis_envs():
             assert set(yaml.safe_load(file)) == set(THESIS_ENV_IDS), algo
 
 
+def model_value(model, key: str):
+    """The value the model uses for the hyperparameter ``key`` (schedules at the start of training)."""
+    value = getattr(model, key)
+    if key == "train_freq":  # SB3 keeps a TrainFreq(frequency, unit)
+        return value.frequency
+    return value(1.0) if callable(value) else value
+
+
 @pytest.mark.parametrize("algo, env_id", list(yaml_entries()))
 def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
     register()
@@ -110,26 +120,73 @@ def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
     manager = TeamExperimentManager(
         args, algo, env_id, str(tmp_path), n_eval_episodes=1, eval_freq=-1, config=str(hyperparams_folder() / f"{algo}.yml")
     )
-    model, saved = manager.setup_experiment()
+    model, _ = manager.setup_experiment()
     assert isinstance(model, ALGORITHMS[algo]) and isinstance(find_ma_vec_env(model.env), MultiAgentVecEnv)
-    assert find_ma_vec_env(model.env).n_envs == saved["n_envs"]
-    assert manager.n_timesteps == saved["n_timesteps"]
+    # The YAML entry, read here on its own (anchors and merge keys resolved by PyYAML), against what the model uses.
+    with open(hyperparams_folder() / f"{algo}.yml") as file:
+        entry = yaml.safe_load(file)[env_id]
+    assert find_ma_vec_env(model.env).n_envs == entry.get("n_envs", 1)
+    assert manager.n_timesteps == int(entry["n_timesteps"])
+    assert isinstance(model.env, VecNormalize) == bool(entry.get("normalize", False))
+    scalars = {k: v for k, v in entry.items() if isinstance(v, (int, float)) and k not in ZOO_KEYS}
+    assert len(scalars) >= 4, entry
+    for key, value in scalars.items():
+        assert model_value(model, key) == pytest.approx(value), key
     model.env.close()
 
 
-def test_two_trial_optimization_with_a_journal_storage(tmp_path):
+def test_two_trial_optimization_with_a_journal_storage_and_training_with_a_trial(tmp_path):
     storage = tmp_path / "study.log"
+    # --sampler random --seed 11: the two trials sample n_steps 32 and 128 (fast), whatever their results.
     train(
-        ["--algo", "mappo", "--env", "PredatorPrey-3a", "-f", str(tmp_path / "logs"), "-n", "256", "--optimize",
+        ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(tmp_path / "logs"), "-n", "256", "--optimize",
          "--n-trials", "2", "--storage", str(storage), "--study-name", "test-study", "--eval-episodes", "2",
-         "--n-startup-trials", "1", "--no-optim-plots", "--seed", "0", "-params", "n_envs:2"]
+         "--sampler", "random", "--no-optim-plots", "--seed", "11", "-params", "n_envs:2"]
     )  # fmt: skip
     study = optuna.load_study(
         study_name="test-study",
         storage=optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(storage))),
     )
     assert len(study.trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
-    assert all(t.params["batch_size_pow"] for t in study.trials)
+    ppo_space = {"n_steps_pow", "batch_size_pow", "one_minus_gamma", "one_minus_gae_lambda", "learning_rate", "ent_coef",
+                 "clip_range", "n_epochs", "max_grad_norm", "net_arch", "activation_fn"}  # fmt: skip
+    for trial in study.trials:  # rl_zoo3's PPO space plus MA3PO's own two, in their ranges
+        assert set(trial.params) == ppo_space | {"intrinsic_coef", "intrinsic_lr"}
+        assert 1e-3 <= trial.params["intrinsic_coef"] <= 1e-1 and 1e-4 <= trial.params["intrinsic_lr"] <= 1e-2
+    assert study.trials[0].params != study.trials[1].params
+
+    # --trial-id: train with trial 1's parameters (rl_zoo3 reads trial ids from 1: 0 means "none").
+    trial = study.trials[1].params
+    train(
+        ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(tmp_path / "trial"), "-n", "256", "--storage",
+         str(storage), "--study-name", "test-study", "--trial-id", "1", "--eval-freq", "-1", "-params", "n_envs:2"]
+    )  # fmt: skip
+    model = ALGORITHMS["ma3po"].load(tmp_path / "trial" / "ma3po" / "PredatorPrey-3a_1" / "PredatorPrey-3a.zip")
+    assert model.n_steps == 2 ** trial["n_steps_pow"] and model.batch_size == 2 ** trial["batch_size_pow"]
+    assert model.gamma == pytest.approx(1 - trial["one_minus_gamma"]) and model.n_epochs == trial["n_epochs"]
+    assert model_value(model, "learning_rate") == pytest.approx(trial["learning_rate"])
+    assert model.clip_range(1.0) == trial["clip_range"]
+    assert model.intrinsic_coef == pytest.approx(trial["intrinsic_coef"])
+    assert model_value(model, "intrinsic_lr") == pytest.approx(trial["intrinsic_lr"])
+
+
+def test_samplers_cap_the_batch_at_the_rollout():
+    """MA3PO's batch_size counts joint transitions and must fit in n_steps * n_envs; the converters invert the samplers."""
+    from sb3_ma3po.zoo.samplers import convert_ma3po_params, sample_ma3po_params
+
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    capped = 0
+    for _ in range(40):
+        trial = study.ask()
+        params = sample_ma3po_params(trial, 2, 4, {})
+        study.tell(trial, 0.0)
+        assert params["batch_size"] == min(2 ** trial.params["batch_size_pow"], params["n_steps"] * 4)
+        capped += params["batch_size"] < 2 ** trial.params["batch_size_pow"]
+        converted = convert_ma3po_params(trial.params)
+        assert {k: v for k, v in converted.items() if k != "batch_size"} == {
+            k: v for k, v in params.items() if k != "batch_size"
+        }
+    assert capped > 0  # the cap was exercised
 
 
 @pytest.mark.parametrize("algo", ["maddpg", "facmaddpg", "covdn", "comix"])
@@ -143,3 +200,75 @@ def test_baselines_train_from_the_launcher(algo, tmp_path):
     assert (run / "PredatorPrey-3a.zip").is_file() and len(read_monitor(str(run / MONITOR_FILE))["r"]) == 300 // 25
     result = enjoy(["--algo", algo, "--env", "PredatorPrey-3a", "-f", str(logs), "--n-eval-episodes", "2"])
     assert len(result["returns"]) == 2
+
+
+def rl_zoo3_enjoy_parser() -> argparse.ArgumentParser:
+    """rl_zoo3's own ``enjoy`` parser, caught when ``rl_zoo3.enjoy.enjoy()`` parses its arguments."""
+    import rl_zoo3.enjoy
+
+    class Caught(Exception):
+        pass
+
+    def catch(self, *args, **kwargs):
+        raise Caught(self)
+
+    original = argparse.ArgumentParser.parse_args
+    argparse.ArgumentParser.parse_args = catch
+    try:
+        rl_zoo3.enjoy.enjoy()
+    except Caught as caught:
+        return caught.args[0]
+    finally:
+        argparse.ArgumentParser.parse_args = original
+    raise AssertionError("rl_zoo3.enjoy.enjoy() parsed no arguments")
+
+
+def test_enjoy_accepts_every_flag_of_rl_zoo3s_enjoy():
+    from sb3_ma3po.zoo.enjoy import parse_args
+
+    values = {"--env": ["PredatorPrey-3a"], "--algo": ["ppo"], "--env-kwargs": ["view_radius:1.5"], "--gym-packages": ["json"]}
+    flags = [a for a in rl_zoo3_enjoy_parser()._actions if a.option_strings and "-h" not in a.option_strings]
+    assert len(flags) >= 20  # rl_zoo3 2.9's enjoy has 23
+    for action in flags:
+        for option in action.option_strings:  # the short and the long form
+            if action.nargs == 0:
+                argv = [option]
+            else:
+                argv = [option, *values.get(action.option_strings[-1], ["1"])]
+            parse_args(argv)  # argparse exits (SystemExit) on a flag it does not know
+
+
+def test_enjoy_runs_n_joint_steps_writes_the_reward_log_and_sets_threads(trained, tmp_path, capsys):
+    import torch as th
+
+    threads = th.get_num_threads()
+    try:
+        result = enjoy(
+            ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained), "-n", "100", "--n-envs", "2",
+             "--no-render", "--num-threads", "1", "--reward-log", str(tmp_path / "rewards"), "--verbose", "0", "-P"]
+        )  # fmt: skip
+        assert th.get_num_threads() == 1
+    finally:
+        th.set_num_threads(threads)
+    assert capsys.readouterr().out == ""  # --verbose 0
+    # 100 joint steps = 50 steps of each of the 2 copies = 2 episodes of 25 steps each.
+    assert len(result["returns"]) == 4 and result["lengths"] == [25] * 4
+    logged = read_monitor(str(tmp_path / "rewards" / MONITOR_FILE))
+    np.testing.assert_allclose(logged["r"], result["returns"]) and np.testing.assert_array_equal(logged["l"], [25] * 4)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["-n", "100", "--n-eval-episodes", "3"], r"-n/--n-timesteps: not allowed with --n-eval-episodes"),
+        (["-n", "0"], r"argument -n/--n-timesteps: must be >= 1, got 0"),
+        (["--n-envs", "0"], r"argument --n-envs: must be >= 1, got 0"),
+        (["--no-such-flag"], r"unrecognized arguments: --no-such-flag"),
+    ],
+)
+def test_enjoy_bad_flags_fail_naming_the_flag(argv, message, capsys):
+    from sb3_ma3po.zoo.enjoy import parse_args
+
+    with pytest.raises(SystemExit):
+        parse_args(argv)
+    assert re.search(message, capsys.readouterr().err)

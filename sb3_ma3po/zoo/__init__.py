@@ -14,7 +14,11 @@ from __future__ import annotations
 
 import inspect
 import os
+import pickle
+import random
+import re
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -22,17 +26,19 @@ import gymnasium
 import rl_zoo3.exp_manager
 import rl_zoo3.hyperparams_opt
 import rl_zoo3.utils
-from rl_zoo3.callbacks import SaveVecNormalizeCallback, TrialEvalCallback
+from rl_zoo3.callbacks import TrialEvalCallback
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import convert_onpolicy_params
 from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CheckpointCallback, ProgressBarCallback
-from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, ProgressBarCallback
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_ma3po.common.callbacks import EvalCallback, JointProgressBarCallback, _team_evaluation
 from sb3_ma3po.common.monitor import MONITOR_FILE, TeamMonitor
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.common.vec_env import make_ma_vec_env
 from sb3_ma3po.covdn import COMIX, COVDN
 from sb3_ma3po.envs.registry import is_registered, make_parallel_env, registered_env_ids
@@ -40,6 +46,7 @@ from sb3_ma3po.ippo import IPPO
 from sb3_ma3po.ma3po import MA3PO
 from sb3_ma3po.maddpg import MADDPG, FacMADDPG
 from sb3_ma3po.mappo import MAPPO
+from sb3_ma3po.zoo import interrupts
 from sb3_ma3po.zoo.samplers import (
     convert_ma3po_params,
     convert_off_policy_params,
@@ -119,6 +126,108 @@ def accepted_arguments(algo: str) -> set[str]:
     return names
 
 
+class Unmonitored(VecEnvWrapper):
+    """Stands where a training env has its :class:`~sb3_ma3po.common.monitor.TeamMonitor` (eval envs, Optuna's
+    envs): SB3's ``sync_envs_normalization`` walks the training and eval env's wrappers in step, so both chains
+    must have the same layers (``VecNormalize(TeamMonitor(env))`` against ``VecNormalize(Unmonitored(env))``)."""
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+
+def save_vec_normalize(vec_normalize: VecNormalize, path: str) -> None:
+    """``VecNormalize.save`` (the same pickle), written atomically: an interrupted save keeps the previous file."""
+    write_atomically(path, pickle.dumps(vec_normalize))
+
+
+def checkpoint_vecnormalize_path(model_path: str) -> str | None:
+    """``<run>/rl_model_vecnormalize_<N>_steps.pkl`` for ``<run>/rl_model_<N>_steps.zip`` (None for other models)."""
+    match = re.fullmatch(r"rl_model_(\d+)_steps\.zip", os.path.basename(model_path))
+    if match is None:
+        return None
+    return os.path.join(os.path.dirname(model_path), f"rl_model_vecnormalize_{match.group(1)}_steps.pkl")
+
+
+BEST_VECNORMALIZE = "best_model_vecnormalize.pkl"
+
+
+class TeamCheckpointCallback(CheckpointCallback):
+    """SB3's ``CheckpointCallback`` with ``save_vecnormalize=True`` (``rl_model_vecnormalize_<N>_steps.pkl`` next to
+    ``rl_model_<N>_steps.zip``), whose saves an interrupt does not cut: the statistics are written first, then the
+    model, each atomically, so every checkpoint zip has its statistics."""
+
+    def __init__(self, save_freq: int, save_path: str, name_prefix: str = "rl_model", verbose: int = 0):
+        super().__init__(save_freq, save_path, name_prefix=name_prefix, save_vecnormalize=True, verbose=verbose)
+
+    def save_now(self) -> str:
+        """Write the checkpoint of the current step; returns the model's path."""
+        with interrupts.protected():
+            vec_normalize = self.model.get_vec_normalize_env()
+            if vec_normalize is not None:
+                save_vec_normalize(vec_normalize, self._checkpoint_path("vecnormalize_", extension="pkl"))
+            model_path = self._checkpoint_path(extension="zip")
+            self.model.save(model_path)  # atomic (sb3_ma3po.common.save_util)
+        if self.verbose >= 1:
+            print(f"Checkpoint: {model_path}")
+        return model_path
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            self.save_now()
+        return True
+
+
+class SaveBestVecNormalize(BaseCallback):
+    """On a new best evaluation: the statistics next to ``best_model.zip`` (``best_model_vecnormalize.pkl``, what
+    ``enjoy --load-best`` loads) and, as rl_zoo3 does, ``<run>/<env>/vecnormalize.pkl``; atomically."""
+
+    def __init__(self, paths: list[str]):
+        super().__init__()
+        self.paths = paths
+
+    def _on_step(self) -> bool:
+        vec_normalize = self.model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            with interrupts.protected():
+                for path in self.paths:
+                    save_vec_normalize(vec_normalize, path)
+        return True
+
+
+def redact(url: str) -> str:
+    """A storage URL without its password (for messages)."""
+    return re.sub(r"(://[^:/@]+):[^@/]*@", r"\1:***@", url)
+
+
+def prepare_storage(url: str, attempts: int = 8) -> None:
+    """Create Optuna's tables in the database ``url`` names, if missing, before rl_zoo3 opens the study.
+
+    Several launchers started together on a fresh database race to create them (PostgreSQL:
+    ``duplicate key value violates unique constraint "pg_type_typname_nsp_index"``); the loser retries and
+    finds them made. A missing database driver fails naming ``--storage`` and the package to install.
+    """
+    import optuna
+    import sqlalchemy.exc
+
+    for attempt in range(attempts):
+        try:
+            optuna.storages.RDBStorage(url)
+            return
+        except ImportError as error:
+            raise ImportError(
+                f"--storage {redact(url)}: SQLAlchemy cannot load this URL's database driver ({error.__cause__ or error}). "
+                "For postgresql:// install psycopg (pip install 'psycopg[binary]', in the zoo extra); for "
+                "postgresql+psycopg2:// install psycopg2-binary."
+            ) from error
+        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError):
+            if attempt == attempts - 1:
+                raise
+            time.sleep(0.1 * (attempt + 1) + 0.1 * random.random())  # another process is creating the tables
+
+
 class TeamTrialEvalCallback(TrialEvalCallback):
     """rl_zoo3's Optuna evaluation callback, counting team episodes per env copy."""
 
@@ -150,10 +259,13 @@ class TeamExperimentManager(ExperimentManager):
 
     - ``create_envs`` builds a :class:`~sb3_ma3po.MultiAgentVecEnv` of ``n_envs`` env copies (the YAML's
       ``n_envs``), with a team monitor file for training envs, the YAML's ``vec_env_wrapper`` and
-      ``normalize`` as usual; ``--vec-env subproc`` steps the copies in subprocesses;
+      ``normalize`` as usual; eval envs get a pass-through layer where the training env has its monitor, so SB3
+      can sync their ``VecNormalize`` statistics; ``--vec-env subproc`` steps the copies in subprocesses;
     - ``create_callbacks`` uses the team-aware :class:`~sb3_ma3po.EvalCallback` and a joint-step progress
       bar; ``--eval-freq`` and ``--save-freq`` count joint env steps (the zoo divides them by ``n_envs``,
-      and each callback call is one step of every copy);
+      and each callback call is one step of every copy); checkpoints carry their ``VecNormalize`` statistics;
+    - SIGTERM stops training like Ctrl-C (:mod:`sb3_ma3po.zoo.interrupts`): the final model, its statistics, the
+      learning curve and, with ``--save-freq``, a checkpoint of the step it stopped at are written; saves are atomic;
     - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
     - after training it writes ``learning_curve.png`` from the team monitor file and says where things are.
     """
@@ -184,19 +296,36 @@ class TeamExperimentManager(ExperimentManager):
         num_cpus = min(n_envs, os.cpu_count() or 1) if self.vec_env_class is SubprocVecEnv else 0
         seed = self.seed + (EVAL_SEED_OFFSET if eval_env else 0)
         env: VecEnv = make_ma_vec_env(self.env_name.gym_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus, **env_kwargs)
-        if not (eval_env or no_log):
+        if eval_env or no_log:
+            env = Unmonitored(env)
+        else:
             env = TeamMonitor(env, os.path.join(self.save_path, MONITOR_FILE))
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         return self._maybe_normalize(env, eval_env)
 
+    def _maybe_normalize(self, env: VecEnv, eval_env: bool) -> VecEnv:
+        # ``-i <run>/rl_model_<N>_steps.zip`` continues with that checkpoint's statistics (rl_zoo3 would load the
+        # run's final ``<run>/<env>/vecnormalize.pkl``).
+        stats = checkpoint_vecnormalize_path(self.trained_agent) if self.trained_agent else None
+        if stats is None or not os.path.isfile(stats):
+            return super()._maybe_normalize(env, eval_env)
+        print(f"Loading the checkpoint's VecNormalize stats {stats}")
+        env = VecNormalize.load(stats, env)
+        if eval_env:
+            env.training = False
+            env.norm_reward = False
+        return env
+
     def create_callbacks(self) -> None:
         if self.show_progress:
             joint = issubclass(ALGORITHMS.get(self.algo, object), (MA3PO, MultiAgentOffPolicyAlgorithm))
             self.callbacks.append(JointProgressBarCallback() if joint else ProgressBarCallback())
+        self.checkpoint_callback: TeamCheckpointCallback | None = None
         if self.save_freq > 0:
             self.save_freq = max(self.save_freq // self.n_envs, 1)  # calls: each is n_envs joint steps
-            self.callbacks.append(CheckpointCallback(self.save_freq, self.save_path, name_prefix="rl_model", verbose=1))
+            self.checkpoint_callback = TeamCheckpointCallback(self.save_freq, self.save_path, verbose=1)
+            self.callbacks.append(self.checkpoint_callback)
         if self.eval_freq > 0 and not self.optimize_hyperparameters:
             self.eval_freq = max(self.eval_freq // self.n_envs, 1)
             if self.verbose > 0:
@@ -204,7 +333,9 @@ class TeamExperimentManager(ExperimentManager):
             self.callbacks.append(
                 EvalCallback(
                     self.create_envs(self.n_eval_envs, eval_env=True),
-                    callback_on_new_best=SaveVecNormalizeCallback(save_freq=1, save_path=self.params_path),
+                    callback_on_new_best=SaveBestVecNormalize(
+                        [os.path.join(self.save_path, BEST_VECNORMALIZE), os.path.join(self.params_path, "vecnormalize.pkl")]
+                    ),
                     best_model_save_path=self.save_path,
                     n_eval_episodes=self.n_eval_episodes,
                     log_path=self.save_path,
@@ -213,8 +344,36 @@ class TeamExperimentManager(ExperimentManager):
                 )
             )
 
+    def hyperparameters_optimization(self) -> None:
+        if self.storage is not None and "://" in self.storage:
+            prepare_storage(self.storage)
+        super().hyperparameters_optimization()
+
+    def learn(self, model: BaseAlgorithm) -> None:
+        """rl_zoo3's ``learn`` (which stops on Ctrl-C, here also on SIGTERM); after an interrupt it also writes a
+        checkpoint of the step it stopped at (with ``--save-freq``), so ``--load-last-checkpoint`` finds it."""
+        before = len(interrupts.received())
+        super().learn(model)
+        if len(interrupts.received()) > before and getattr(self, "checkpoint_callback", None) is not None:
+            print(f"Interrupted at {model.num_timesteps} steps")
+            self.checkpoint_callback.save_now()  # type: ignore[union-attr]
+
     def save_trained_model(self, model: BaseAlgorithm) -> None:
-        super().save_trained_model(model)
+        """rl_zoo3's ``save_trained_model`` (model, replay buffer, ``vecnormalize.pkl``), each save atomic and not cut
+        by SIGINT / SIGTERM, then the learning curve."""
+        with interrupts.protected():
+            self._save_trained_model(model)
+
+    def _save_trained_model(self, model: BaseAlgorithm) -> None:
+        print(f"Saving to {self.save_path}")
+        model.save(f"{self.save_path}/{self.env_name}")  # atomic (sb3_ma3po.common.save_util)
+        if hasattr(model, "save_replay_buffer") and self.save_replay_buffer:
+            print("Saving replay buffer")
+            model.save_replay_buffer(os.path.join(self.save_path, "replay_buffer.pkl"))
+        if self.normalize:
+            vec_normalize = model.get_vec_normalize_env()
+            assert vec_normalize is not None
+            save_vec_normalize(vec_normalize, os.path.join(self.params_path, "vecnormalize.pkl"))
         from sb3_ma3po.zoo.learning_curve import plot_learning_curve
 
         monitor_file = os.path.join(self.save_path, MONITOR_FILE)

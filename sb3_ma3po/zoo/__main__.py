@@ -2,18 +2,20 @@
 
 train   rl_zoo3's ``train`` (every flag of ``python -m rl_zoo3.train``) on multi-agent envs; defaults:
         ``--algo ma3po --env PredatorPrey-3a``, ``-conf zoo_hyperparams/<algo>.yml``,
-        ``-tb <log folder>/tensorboard``.
-enjoy   evaluate the team return of a trained model, optionally ``--record`` a video
-        (``python -m sb3_ma3po.zoo enjoy --help``).
+        ``-tb <log folder>/tensorboard``. SIGTERM stops it like Ctrl-C (the model, its VecNormalize
+        statistics and the learning curve are saved), then it exits with 143.
+enjoy   evaluate the team return of a trained model, optionally ``--record`` a video; takes rl_zoo3's
+        ``enjoy`` flags (``python -m sb3_ma3po.zoo enjoy --help``).
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import rl_zoo3.train
 
-from sb3_ma3po.zoo import TeamExperimentManager, check_env_id, hyperparams_folder, register, register_gym_id
+from sb3_ma3po.zoo import TeamExperimentManager, check_env_id, hyperparams_folder, interrupts, register, register_gym_id
 
 DEFAULT_ALGO = "ma3po"
 DEFAULT_ENV = "PredatorPrey-3a"
@@ -54,7 +56,13 @@ def train(argv: list[str]) -> None:
     register_gym_id(env_id)
     rl_zoo3.train.ExperimentManager = TeamExperimentManager  # rl_zoo3.train builds this class by name
     sys.argv = ["python -m sb3_ma3po.zoo train", *argv]
-    rl_zoo3.train.train()
+    before = len(interrupts.received())
+    with interrupts.handle_termination():  # SIGTERM is a Ctrl-C: rl_zoo3 stops training and saves
+        rl_zoo3.train.train()
+    if signal.SIGTERM in interrupts.received()[before:]:
+        # Saved, but not finished: say so to whoever sent SIGTERM (a scheduler must not take the run as done).
+        print("Stopped by SIGTERM (the model and its statistics are saved).", flush=True)
+        raise SystemExit(interrupts.exit_code(signal.SIGTERM))
 
 
 def main(argv: list[str] | None = None) -> None:
