@@ -7,16 +7,27 @@
 
 Hyperparameters come from zoo_hyperparams/<algo>.yml (ma3po-unshared: ma3po.yml with share_parameters=False);
 -params overrides them for every run. Rerunning the same command skips finished runs and resumes
-interrupted ones from their last checkpoint. See sb3_ma3po/experiments/runner.py for the files each run writes.
+interrupted ones from their last checkpoint. SIGTERM or Ctrl-C stops the grid: every running run writes a
+checkpoint first, then the script exits with 128 + the signal number (143 for SIGTERM, 130 for Ctrl-C).
+See sb3_ma3po/experiments/runner.py for the files each run writes.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 
 from rl_zoo3.utils import StoreDict
 
 from sb3_ma3po.experiments.runner import ALGOS, grid, run_grid
+from sb3_ma3po.zoo import interrupts
+
+
+def positive(value: str) -> int:
+    number = int(value)
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {number}")
+    return number
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -24,11 +35,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=ALGOS)
     parser.add_argument("--envs", nargs="+", default=["PredatorPrey-3a", "MaMuJoCo-Hopper-3x1"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--n-timesteps", type=int, default=None, help="joint env steps per run (default: the YAML's)")
-    parser.add_argument("--checkpoint-freq", type=int, default=50_000, help="joint env steps between checkpoints")
+    parser.add_argument("--n-timesteps", type=positive, default=None, help="joint env steps per run (default: the YAML's)")
+    parser.add_argument("--checkpoint-freq", type=positive, default=50_000, help="joint env steps between checkpoints")
     parser.add_argument("--results", default="results", help="the results folder")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
-    parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, key:value")
     args = parser.parse_args(argv)
     specs = grid(
@@ -39,7 +50,12 @@ def main(argv: list[str] | None = None) -> dict:
         checkpoint_freq=args.checkpoint_freq,
         overrides=args.hyperparams,
     )
-    outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)
+    try:
+        outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)
+    except KeyboardInterrupt as stop:  # SIGTERM or Ctrl-C: the running runs have checkpointed
+        signum = stop.signum if isinstance(stop, interrupts.Interrupted) else signal.SIGINT
+        print(f"Stopped by {signal.Signals(signum).name}: rerun the same command to resume.", flush=True)
+        raise SystemExit(interrupts.exit_code(signum)) from None
     failed = [name for name, outcome in outcomes.items() if outcome["status"] == "failed"]
     for name in failed:
         print(f"FAILED {name}: {outcomes[name]['error']}")

@@ -66,8 +66,25 @@ def test_spaces_and_team():
     assert env.possible_agents == ["predator_0", "predator_1", "predator_2"]  # only the predators act
     assert env.observation_space("predator_0").shape == (16,) and env.state_space.shape == (48,)
     assert env.action_space("predator_0").shape == (2,)
-    obs, _ = env.reset(seed=0)
-    np.testing.assert_array_equal(env.state(), np.concatenate([obs[a] for a in env.possible_agents]))
+
+
+def test_state_is_every_predators_view_of_the_world_after_the_step():
+    """The state, computed here from the entities' positions and velocities after a step (not from the env's
+    observations), is each predator's own velocity and position, the landmarks, the other agents (the
+    prey last) relative to it, and the prey's velocity."""
+    env = PredatorPreyEnv(view_radius=None)
+    env.reset(seed=0)
+    place(env, predators=[(0.0, 0.0), (0.0, 1.4), (2.0, 2.0)], prey=(-1.2, -1.2))
+    env.step({a: np.array([0.5, -0.5], np.float32) for a in env.possible_agents})
+    *predators, prey = env.world.agents
+    expected = []
+    for i, predator in enumerate(predators):
+        own = predator.state.p_pos
+        landmarks = [landmark.state.p_pos - own for landmark in env.world.landmarks]
+        others = [agent.state.p_pos - own for j, agent in enumerate(env.world.agents) if j != i]
+        expected += [predator.state.p_vel, own, *landmarks, *others, prey.state.p_vel]
+    assert np.linalg.norm(prey.state.p_vel) > 0  # the step moved the world, so a stale state would differ
+    np.testing.assert_allclose(env.state(), np.concatenate(expected), rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize("score_function", ["min", "sum"])

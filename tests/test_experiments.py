@@ -28,7 +28,7 @@ def rows(path: Path) -> list[dict]:
 SMALL = ["-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:1"]
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(600)  # a hang guard: the test takes 20-45 s on 2 cores
 def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_plots(tmp_path):
     run_experiments, plot_results = script("run_experiments"), script("plot_results")
     results = tmp_path / "results"
@@ -41,8 +41,13 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert {o["status"] for o in outcomes.values()} == {"trained"}
     ma3po, mappo = results / "ma3po__PredatorPrey-3a__seed0", results / "mappo__PredatorPrey-3a__seed0"
     for folder in (ma3po, mappo):
-        for name in ("config.json", "episodes.csv", "iterations.csv", "checkpoint.zip", "checkpoint.json", "done.json"):
+        for name in ("config.json", "episodes.csv", "iterations.csv", "checkpoint.json", "done.json"):
             assert (folder / name).is_file(), (folder, name)
+        checkpoint = json.loads((folder / "checkpoint.json").read_text())
+        assert (folder / checkpoint["files"] / "checkpoint.zip").is_file() and checkpoint["joint_steps"] == 200
+        assert [p.name for p in folder.glob("checkpoint-*")] == [checkpoint["files"]]  # the one of 100 steps is gone
+        host = json.loads((folder / "done.json").read_text())["host"]
+        assert host["pid"] > 0 and host["ray_node_id"]  # trained in a Ray task
         episodes = rows(folder / "episodes.csv")
         assert len(episodes) == 200 // 25 and {e["length"] for e in episodes} == {"25"}  # 2 copies x 100 steps
         assert json.loads((folder / "done.json").read_text())["joint_steps"] == 200

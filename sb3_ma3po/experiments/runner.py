@@ -8,13 +8,20 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
   (training only), team return, length;
 - ``iterations.csv``: one line per training iteration: joint steps, wall time, mean intrinsic reward
   (MA3PO) and the mean team return of the latest 100 episodes;
-- ``checkpoint.zip`` (+ ``vecnormalize.pkl``) and ``checkpoint.json`` every ``checkpoint_freq`` joint steps;
-- ``config.json`` at the start and ``done.json`` at the end.
+- a checkpoint every ``checkpoint_freq`` joint steps, and when the run is stopped by SIGTERM, Ctrl-C or
+  ``ray.cancel``: ``checkpoint-<steps>-<id>/`` holding ``checkpoint.zip`` (+ ``vecnormalize.pkl``), and
+  ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
+  logged so far). The folder is complete before ``checkpoint.json`` is replaced (one atomic rename): a
+  kill at any point leaves the previous checkpoint as it was, or the new one whole;
+- ``config.json`` at the start and ``done.json`` at the end (with the host, pid and Ray node of the task).
 
 A run with ``done.json`` for at least the requested budget is skipped; a run with a checkpoint resumes
 from it (the CSV lines written after the checkpoint are dropped and redone), so an interrupted grid
-continues where it stopped. Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO), ``ma3po-unshared``
-(MA3PO with ``share_parameters=False``, the thesis' ablation 5.1.1) and the thesis' baselines ``maddpg``,
+continues where it stopped. An interrupt during a rollout takes effect at the end of the current env
+step (after its episodes are logged), so the checkpoint and the CSV files agree to the episode.
+
+Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO), ``ma3po-unshared`` (MA3PO with
+``share_parameters=False``, the thesis' ablation 5.1.1) and the thesis' baselines ``maddpg``,
 ``facmaddpg``, ``covdn``, ``comix`` (their replay buffer is not checkpointed: a resumed off-policy run
 refills it).
 """
@@ -25,6 +32,9 @@ import argparse
 import csv
 import json
 import os
+import shutil
+import socket
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -32,10 +42,15 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ma3po.common.save_util import write_atomically
+from sb3_ma3po.zoo import interrupts
+
 ALGOS = ("ma3po", "mappo", "ppo", "ma3po-unshared", "maddpg", "facmaddpg", "covdn", "comix")
 EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
 ITERATION_FIELDS = ("joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100")
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
+CHECKPOINT_JSON = "checkpoint.json"
+CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
 
 
 @dataclass
@@ -64,9 +79,51 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=str))
-    os.replace(tmp, path)
+    """Atomically (and durably: fsync before the rename)."""
+    write_atomically(path, json.dumps(data, indent=1, default=str).encode())
+
+
+@dataclass
+class Checkpoint:
+    """The committed checkpoint of a run: ``state`` (``checkpoint.json``), the model and its statistics."""
+
+    state: dict[str, Any]
+    model: Path
+    vecnormalize: Path | None
+
+
+def read_checkpoint(folder: Path) -> Checkpoint | None:
+    """The checkpoint ``checkpoint.json`` names, or None. (Runs of older versions kept the files in the run folder.)"""
+    state = _read_json(folder / CHECKPOINT_JSON)
+    if state is None:
+        return None
+    files = folder / state["files"] if "files" in state else folder
+    model = files / "checkpoint.zip"
+    if not model.is_file():
+        if "files" in state:
+            raise FileNotFoundError(f"{folder / CHECKPOINT_JSON} names {model}, which does not exist")
+        return None
+    vecnormalize = files / "vecnormalize.pkl"
+    return Checkpoint(state, model, vecnormalize if vecnormalize.is_file() else None)
+
+
+def _remove_stale_checkpoints(folder: Path) -> None:
+    """Checkpoint folders ``checkpoint.json`` does not name: older ones, or one a kill left half-written."""
+    state = _read_json(folder / CHECKPOINT_JSON) or {}
+    for path in folder.glob(f"{CHECKPOINT_PREFIX}*"):
+        if path.is_dir() and path.name != state.get("files"):
+            shutil.rmtree(path, ignore_errors=True)
+    if "files" in state:  # an older version's files, superseded
+        for name in ("checkpoint.zip", "vecnormalize.pkl"):
+            (folder / name).unlink(missing_ok=True)
+    for path in folder.glob(f".{CHECKPOINT_JSON}.*.tmp"):  # a commit a kill cut short (write_atomically's temp file)
+        path.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    if path.is_file():
+        with open(path, "rb") as file:
+            os.fsync(file.fileno())
 
 
 def is_finished(folder: Path, spec: RunSpec) -> bool:
@@ -75,13 +132,15 @@ def is_finished(folder: Path, spec: RunSpec) -> bool:
 
 
 def _truncate_csv(path: Path, n_rows: int) -> None:
-    """Keep the header and the first ``n_rows`` lines (what existed at the checkpoint)."""
+    """Keep the header and the first ``n_rows`` lines (what existed at the checkpoint); atomically."""
     if not path.is_file():
         return
     with open(path) as file:
         lines = file.readlines()
-    with open(path, "w") as file:
-        file.writelines(lines[: n_rows + 1])
+    if len(lines) < n_rows + 1:
+        raise ValueError(f"{path} has {len(lines) - 1} rows, fewer than the checkpoint's {n_rows}: it cannot be resumed")
+    if len(lines) > n_rows + 1:
+        write_atomically(path, "".join(lines[: n_rows + 1]).encode())
 
 
 class _Recorder:
@@ -115,58 +174,79 @@ class _Recorder:
         if not rows:
             return
         steps, wall = self.joint_steps(model), self.wall_time()
-        with open(self.folder / "episodes.csv", "a", newline="") as file:
-            writer = csv.writer(file)
-            for episode in rows:
-                writer.writerow([steps, f"{wall:.3f}", f"{episode['r']:.6g}", episode["l"]])
-                self.recent = [*self.recent[-99:], float(episode["r"])]
-        self.n_episodes += len(rows)
+        with interrupts.protected():  # the rows and the counter together
+            with open(self.folder / "episodes.csv", "a", newline="") as file:
+                writer = csv.writer(file)
+                for episode in rows:
+                    writer.writerow([steps, f"{wall:.3f}", f"{episode['r']:.6g}", episode["l"]])
+                    self.recent = [*self.recent[-99:], float(episode["r"])]
+            self.n_episodes += len(rows)
 
     def iteration(self, model: Any) -> None:
         intrinsic = model.logger.name_to_value.get("train/intrinsic_reward_mean", float("nan"))
         recent = np.mean(self.recent) if self.recent else float("nan")
-        with open(self.folder / "iterations.csv", "a", newline="") as file:
-            csv.writer(file).writerow(
-                [self.joint_steps(model), f"{self.wall_time():.3f}", f"{intrinsic:.6g}", f"{recent:.6g}"]
-            )
-        self.n_iterations += 1
+        with interrupts.protected():
+            with open(self.folder / "iterations.csv", "a", newline="") as file:
+                csv.writer(file).writerow(
+                    [self.joint_steps(model), f"{self.wall_time():.3f}", f"{intrinsic:.6g}", f"{recent:.6g}"]
+                )
+            self.n_iterations += 1
 
     def checkpoint(self, model: Any) -> None:
-        model.save(self.folder / "checkpoint.zip")  # atomic for MA3PO / MAPPO
-        vec_normalize = model.get_vec_normalize_env()
-        if vec_normalize is not None:
-            vec_normalize.save(str(self.folder / "vecnormalize.pkl"))
-        _write_json(
-            self.folder / "checkpoint.json",
-            {
-                "joint_steps": self.joint_steps(model),
-                "wall_time": self.wall_time(),
-                "n_episodes": self.n_episodes,
-                "n_iterations": self.n_iterations,
-                "recent_returns": self.recent,
-            },
-        )
+        """Write a new checkpoint folder, then commit it by replacing ``checkpoint.json`` (one rename)."""
+        with interrupts.protected():
+            steps = self.joint_steps(model)
+            for name in ("episodes.csv", "iterations.csv"):  # the rows the checkpoint counts are on disk
+                _fsync(self.folder / name)
+            files = Path(tempfile.mkdtemp(prefix=f"{CHECKPOINT_PREFIX}{steps}-", dir=self.folder))
+            model.save(files / "checkpoint.zip")
+            vec_normalize = model.get_vec_normalize_env()
+            if vec_normalize is not None:
+                vec_normalize.save(str(files / "vecnormalize.pkl"))  # in a folder nothing reads until the commit
+                _fsync(files / "vecnormalize.pkl")
+            _fsync(files / "checkpoint.zip")
+            _write_json(
+                self.folder / CHECKPOINT_JSON,
+                {
+                    "joint_steps": steps,
+                    "wall_time": self.wall_time(),
+                    "n_episodes": self.n_episodes,
+                    "n_iterations": self.n_iterations,
+                    "recent_returns": self.recent,
+                    "files": files.name,
+                },
+            )
+            _remove_stale_checkpoints(self.folder)
 
 
 def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RecorderCallback(BaseCallback):
+        """Logs episodes and iterations, checkpoints; during a rollout SIGINT / SIGTERM wait for the end of the env
+        step (an interrupt between ``env.step`` and this callback would count steps whose episodes are not logged)."""
+
         def _on_step(self) -> bool:
             recorder.episodes(self.model, self.locals["infos"])
+            interrupts.release()  # raises a signal that came during this step
+            interrupts.hold()
             return True
 
         def _on_rollout_start(self) -> None:
             # The previous iteration's train() is done: log it (at most every LOG_EVERY joint steps: off-policy
-            # iterations can be a single env step), checkpoint when due.
+            # iterations can be a single env step), checkpoint when due (every checkpoint_freq joint steps).
             steps = recorder.joint_steps(self.model)
-            if self.model.num_timesteps == self._start or steps - self._last_log < LOG_EVERY:
-                return
-            self._last_log = steps
-            recorder.iteration(self.model)
-            if steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
-                recorder.checkpoint(self.model)
-                self._last_checkpoint = steps
+            if self.model.num_timesteps != self._start:
+                if steps - self._last_log >= LOG_EVERY:
+                    self._last_log = steps
+                    recorder.iteration(self.model)
+                if steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
+                    recorder.checkpoint(self.model)
+                    self._last_checkpoint = steps
+            interrupts.hold()
+
+        def _on_rollout_end(self) -> None:
+            interrupts.release()
 
         def _on_training_start(self) -> None:
             self._start = self.model.num_timesteps
@@ -210,12 +290,14 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     n_timesteps = manager.n_timesteps
     cls = ALGORITHMS[spec.zoo_algo]
 
-    state = _read_json(folder / "checkpoint.json") if (folder / "checkpoint.zip").is_file() else None
+    checkpoint = read_checkpoint(folder)
+    _remove_stale_checkpoints(folder)  # e.g. a folder a kill left half-written
+    state = checkpoint.state if checkpoint else None
     env = manager.create_envs(manager.n_envs, no_log=True)
-    if state is not None:
-        if isinstance(env, VecNormalize) and (folder / "vecnormalize.pkl").is_file():
-            env = VecNormalize.load(str(folder / "vecnormalize.pkl"), env.venv)
-        model = cls.load(folder / "checkpoint.zip", env=env, device="cpu")
+    if checkpoint is not None:
+        if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
+            env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
+        model = cls.load(checkpoint.model, env=env, device="cpu")
     else:
         _write_json(
             folder / "config.json",
@@ -225,27 +307,63 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     n_agents = find_ma_vec_env(env).n_agents
     recorder = _Recorder(folder, n_agents, rows_count=isinstance(model, IPPO), state=state)
     done_steps = recorder.joint_steps(model)
-    model.learn(
-        max(n_timesteps - done_steps, 0),
-        callback=_callback(recorder, spec.checkpoint_freq),
-        reset_num_timesteps=state is None,
-    )
-    recorder.iteration(model)
-    recorder.checkpoint(model)
-    env.close()
-    done = {
-        "joint_steps": recorder.joint_steps(model),
-        "wall_time": recorder.wall_time(),
-        "n_episodes": recorder.n_episodes,
-        "final_return_mean_100": float(np.mean(recorder.recent)) if recorder.recent else None,
-        "resumed_from": state["joint_steps"] if state else None,
-    }
-    _write_json(folder / "done.json", done)
+    depth = interrupts.holds()
+    finished = False
+    with interrupts.handle_termination():  # in a Ray worker: instead of Ray's SIGTERM handler, for this task
+        try:
+            model.learn(
+                max(n_timesteps - done_steps, 0),
+                callback=_callback(recorder, spec.checkpoint_freq),
+                reset_num_timesteps=state is None,
+            )
+            with interrupts.protected():
+                recorder.iteration(model)
+                recorder.checkpoint(model)
+                env.close()
+                done = {
+                    "joint_steps": recorder.joint_steps(model),
+                    "wall_time": recorder.wall_time(),
+                    "n_episodes": recorder.n_episodes,
+                    "final_return_mean_100": float(np.mean(recorder.recent)) if recorder.recent else None,
+                    "resumed_from": state["joint_steps"] if state else None,
+                    "host": _host(),
+                }
+                _write_json(folder / "done.json", done)
+                finished = True
+        except (KeyboardInterrupt, SystemExit):
+            # SIGTERM, Ctrl-C, ray.cancel (or Ray's own SIGTERM handler before ours): keep what was done.
+            interrupts.reset_holds(depth)
+            if not finished:
+                with interrupts.protected():
+                    recorder.iteration(model)
+                    recorder.checkpoint(model)
+                    env.close()
+            raise
+        finally:
+            interrupts.reset_holds(depth)
     return {**done, "status": "resumed" if state else "trained"}
 
 
+def _host() -> dict[str, Any]:
+    """Where this run trained: host name, pid and (in a Ray task) the Ray node id."""
+    host: dict[str, Any] = {"hostname": socket.gethostname(), "pid": os.getpid(), "ray_node_id": None}
+    try:
+        import ray
+
+        if ray.is_initialized():
+            host["ray_node_id"] = ray.get_runtime_context().get_node_id()
+    except ImportError:
+        pass
+    return host
+
+
 def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num_cpus: int | None = None) -> dict[str, dict]:
-    """Run every spec as a Ray task (one CPU each), skipping finished ones; print progress; return the outcomes."""
+    """Run every spec as a Ray task (one CPU each, spread over the cluster's nodes), skipping finished ones; print
+    progress; return the outcomes.
+
+    SIGTERM or Ctrl-C cancels the running tasks, which checkpoint (see :func:`train_run`); once they have, the
+    interrupt (:class:`~sb3_ma3po.zoo.interrupts.Interrupted` / ``KeyboardInterrupt``) is raised again.
+    """
     import ray
 
     todo = [spec for spec in specs if not is_finished(Path(results) / spec.name, spec)]
@@ -256,19 +374,42 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
     started_here = not ray.is_initialized()
     if started_here:
         ray.init(address=address, num_cpus=num_cpus if address is None else None, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(num_cpus=1)(train_run)
-    pending = {task.remote(spec, os.path.abspath(results)): spec for spec in todo}
+    task = ray.remote(num_cpus=1, scheduling_strategy="SPREAD")(train_run)
+    pending: dict[Any, RunSpec] = {}
     try:
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            spec = pending.pop(ready[0])
+        with interrupts.handle_termination():  # after ray.init, which sets its own SIGTERM handler (sys.exit)
+            pending = {task.remote(spec, os.path.abspath(results)): spec for spec in todo}
             try:
-                outcomes[spec.name] = ray.get(ready[0])
-            except Exception as error:
-                outcomes[spec.name] = {"status": "failed", "error": repr(error)}
-            done = len(specs) - len(pending)
-            status = outcomes[spec.name]["status"]
-            print(f"[{done}/{len(specs)}] {spec.name}: {status}", flush=True)
+                while pending:
+                    ready, _ = ray.wait(list(pending), num_returns=1)
+                    spec = pending.pop(ready[0])
+                    try:
+                        outcomes[spec.name] = ray.get(ready[0])
+                    except Exception as error:
+                        outcomes[spec.name] = {"status": "failed", "error": repr(error)}
+                    done = len(specs) - len(pending)
+                    status = outcomes[spec.name]["status"]
+                    print(f"[{done}/{len(specs)}] {spec.name}: {status}", flush=True)
+            except KeyboardInterrupt as stop:
+                # Ray's waits turn the signal into a plain KeyboardInterrupt: which signal it was, the handler noted.
+                received = interrupts.received()
+                signum = stop.signum if isinstance(stop, interrupts.Interrupted) else (received[-1] if received else None)
+                print(f"Interrupted: stopping {len(pending)} run(s); each writes a checkpoint first", flush=True)
+                for ref in pending:
+                    ray.cancel(ref)  # a KeyboardInterrupt in the task, which checkpoints (a second signal stops waiting)
+                for ref, spec in pending.items():
+                    try:
+                        outcomes[spec.name] = ray.get(ref)
+                    except Exception:
+                        checkpoint = read_checkpoint(Path(results) / spec.name)
+                        outcomes[spec.name] = {
+                            "status": "interrupted",
+                            "joint_steps": checkpoint.state["joint_steps"] if checkpoint else 0,
+                        }
+                    print(f"{spec.name}: {outcomes[spec.name]['status']}", flush=True)
+                if signum is None:
+                    raise
+                raise interrupts.Interrupted(signum) from None
     finally:
         if started_here:
             ray.shutdown()

@@ -1,0 +1,181 @@
+"""The experiment runner's checkpoints: a kill at any point of a checkpoint leaves a run that resumes exactly, and
+SIGTERM (what ``kill``, schedulers and container runtimes send) stops a grid with a checkpoint of every run."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_ma3po.experiments import runner
+from sb3_ma3po.mappo import MAPPO
+
+ROOT = Path(__file__).resolve().parents[1]
+# 2 copies x 50 steps = 100 joint steps per rollout; predator-prey episodes last 25 steps, so every checkpoint
+# (at a rollout start) falls on an episode boundary and the episode rows of a finished run are known exactly.
+OVERRIDES = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1, "normalize": True}
+BUDGET, FREQ = 2000, 500
+
+
+def rows(path: Path) -> list[dict]:
+    with open(path) as file:
+        return list(csv.DictReader(file))
+
+
+def expected_episode_steps(budget: int) -> list[int]:
+    """Every 25 steps of each copy (50 joint steps) both copies end an episode."""
+    return [steps for steps in range(50, budget + 1, 50) for _ in range(2)]
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL: nothing catches it, no handler runs."""
+
+
+def arm(monkeypatch, point: str, at_checkpoint: int) -> None:
+    """Make the ``at_checkpoint``-th checkpoint die at ``point``."""
+    count = {"n": 0}
+    real_save, real_stats_save, real_write_json = MAPPO.save, VecNormalize.save, runner._write_json
+
+    def due() -> bool:
+        return count["n"] == at_checkpoint
+
+    def model_save(self, path, *args, **kwargs):
+        count["n"] += 1
+        if due() and point == "mid-model":
+            real_save(self, path, *args, **kwargs)
+            data = Path(path).read_bytes()
+            Path(path).write_bytes(data[: len(data) // 2])  # what a kill in the middle of the write leaves
+            raise Killed
+        return real_save(self, path, *args, **kwargs)
+
+    def stats_save(self, path):
+        if due() and point == "before-stats":
+            raise Killed
+        real_stats_save(self, path)
+        if due() and point == "mid-stats":
+            data = Path(path).read_bytes()
+            Path(path).write_bytes(data[: len(data) // 2])  # "pickle data was truncated"
+            raise Killed
+
+    def write_json(path, data):
+        if due() and point == "before-commit" and Path(path).name == "checkpoint.json":
+            raise Killed
+        real_write_json(path, data)
+        if due() and point == "after-commit" and Path(path).name == "checkpoint.json":
+            raise Killed  # before the old checkpoint folder is removed
+
+    monkeypatch.setattr(MAPPO, "save", model_save)
+    monkeypatch.setattr(VecNormalize, "save", stats_save)
+    monkeypatch.setattr(runner, "_write_json", write_json)
+
+
+@pytest.mark.parametrize(
+    "point, resumed_from",
+    [("mid-model", FREQ), ("before-stats", FREQ), ("mid-stats", FREQ), ("before-commit", FREQ), ("after-commit", 2 * FREQ)],
+)
+def test_a_kill_at_any_point_of_a_checkpoint_resumes_exactly(point, resumed_from, tmp_path, monkeypatch):
+    spec = runner.RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=BUDGET, checkpoint_freq=FREQ, overrides=OVERRIDES)
+    folder = tmp_path / spec.name
+    with monkeypatch.context() as patch:
+        arm(patch, point, at_checkpoint=2)  # the checkpoint at 1000 joint steps
+        with pytest.raises(Killed):
+            runner.train_run(spec, str(tmp_path))
+    assert not (folder / "done.json").exists()
+
+    outcome = runner.train_run(spec, str(tmp_path))
+    assert outcome["status"] == "resumed" and outcome["resumed_from"] == resumed_from
+    done = json.loads((folder / "done.json").read_text())
+    assert done["joint_steps"] == BUDGET and done["resumed_from"] == resumed_from
+    episodes = rows(folder / "episodes.csv")
+    assert [int(e["joint_steps"]) for e in episodes] == expected_episode_steps(BUDGET)  # none lost, none twice
+    assert done["n_episodes"] == len(episodes) and {e["length"] for e in episodes} == {"25"}
+    iterations = [int(r["joint_steps"]) for r in rows(folder / "iterations.csv")]
+    assert iterations == sorted(set(iterations)) and iterations[-1] == BUDGET
+    # One checkpoint left, the one checkpoint.json names, complete.
+    state = json.loads((folder / "checkpoint.json").read_text())
+    assert [p.name for p in folder.glob(f"{runner.CHECKPOINT_PREFIX}*")] == [state["files"]]
+    assert state["joint_steps"] == BUDGET and not list(folder.glob(".*.tmp"))
+    with open(folder / state["files"] / "vecnormalize.pkl", "rb") as file:
+        assert isinstance(pickle.load(file), VecNormalize)
+    assert MAPPO.load(folder / state["files"] / "checkpoint.zip").num_timesteps == BUDGET
+
+
+def test_resume_reads_a_run_of_the_previous_layout(tmp_path):
+    """Runs checkpointed before the set was atomic kept checkpoint.zip / vecnormalize.pkl in the run folder."""
+    spec = runner.RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=FREQ, overrides=OVERRIDES)
+    runner.train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    state = json.loads((folder / "checkpoint.json").read_text())
+    for name in ("checkpoint.zip", "vecnormalize.pkl"):
+        os.replace(folder / state["files"] / name, folder / name)
+    (folder / state["files"]).rmdir()
+    del state["files"]
+    (folder / "checkpoint.json").write_text(json.dumps(state))
+    (folder / "done.json").unlink()
+    spec.n_timesteps = 400
+    assert runner.train_run(spec, str(tmp_path))["resumed_from"] == 200
+    assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(400)
+    assert not (folder / "checkpoint.zip").exists()  # superseded by the new layout
+
+
+def wait_for(condition, process: subprocess.Popen, what: str, guard: float = 300.0) -> None:
+    """Poll ``condition`` while ``process`` runs (``guard`` seconds at most: a hang guard, not a timing check)."""
+    deadline = time.monotonic() + guard
+    while not condition():
+        if process.poll() is not None:
+            raise AssertionError(f"the process ended (rc {process.returncode}) before {what}")
+        if time.monotonic() > deadline:
+            process.kill()
+            raise AssertionError(f"no {what} after {guard} s")
+        time.sleep(0.2)
+
+
+def grid_command(results: Path, n_timesteps: int) -> list[str]:
+    return [
+        sys.executable, str(ROOT / "scripts" / "run_experiments.py"), "--algos", "mappo", "--envs", "PredatorPrey-3a",
+        "--seeds", "0", "--n-timesteps", str(n_timesteps), "--checkpoint-freq", str(10**9), "--results", str(results),
+        "--num-cpus", "1", "-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:1",
+    ]  # fmt: skip
+
+
+def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path):
+    results = tmp_path / "results"
+    folder = results / "mappo__PredatorPrey-3a__seed0"
+    log = open(tmp_path / "driver.log", "w")  # noqa: SIM115
+    process = subprocess.Popen(grid_command(results, 10**7), stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    try:
+        wait_for(lambda: (folder / "episodes.csv").is_file() and len(rows(folder / "episodes.csv")) >= 20, process,
+                 "20 episodes in episodes.csv")  # fmt: skip
+        process.send_signal(signal.SIGTERM)
+        returncode = process.wait(timeout=300)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        log.close()
+    output = (tmp_path / "driver.log").read_text()
+    assert returncode == 128 + signal.SIGTERM, output[-3000:]
+    assert not (folder / "done.json").exists()
+    # The checkpoint freq is 10^9: this checkpoint is the one SIGTERM made, and it agrees with the CSV to the row.
+    state = json.loads((folder / "checkpoint.json").read_text())
+    before = rows(folder / "episodes.csv")
+    assert state["joint_steps"] > 0 and state["n_episodes"] == len(before) >= 20, output[-3000:]
+    assert int(before[-1]["joint_steps"]) <= state["joint_steps"]
+
+    steps = state["joint_steps"]
+    result = subprocess.run(grid_command(results, steps + 500), capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    done = json.loads((folder / "done.json").read_text())
+    assert done["resumed_from"] == steps and done["joint_steps"] == steps + 500
+    after = rows(folder / "episodes.csv")
+    assert after[: len(before)] == before
+    # The resumed run starts new episodes: 250 steps of each of the 2 copies = 10 episodes each.
+    assert len(after) == len(before) + 20 and all(int(e["joint_steps"]) > steps for e in after[len(before) :])
