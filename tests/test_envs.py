@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import collections
+import copy
+
+import gymnasium
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.envs.registration import parse_env_id
+from gymnasium_robotics import mamujoco_v1
+from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
+from gymnasium_robotics.envs.multiagent_mujoco.obsk import Node, get_parts_and_edges
 
 from sb3_ma3po.envs import (
     THESIS_ENV_IDS,
@@ -14,6 +22,7 @@ from sb3_ma3po.envs import (
     register_env,
     registered_env_ids,
 )
+from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
 from sb3_ma3po.envs.testing import TeamTestEnv
 
 
@@ -50,6 +59,327 @@ def test_register_env():
         register_env("MaMuJoCo-Mine-1x1", TeamTestEnv)
     with pytest.raises(ValueError, match="not a valid gymnasium id"):
         register_env("bad|id", TeamTestEnv)
+
+
+# --- MaMuJoCo: our env against Gymnasium-Robotics' own, in lockstep --------------------------------
+def assert_bit_identical(ours, reference, what: str) -> None:
+    ours, reference = np.asarray(ours), np.asarray(reference)
+    assert ours.dtype == reference.dtype and ours.shape == reference.shape, what
+    np.testing.assert_array_equal(ours, reference, err_msg=what)
+    assert ours.tobytes() == reference.tobytes(), f"{what}: equal values, different bits (signed zeros or NaN payloads)"
+
+
+def assert_same_infos(ours: dict, reference: dict) -> None:
+    assert ours.keys() == reference.keys()
+    for agent in reference:
+        assert ours[agent].keys() == reference[agent].keys()
+        for key, value in reference[agent].items():
+            np.testing.assert_array_equal(ours[agent][key], value, err_msg=f"info[{agent!r}][{key!r}]")
+
+
+def pin_tie_order(reference: MultiAgentMujocoEnv, ours: MultiAgentMujocoEnv) -> None:
+    """Give the reference env our env's order of equally named nodes.
+
+    Gymnasium-Robotics' ``get_joints_at_kdist`` sorts a set of nodes by name, so nodes with the same name
+    (Pusher's shoulder pan and lift are both called ``"r_wrist_roll_joint"``) come in set order, which
+    depends on object ids: two stock Pusher envs disagree about agent 0's observation about half the
+    time. Our env observes in its own instance's order, exactly as the stock code does on it; this makes the
+    reference use the same order (a no-op wherever names are unique).
+    """
+
+    def key(node):
+        return node.label, node.qpos_ids, node.qvel_ids, node.act_ids
+
+    for ref_k_dict, our_k_dict in zip(reference.k_dicts, ours.k_dicts):
+        for depth, nodes in our_k_dict.items():
+            by_key = {key(node): node for node in ref_k_dict[depth]}
+            ref_k_dict[depth] = [by_key[key(node)] for node in nodes]
+
+
+def run_lockstep(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, n_steps: int, seed: int = 3) -> collections.Counter:
+    """Step both envs with the same seeds and actions; everything they return must be bit-identical."""
+    assert ours.possible_agents == reference.possible_agents
+    for agent in reference.possible_agents:
+        assert ours.observation_space(agent) == reference.observation_space(agent)
+        assert ours.action_space(agent) == reference.action_space(agent)
+    if reference.agent_obsk is not None:
+        pin_tie_order(reference, ours)
+    rng = np.random.default_rng(seed)
+    ends: collections.Counter = collections.Counter()
+    for episode_seed in (seed, None):
+        observations, infos = ours.reset(seed=episode_seed)
+        ref_observations, ref_infos = reference.reset(seed=episode_seed)
+        for agent in reference.possible_agents:
+            assert_bit_identical(observations[agent], ref_observations[agent], f"reset observation of {agent}")
+        assert_same_infos(infos, ref_infos)
+        assert_bit_identical(ours.state(), reference.state(), "state() after reset")
+        for t in range(n_steps):
+            actions = {a: rng.uniform(-1.0, 1.0, reference.action_space(a).shape).astype(np.float32) for a in reference.agents}
+            observations, rewards, terminations, truncations, infos = ours.step(actions)
+            ref_observations, ref_rewards, ref_terminations, ref_truncations, ref_infos = reference.step(actions)
+            for agent in reference.possible_agents:
+                assert_bit_identical(observations[agent], ref_observations[agent], f"step {t}: observation of {agent}")
+            assert rewards == ref_rewards and terminations == ref_terminations and truncations == ref_truncations
+            assert_same_infos(infos, ref_infos)
+            assert_bit_identical(ours.state(), reference.state(), f"step {t}: state()")
+            assert ours.agents == reference.agents
+            if not reference.agents:
+                ends["terminated" if any(ref_terminations.values()) else "truncated"] += 1
+                observations, infos = ours.reset()
+                ref_observations, ref_infos = reference.reset()
+                for agent in reference.possible_agents:
+                    assert_bit_identical(observations[agent], ref_observations[agent], f"auto-reset observation of {agent}")
+                assert_bit_identical(ours.state(), reference.state(), "state() after a reset")
+    return ends
+
+
+# Every scenario and partition Gymnasium-Robotics 1.4 ships (ManySegment* at two sizes each). With random
+# actions Hopper, Walker2d, Humanoid and Ant fall over within ~150 steps (terminations); the others never
+# terminate and get a 20-step time limit (truncations).
+_FALLING = {"Hopper", "Walker2d", "Humanoid", "Ant"}
+_SHIPPED = [
+    ("Ant", "2x4"), ("Ant", "2x4d"), ("Ant", "4x2"), ("HalfCheetah", "2x3"), ("HalfCheetah", "6x1"), ("Hopper", "3x1"),
+    ("Humanoid", "9|8"), ("HumanoidStandup", "9|8"), ("Reacher", "2x1"), ("Pusher", "3p"), ("Swimmer", "2x1"),
+    ("Walker2d", "2x3"), ("ManySegmentSwimmer", "3x2"), ("ManySegmentSwimmer", "5x1"), ("ManySegmentAnt", "2x2"),
+    ("ManySegmentAnt", "3x1"),
+]  # fmt: skip
+_UPSTREAM_BROKEN = pytest.mark.xfail(
+    raises=IndexError,
+    strict=True,
+    reason="Gymnasium-Robotics' CoupledHalfCheetah indexes data.ten_J as a dense (ntendon, nv) matrix; MuJoCo 4 "
+    "stores it sparse (shape (6,)), so the stock env fails to build. When this passes, it is covered.",
+)
+_LOCKSTEP_CASES = [
+    *(pytest.param(s, c, k, id=f"{s}-{c}-obsk{k}") for s, c in _SHIPPED for k in (0, 1, 2)),
+    *(pytest.param(s, c, None, id=f"{s}-{c}-obskNone") for s, c in (("Hopper", "3x1"), ("Ant", "4x2"), ("Reacher", "2x1"))),
+    *(
+        pytest.param(s, None, 1, id=f"{s}-single-agent")
+        for s in ("Ant", "HalfCheetah", "Hopper", "Humanoid", "HumanoidStandup", "Reacher", "Pusher", "Swimmer", "Walker2d")
+    ),
+    *(pytest.param("CoupledHalfCheetah", "1p1", k, id=f"CoupledHalfCheetah-1p1-k{k}", marks=_UPSTREAM_BROKEN) for k in (0, 1)),
+    pytest.param("CoupledHalfCheetah", None, 1, id="CoupledHalfCheetah-single-agent", marks=_UPSTREAM_BROKEN),
+]
+
+
+@pytest.mark.parametrize("scenario, agent_conf, agent_obsk", _LOCKSTEP_CASES)
+def test_mamujoco_lockstep_with_gymnasium_robotics(scenario, agent_conf, agent_obsk):
+    """Observations, state(), rewards, ends, infos and spaces equal the stock env's bit for bit, across episode ends."""
+    falls = scenario in _FALLING
+    kwargs = {} if falls else {"max_episode_steps": 20}
+    reference = mamujoco_v1.parallel_env(scenario, agent_conf, agent_obsk=agent_obsk, **kwargs)
+    ours = MaMuJoCoEnv(scenario, agent_conf, agent_obsk=agent_obsk, **kwargs)
+    if ours.agent_obsk is not None:
+        assert ours.observation_builder is not None, ours.observation_fallback_reason
+    ends = run_lockstep(ours, reference, n_steps=150 if falls else 45)
+    assert ends["terminated" if falls else "truncated"] >= 1, ends
+
+
+_CUSTOM_CATEGORIES = [
+    # body categories at depth > 0 (deduplicated across depths), reordered categories, globals reordered
+    ("Humanoid", "9|8", 1, [["cfrc_ext", "qpos"], ["cinert", "qvel", "cfrc_ext"]], ("qvel", "qpos")),
+    # (Ant's cvel/cinert are not in its observation_structure, so the stock env cannot be built with them)
+    ("Ant", "4x2", 2, [["qpos", "qvel", "cfrc_ext"], ["qpos", "cfrc_ext"], ["qvel"]], ("qvel", "cfrc_ext", "qpos")),
+    ("Hopper", "3x1", 1, [["qvel", "qfrc_actuator", "qpos"], ["qvel"]], ("qvel",)),
+    ("ManySegmentAnt", "2x2", 1, [["cfrc_ext", "qpos"], ["cfrc_ext", "qvel"]], ("qpos",)),
+    ("Walker2d", "2x3", 0, [["qpos", "qvel", "qfrc_actuator"]], ()),
+]
+
+
+@pytest.mark.parametrize("scenario, agent_conf, agent_obsk, local_categories, global_categories", _CUSTOM_CATEGORIES)
+def test_mamujoco_custom_categories_lockstep(scenario, agent_conf, agent_obsk, local_categories, global_categories):
+    kwargs = dict(agent_obsk=agent_obsk, local_categories=local_categories, global_categories=global_categories)
+    kwargs["max_episode_steps"] = 20
+    ours = MaMuJoCoEnv(scenario, agent_conf, **kwargs)
+    assert ours.observation_builder is not None and not ours.observation_builder.opaque_pieces
+    assert sum(run_lockstep(ours, mamujoco_v1.parallel_env(scenario, agent_conf, **kwargs), n_steps=45).values()) >= 2
+
+
+def _humanoid_with_a_torso_global():
+    """Humanoid 9|8 with one more global node that has a body: global categories then read that body's rows."""
+    parts, edges, globals_ = get_parts_and_edges("Humanoid", "9|8")
+    return {"partition": parts, "edges": edges, "globals": [*globals_, Node("torso", None, None, None, bodies=(1,))]}
+
+
+def test_mamujoco_global_body_rows_of_a_custom_factorization():
+    """Global categories other than qpos/qvel read the rows of the global nodes' bodies (unclipped here).
+
+    (Only fields of the single-agent env's ``observation_structure`` work: the stock env maps its
+    observations on an index structure of those when it is built.)
+    """
+    factorization = _humanoid_with_a_torso_global()
+    kwargs = dict(agent_factorization=factorization, global_categories=("cinert", "cvel", "cfrc_ext"), max_episode_steps=20)
+    ours = MaMuJoCoEnv("Humanoid", "9|8", **kwargs)
+    assert ours.observation_builder is not None and not ours.observation_builder.opaque_pieces
+    assert ours.observation_space("agent_0").shape == (242 - 5 - 6 + 10 + 6 + 6,)  # root's qpos, qvel -> torso's rows
+    assert sum(run_lockstep(ours, mamujoco_v1.parallel_env("Humanoid", "9|8", **kwargs), n_steps=45).values()) >= 2
+
+
+def _hopper_with_a_tricky_global():
+    """Hopper 3x1 with a global velocity piece that looks like a clip on the probes and is not one."""
+    parts, edges, globals_ = get_parts_and_edges("Hopper", "3x1")
+    tricky = Node(
+        "tricky",
+        None,
+        None,
+        None,
+        extra_obs={
+            "qpos": lambda data: np.array([]),
+            "qvel": lambda data: np.where(np.abs(data.qvel[:3]) > 1.0, 0.0, data.qvel[:3]),
+        },
+    )
+    return {"partition": parts, "edges": edges, "globals": [*globals_, tricky]}
+
+
+def test_mamujoco_pieces_that_are_not_gathers_are_computed_every_step():
+    """A piece reading like ``clip(x, 0, 0)`` on the infinity probes but not on random data is called each
+    step instead (and the observations stay exact); Reacher's sin/cos are computed the same way."""
+    factorization = _hopper_with_a_tricky_global()
+    ours = MaMuJoCoEnv("Hopper", "3x1", agent_factorization=factorization)
+    assert ours.observation_builder.opaque_pieces == ["global tricky.qvel"]
+    assert run_lockstep(ours, mamujoco_v1.parallel_env("Hopper", "3x1", agent_factorization=factorization), n_steps=100)
+    reacher = MaMuJoCoEnv("Reacher", "2x1")
+    assert {label.split(" ")[0] for label in reacher.observation_builder.opaque_pieces} == {
+        "joint0.qpos",
+        "joint1.qpos",
+        "joint1.fingertip_dist",
+    }
+
+
+@pytest.mark.parametrize(
+    "scenario, agent_conf, clipped",
+    [("Hopper", "3x1", [("qvel", -10.0, 10.0)]), ("Ant", "4x2", [("cfrc_ext", -1.0, 1.0)]), ("Humanoid", "9|8", [])],
+)
+def test_mamujoco_thesis_envs_are_pure_gathers(scenario, agent_conf, clipped):
+    """No piece of the thesis' envs is called per step: one concatenation, the clips Gymnasium-Robotics applies
+    (Hopper's velocities to ±10, Ant's contact forces to ±1, one ufunc call each), one take."""
+    builder = MaMuJoCoEnv(scenario, agent_conf).observation_builder
+    assert builder.opaque_pieces == [] and builder.clipped_fields == clipped
+
+
+def test_mamujoco_observations_follow_the_data():
+    """Observations read the data as it is (cached views of MjData, no stale copy), like build_obs."""
+    ours = MaMuJoCoEnv("Ant", "4x2")
+    first, _ = ours.reset(seed=0)
+    mujoco_env = ours.single_agent_env.unwrapped
+    mujoco_env.set_state(mujoco_env.init_qpos + 0.3, mujoco_env.init_qvel - 2.0)
+    mujoco.mj_rnePostConstraint(mujoco_env.model, mujoco_env.data)
+    observations = ours._get_obs()
+    for agent, reference in MultiAgentMujocoEnv._get_obs(ours).items():  # Gymnasium-Robotics' build_obs
+        assert_bit_identical(observations[agent], reference, agent)
+        assert not np.array_equal(observations[agent], first[agent])
+
+
+def test_mamujoco_copies_observe_their_own_data():
+    ours = MaMuJoCoEnv("Hopper", "3x1")
+    ours.reset(seed=0)
+    copied = copy.deepcopy(ours)
+    for _ in range(5):
+        observations = copied.step({a: np.ones(1, np.float32) for a in copied.possible_agents})[0]
+    for agent, reference in MultiAgentMujocoEnv._get_obs(copied).items():
+        assert_bit_identical(observations[agent], reference, agent)
+    for agent, reference in MultiAgentMujocoEnv._get_obs(ours).items():  # the original did not move
+        assert_bit_identical(ours._get_obs()[agent], reference, agent)
+        assert not np.array_equal(ours._get_obs()[agent], observations[agent])
+
+
+def _hopper_with_a_growing_global():
+    """Hopper 3x1 with a global piece that returns one more number once the torso is below 1.2 (it starts at 1.25)."""
+    parts, edges, globals_ = get_parts_and_edges("Hopper", "3x1")
+    growing = Node(
+        "growing",
+        None,
+        None,
+        None,
+        extra_obs={"qpos": lambda data: np.array([]), "qvel": lambda data: data.qvel[: 1 + int(data.qpos[1] < 1.2)]},
+    )
+    return {"partition": parts, "edges": edges, "globals": [*globals_, growing]}
+
+
+def test_mamujoco_falls_back_when_a_computed_piece_changes_length():
+    factorization = _hopper_with_a_growing_global()
+    ours = MaMuJoCoEnv("Hopper", "3x1", agent_factorization=factorization)
+    reference = mamujoco_v1.parallel_env("Hopper", "3x1", agent_factorization=factorization)
+    assert ours.observation_builder.opaque_pieces == ["global growing.qvel"]
+    with pytest.warns(RuntimeWarning, match="growing.qvel returned 2 values"):
+        run_lockstep(ours, reference, n_steps=100)
+    assert ours.observation_builder is None
+
+
+def test_mamujoco_falls_back_to_build_obs_for_what_a_gather_cannot_express():
+    """ManySegmentAnt's global contact force is a (1, 6) array, so build_obs returns 2-D observations: the
+    builder declines (with a warning) and the env keeps Gymnasium-Robotics' path, with the same results."""
+    kwargs = dict(agent_obsk=0, local_categories=[[]], global_categories=("cfrc_ext",), max_episode_steps=10)
+    with pytest.warns(RuntimeWarning, match="build_obs"):
+        ours = MaMuJoCoEnv("ManySegmentAnt", "2x2", **kwargs)
+    assert ours.observation_builder is None and "shape (1, 6)" in ours.observation_fallback_reason
+    reference = mamujoco_v1.parallel_env("ManySegmentAnt", "2x2", **kwargs)
+    assert sum(run_lockstep(ours, reference, n_steps=25).values()) >= 2
+    assert ours.reset(seed=0)[0]["agent_0"].shape == (1, 6)
+
+
+class _Doubled(gymnasium.ObservationWrapper):
+    def observation(self, observation):
+        return 2.0 * observation
+
+
+@pytest.mark.parametrize("agent_conf", ["3x1", None])
+def test_mamujoco_state_is_the_mujoco_envs_own_under_observation_wrappers(agent_conf):
+    """Given a single-agent env whose wrappers change its observation, state() (and the single agent's
+    observation) stay the MuJoCo env's own, as in Gymnasium-Robotics; served from the step's observation
+    they would be doubled."""
+
+    def doubled_hopper():
+        return _Doubled(gymnasium.make("Hopper-v5", max_episode_steps=30))
+
+    ours = MaMuJoCoEnv("Hopper", agent_conf, gym_env=doubled_hopper())
+    reference = mamujoco_v1.parallel_env("Hopper", agent_conf, gym_env=doubled_hopper())
+    run_lockstep(ours, reference, n_steps=40)
+
+
+@pytest.mark.parametrize("agent_conf", ["3x1", None])
+def test_mamujoco_state_and_the_single_agents_observation_are_fresh_arrays(agent_conf):
+    """Both are served from the single-agent env's last observation; changing one must not change the other."""
+    ours = MaMuJoCoEnv("Hopper", agent_conf)
+    observations, _ = ours.reset(seed=0)
+    expected = ours.state().copy()
+    ours.state()[:] = 0.0
+    observations["agent_0"][:] = 0.0
+    np.testing.assert_array_equal(ours.state(), expected)
+
+
+@pytest.mark.parametrize(
+    "kwargs, argument",
+    [
+        (dict(agent_obsk=-1), "agent_obsk"),
+        (dict(agent_obsk=1.5), "agent_obsk"),
+        (dict(agent_obsk=2, local_categories=[["qpos"], ["qpos"]]), "local_categories"),
+        (dict(local_categories="qpos"), "local_categories"),
+        (dict(local_categories=[["qpos", 3]]), "local_categories"),
+        (dict(global_categories="qpos"), "global_categories"),
+    ],
+)
+def test_bad_mamujoco_arguments(kwargs, argument):
+    with pytest.raises(ValueError, match=argument):
+        MaMuJoCoEnv("Hopper", "3x1", **kwargs)
+
+
+def test_mamujoco_action_map_accepts_what_gymnasium_robotics_accepts():
+    """Longer actions use their first entries, shorter ones fail, as in Gymnasium-Robotics' loop."""
+    ours, stock = MaMuJoCoEnv("Ant", "4x2"), mamujoco_v1.parallel_env("Ant", "4x2")
+    rng = np.random.default_rng(0)
+    longer = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in ours.possible_agents}
+    np.testing.assert_array_equal(
+        ours.map_local_actions_to_global_action(longer), stock.map_local_actions_to_global_action(longer)
+    )
+    listed = {a: [0.1, -0.2] for a in ours.possible_agents}
+    np.testing.assert_array_equal(
+        ours.map_local_actions_to_global_action(listed), stock.map_local_actions_to_global_action(listed)
+    )
+    shorter = {**longer, "agent_2": np.zeros(1, np.float32)}
+    with pytest.raises(IndexError):
+        stock.map_local_actions_to_global_action(shorter)
+    with pytest.raises(IndexError):
+        ours.map_local_actions_to_global_action(shorter)
 
 
 # --- predator-prey ----------------------------------------------------------------------------------

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium
 import numpy as np
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
+
+from sb3_ma3po.envs.mamujoco_obs import Inexpressible, ObservationBuilder
+
+# Wrappers that hand the MuJoCo env's own observation through unchanged (what gymnasium.make adds).
+_PASS_THROUGH_WRAPPERS = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
 
 
 class _RememberObservation(gymnasium.Wrapper):
@@ -23,42 +31,175 @@ class _RememberObservation(gymnasium.Wrapper):
         return (observation, *rest)
 
 
+def _returns_its_own_observation(env: gymnasium.Env) -> bool:
+    """Whether ``env.step``/``reset`` return the MuJoCo env's ``_get_obs()`` (only pass-through wrappers)."""
+    while isinstance(env, gymnasium.Wrapper):
+        if type(env) not in _PASS_THROUGH_WRAPPERS:
+            return False
+        env = env.env
+    return True
+
+
+def _is_sequence_of_str(value: Any) -> bool:
+    return isinstance(value, Sequence) and not isinstance(value, str) and all(isinstance(c, str) for c in value)
+
+
+def _check_arguments(
+    agent_conf: str | None,
+    agent_obsk: int | None,
+    local_categories: Sequence[Sequence[str]] | None,
+    global_categories: Sequence[str] | None,
+) -> None:
+    """``ValueError`` naming the argument for what Gymnasium-Robotics would fail on obscurely, or silently."""
+    if agent_conf is None:
+        return  # single agent: Gymnasium-Robotics ignores agent_obsk and the categories
+    if agent_obsk is not None and (isinstance(agent_obsk, bool) or not isinstance(agent_obsk, (int, np.integer))):
+        raise ValueError(f"agent_obsk must be None or an integer >= 0 (graph distance), got {agent_obsk!r}.")
+    if agent_obsk is not None and agent_obsk < 0:
+        raise ValueError(f"agent_obsk must be None or an integer >= 0 (graph distance), got {agent_obsk}.")
+    if local_categories is not None:
+        if isinstance(local_categories, str) or not isinstance(local_categories, Sequence):
+            raise ValueError(
+                f"local_categories must be a list of lists of categories, one per depth, got {local_categories!r}."
+            )
+        if not all(_is_sequence_of_str(depth) for depth in local_categories):
+            raise ValueError(
+                f"local_categories must be a list of lists of category names (e.g. [['qpos', 'qvel'], ['qpos']]), "
+                f"got {local_categories!r}."
+            )
+        if agent_obsk is not None and len(local_categories) < agent_obsk + 1:
+            raise ValueError(
+                f"local_categories has {len(local_categories)} depths, agent_obsk={agent_obsk} needs {agent_obsk + 1} "
+                "(one list of categories for each distance 0..agent_obsk)."
+            )
+    if global_categories is not None and not _is_sequence_of_str(global_categories):
+        hint = f" (did you mean ({global_categories!r},)?)" if isinstance(global_categories, str) else ""
+        raise ValueError(f"global_categories must be a tuple of category names, got {global_categories!r}{hint}.")
+
+
 class MaMuJoCoEnv(MultiAgentMujocoEnv):
     """Gymnasium-Robotics' ``MultiAgentMujocoEnv``, same observations, rewards and dynamics, with:
 
+    - every agent's observation by one gather per step (:mod:`sb3_ma3po.envs.mamujoco_obs`), bit-identical
+      to Gymnasium-Robotics' ``build_obs``, which the original runs in Python for every agent and body
+      part; envs whose observations the gather cannot express keep the original path
+      (``observation_builder`` is then ``None`` and ``observation_fallback_reason`` says why);
+    - ``state()`` served from the observation the single-agent env already computed in ``step``/``reset``
+      (the original computes it a second time), and so is the observation of the single agent of
+      ``agent_conf=None`` / ``agent_obsk=None``; where the single-agent env has wrappers that may change
+      its observation, or renders to a window (``render_mode="human"``, whose viewer may move the body),
+      both are computed afresh as in the original;
+    - the local→global action map by precomputed index arrays (the original loops over body parts in
+      Python with a NaN check per part; the partition is checked once here instead);
     - ``render_mode`` and ``metadata["render_fps"]`` defined (the original has no ``render_mode``, which
       SuperSuit needs);
-    - ``state()`` served from the observation the single-agent env already computed in ``step``/``reset``
-      (the original computes it a second time);
-    - the local→global action map by precomputed index arrays (the original loops over body parts in
-      Python with a NaN check per part; the partition is checked once here instead).
+    - a ``ValueError`` naming the argument for a negative or non-integer ``agent_obsk``, too few
+      ``local_categories`` for ``agent_obsk``, and categories given as a string.
+
+    :param scenario: Gymnasium-Robotics scenario (``"Ant"``, ``"Humanoid"``, ``"ManySegmentSwimmer"``, ...)
+    :param agent_conf: its partition (``"4x2"``, ``"9|8"``, ...), or ``None`` for one agent
+    :param agent_obsk: graph distance of the joints an agent observes (``None``: one agent)
+    :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"depth_array"``
+    :param local_categories: what is observed at each distance (Gymnasium-Robotics' default if ``None``)
+    :param global_categories: what is observed of the global nodes (default ``("qpos", "qvel")``)
+    :param kwargs: Gymnasium-Robotics' other arguments (``agent_factorization``, ``gym_env``) and the
+        single-agent env's (``max_episode_steps``, ``xml_file``, ...)
     """
 
+    observation_builder: ObservationBuilder | None = None
+    observation_fallback_reason: str | None = None
+
     def __init__(
-        self, scenario: str, agent_conf: str | None, agent_obsk: int | None = 1, render_mode: str | None = None, **kwargs: Any
+        self,
+        scenario: str,
+        agent_conf: str | None,
+        agent_obsk: int | None = 1,
+        render_mode: str | None = None,
+        local_categories: Sequence[Sequence[str]] | None = None,
+        global_categories: Sequence[str] | None = None,
+        **kwargs: Any,
     ):
-        super().__init__(scenario, agent_conf, agent_obsk=agent_obsk, render_mode=render_mode, **kwargs)
+        _check_arguments(agent_conf, agent_obsk, local_categories, global_categories)
+        super().__init__(
+            scenario,
+            agent_conf,
+            agent_obsk=agent_obsk,
+            local_categories=local_categories,
+            global_categories=global_categories,
+            render_mode=render_mode,
+            **kwargs,
+        )
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": self.single_agent_env.metadata.get("render_fps", 30)}
+        self._mujoco_env = self.single_agent_env.unwrapped
+        self._state_from_step = _returns_its_own_observation(self.single_agent_env) and render_mode != "human"
         self.single_agent_env = _RememberObservation(self.single_agent_env)
-        self.single_agent_env.last_observation = self.single_agent_env.unwrapped._get_obs()
+        self.single_agent_env.last_observation = self._mujoco_env._get_obs()
         self._n_global_actions = int(self.single_agent_env.action_space.shape[0])
         self._action_ids: list[np.ndarray] | None = None
         if self.agent_obsk is not None:
             self._action_ids = [
                 np.array([node.act_ids for node in part], dtype=np.int64) for part in self.agent_action_partitions
             ]
-            every_id = np.sort(np.concatenate(self._action_ids))
-            if not np.array_equal(every_id, np.arange(self._n_global_actions)):
+            every_id = np.concatenate(self._action_ids)
+            if not np.array_equal(np.sort(every_id), np.arange(self._n_global_actions)):
                 raise ValueError(f"The {scenario} partition {agent_conf!r} does not assign every action exactly once.")
+            # the agents' actions concatenated in agent order, taken in this order, are the global action
+            self._action_order = np.argsort(every_id)
+            self._action_lengths = [(agent, len(ids)) for agent, ids in zip(self.possible_agents, self._action_ids)]
+            self._action_sizes = [len(ids) for ids in self._action_ids]
+            try:
+                self.observation_builder = ObservationBuilder(self)
+            except Inexpressible as error:
+                self._fall_back(str(error))
+
+    def _fall_back(self, reason: str) -> None:
+        self.observation_builder = None
+        self.observation_fallback_reason = reason
+        warnings.warn(
+            f"MaMuJoCo observations use Gymnasium-Robotics' build_obs (slower): {reason}.", RuntimeWarning, stacklevel=3
+        )
 
     def state(self) -> np.ndarray:
-        return self.single_agent_env.last_observation
+        if self._state_from_step:
+            return self.single_agent_env.last_observation.copy()
+        return self._mujoco_env._get_obs()
+
+    def _get_obs(self) -> dict[str, np.ndarray]:
+        if self.agent_obsk is None:  # one agent, observing the single-agent env's observation
+            return {self.possible_agents[0]: self.state()}
+        if self.observation_builder is not None:
+            try:
+                return self.observation_builder.observe()
+            except Inexpressible as error:  # a computed piece changed its length since the env was built
+                self._fall_back(str(error))
+        return super()._get_obs()
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        """Gymnasium-Robotics' ``step``: every agent gets the single-agent env's reward, ends and info dict."""
+        _, reward, terminated, truncated, info = self.single_agent_env.step(self.map_local_actions_to_global_action(actions))
+        observations = self._get_obs()
+        agents = self.possible_agents
+        rewards = dict.fromkeys(agents, reward)
+        terminations = dict.fromkeys(agents, terminated)
+        truncations = dict.fromkeys(agents, truncated)
+        infos = dict.fromkeys(agents, info)  # one dict shared by all agents, as in the original
+        if terminated or truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
 
     def map_local_actions_to_global_action(self, actions: dict[str, np.ndarray]) -> np.ndarray:
         if self._action_ids is None:
             return super().map_local_actions_to_global_action(actions)
-        global_action = np.empty(self._n_global_actions, dtype=np.float64)
-        for agent, ids in zip(self.possible_agents, self._action_ids):
-            global_action[ids] = actions[agent][: len(ids)]
+        parts = [actions[agent] for agent in self.possible_agents]
+        try:
+            if list(map(len, parts)) == self._action_sizes:
+                return np.concatenate(parts, dtype=np.float64).take(self._action_order)
+        except (TypeError, ValueError):  # scalars, mixed shapes: the general path says what is wrong
+            pass
+        global_action = np.empty(self._n_global_actions, dtype=np.float64)  # the original's loop, minus its NaN checks
+        for (agent, n), ids in zip(self._action_lengths, self._action_ids):
+            action = actions[agent]
+            for i in range(n):
+                global_action[ids[i]] = action[i]
         return global_action
