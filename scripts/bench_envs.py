@@ -2,27 +2,42 @@
 
 All step with pre-sampled random actions; the raw loop resets when the episode ends, the vector envs
 auto-reset. Figures are joint env steps per second (one step of one env copy = one joint step, whatever
-the number of agents). Each round runs every variant once, one after the other, and a ratio is the median
-of the per-round ratios, so machine noise hits both sides alike.
+the number of agents). Each round runs every variant once, in an order that alternates between rounds,
+and a ratio is the median of the per-round ratios, so machine noise hits both sides alike.
 
 - raw: the stock env, stepped directly (MaMuJoCo: Gymnasium-Robotics' ``mamujoco_v1.parallel_env``;
   predator-prey: :class:`~sb3_ma3po.envs.PredatorPreyEnv`, which has no stock version);
 - SuperSuit: what SuperSuit users run today, ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``
   on the stock env (with ``pad_observations_v0`` / ``pad_action_space_v0`` where agent spaces differ,
   and ``render_mode`` set on MaMuJoCo, without which the conversion fails) — none of the fixes;
-- make_ma_vec_env: ours.
+- build_obs: ``make_ma_vec_env`` with our MaMuJoCo env's observation builder switched off, i.e. with
+  Gymnasium-Robotics' ``build_obs`` (what the gather replaces; MaMuJoCo only, ``--no-build-obs`` skips it);
+- make_ma_vec_env: ours;
+- single-agent env: MaMuJoCo only, the gymnasium single-agent env the stock MaMuJoCo env wraps, stepped
+  alone with the same actions mapped to its action space: the ceiling of any multi-agent layer on top of
+  it (``--no-ceiling`` skips it); ``ceiling / raw`` is the best ratio ``make_ma_vec_env / raw`` could reach.
 
     python scripts/bench_envs.py                       # every thesis env, n_envs=8
-    python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 --n-envs 1 8 --rounds 5
+    python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 MaMuJoCo-Ant-4x2 MaMuJoCo-Humanoid-9_8 --rounds 5
     python scripts/bench_envs.py --num-cpus 2          # also time the subprocess mode
+    python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 --profile   # where the time goes (cProfile)
 
-Target (issue 2): wrapped >= 0.8x raw at n_envs=8 on MaMuJoCo-Hopper-3x1 and MaMuJoCo-Humanoid-9_8.
+``--profile`` runs ``make_ma_vec_env`` under cProfile and prints, per joint step, the time spent inside
+each group of files (MuJoCo's ``mj_step``, the single-agent gymnasium env, gymnasium's wrappers, our env
+layer, our per-copy pass, numpy) and the top functions. cProfile's own overhead inflates Python-heavy
+groups (roughly 1.5-2x here), so read the groups as shares; the unprofiled µs per joint step is printed too.
+
+Targets: issue 2, wrapped >= 0.8x raw at n_envs=8 on Hopper 3x1 and Humanoid 9|8; issue 3 (the vectorised
+observation builder), >= 1.5x raw on Hopper 3x1, Ant 4x2 and Humanoid 9|8.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import pstats
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,24 +70,59 @@ def raw_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
     return n_steps / elapsed
 
 
+def single_agent_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
+    """The single-agent gymnasium env under the stock MaMuJoCo env, stepped alone (resets at episode ends)."""
+    env = stock_env(env_id)
+    for agent in env.possible_agents:
+        env.action_space(agent).seed(seed)
+    actions = [
+        env.map_local_actions_to_global_action({a: env.action_space(a).sample() for a in env.possible_agents})
+        for _ in range(n_steps)
+    ]
+    single = env.single_agent_env
+    single.reset(seed=seed)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = single.step(action)
+        if terminated or truncated:
+            single.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return n_steps / elapsed
+
+
+def presampled_actions(vec_env, n_envs: int, n_steps: int, seed: int) -> np.ndarray:
+    vec_env.action_space.seed(seed)
+    n_vec_steps = max(1, n_steps // n_envs)
+    return np.stack([np.stack([vec_env.action_space.sample() for _ in range(vec_env.num_envs)]) for _ in range(n_vec_steps)])
+
+
 def vec_steps_per_second(vec_env, n_envs: int, n_steps: int, seed: int) -> float:
     """Joint steps per second of a row-per-agent VecEnv of ``n_envs`` copies, pre-sampled actions."""
     vec_env.reset()
-    vec_env.action_space.seed(seed)
-    n_vec_steps = max(1, n_steps // n_envs)
-    actions = np.stack(
-        [np.stack([vec_env.action_space.sample() for _ in range(vec_env.num_envs)]) for _ in range(n_vec_steps)]
-    )
+    actions = presampled_actions(vec_env, n_envs, n_steps, seed)
     start = time.perf_counter()
     for action in actions:
         vec_env.step(action)
     elapsed = time.perf_counter() - start
     vec_env.close()
-    return n_vec_steps * n_envs / elapsed
+    return len(actions) * n_envs / elapsed
 
 
-def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int) -> float:
-    return vec_steps_per_second(make_ma_vec_env(env_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
+def without_builder(env_id: str) -> Callable:
+    """A factory of our MaMuJoCo env with the observation builder off (Gymnasium-Robotics' build_obs)."""
+
+    def make():
+        env = make_parallel_env(env_id)
+        env.observation_builder = None
+        return env
+
+    return make
+
+
+def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int, builder: bool = True) -> float:
+    env = env_id if builder else without_builder(env_id)
+    return vec_steps_per_second(make_ma_vec_env(env, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
 
 
 def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int) -> float:
@@ -91,6 +141,74 @@ def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int
     return vec_steps_per_second(vec_env, n_envs, n_steps, seed)
 
 
+# --- profile ----------------------------------------------------------------------------------------
+_GROUPS = (  # (group, substring of the profiled function's file or name), first match wins
+    ("mujoco mj_step", "mj_step"),
+    ("mujoco other", "mujoco._"),
+    ("single-agent env (gymnasium/envs/mujoco)", "gymnasium/envs/mujoco/"),
+    ("gymnasium wrappers", "gymnasium/wrappers/"),
+    ("Gymnasium-Robotics MaMuJoCo", "multiagent_mujoco/"),
+    ("our MaMuJoCo env (sb3_ma3po/envs)", "sb3_ma3po/envs/"),
+    ("our per-copy pass (sb3_ma3po/common)", "sb3_ma3po/common/"),
+    ("numpy (Python and C)", "numpy"),
+)
+
+
+def _group_of(file: str, name: str) -> str:
+    where = f"{file}:{name}"
+    for group, marker in _GROUPS:
+        if marker in where:
+            return group
+    return "other (builtins, dict/list methods)"
+
+
+def profile(env_id: str, n_envs: int, n_steps: int, seed: int, top: int) -> None:
+    """Print where a joint step of ``make_ma_vec_env`` spends its time (cProfile tottime per joint step)."""
+    vec_env = make_ma_vec_env(env_id, n_envs=n_envs, seed=seed)
+    vec_env.reset()
+    actions = presampled_actions(vec_env, n_envs, n_steps, seed)
+
+    def unprofiled_run() -> float:
+        start = time.perf_counter()
+        for action in actions:
+            vec_env.step(action)
+        return (time.perf_counter() - start) / (len(actions) * n_envs) * 1e6
+
+    before = unprofiled_run()
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for action in actions:
+        vec_env.step(action)
+    profiler.disable()
+    unprofiled = min(before, unprofiled_run())  # the faster of a run before and one after: less machine noise
+    vec_env.close()
+    joint_steps = len(actions) * n_envs
+    stats = pstats.Stats(profiler).stats  # (file, line, name) -> (primitive calls, calls, tottime, cumtime, callers)
+    groups: dict[str, float] = {}
+    rows = []
+    for (file, line, name), (_, calls, tottime, _, _) in stats.items():
+        group = _group_of(file, name)
+        groups[group] = groups.get(group, 0.0) + tottime
+        rows.append((tottime, calls, f"{file.split('site-packages/')[-1].split('/work/main/')[-1]}:{line}({name})"))
+    total = sum(groups.values())
+    profiled = total / joint_steps * 1e6
+    print(f"\n### {env_id}, n_envs={n_envs}: {unprofiled:.0f} µs per joint step unprofiled, {profiled:.0f} profiled\n")
+    print("| group | µs per joint step (profiled) | share |\n|---|---|---|")
+    for group, seconds in sorted(groups.items(), key=lambda item: -item[1]):
+        print(f"| {group} | {seconds / joint_steps * 1e6:.1f} | {seconds / total:.0%} |")
+    print("\n| function (tottime) | calls per joint step | µs per joint step |\n|---|---|---|")
+    for tottime, calls, where in sorted(rows, reverse=True)[:top]:
+        print(f"| `{where}` | {calls / joint_steps:.2f} | {tottime / joint_steps * 1e6:.1f} |")
+
+
+def _cell(results: dict[str, list[float]], name: str) -> tuple[str, str]:
+    """Median steps/s of variant ``name`` and the median of its per-round ratios to raw ("-" if not run)."""
+    if name not in results:
+        return "-", "-"
+    values, raw = np.array(results[name]), np.array(results["raw"])
+    return f"{np.median(values):.0f}", f"{np.median(values / raw):.2f}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=list(THESIS_ENV_IDS))
@@ -100,27 +218,52 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-supersuit", action="store_true", help="skip the plain SuperSuit column")
+    parser.add_argument(
+        "--no-build-obs", action="store_true", help="skip the column of ours with Gymnasium-Robotics' build_obs"
+    )
+    parser.add_argument("--no-ceiling", action="store_true", help="skip the single-agent env column")
+    parser.add_argument("--profile", action="store_true", help="instead of timing, profile make_ma_vec_env (cProfile)")
+    parser.add_argument("--top", type=int, default=15, help="functions listed by --profile")
     args = parser.parse_args()
 
+    if args.profile:
+        for env_id in args.envs:
+            for n_envs in args.n_envs:
+                profile(env_id, n_envs, args.steps, args.seed, args.top)
+        return
+
     print(
-        f"| env | n_envs | num_cpus | raw steps/s | SuperSuit steps/s | make_ma_vec_env steps/s "
-        f"| SuperSuit / raw | **make_ma_vec_env / raw** (median of {args.rounds}) |"
+        "| env | n_envs | num_cpus | raw steps/s | SuperSuit steps/s | ours with build_obs steps/s | make_ma_vec_env steps/s "
+        "| single-agent env steps/s | SuperSuit / raw | build_obs / raw "
+        f"| **make_ma_vec_env / raw** (median of {args.rounds}) | ceiling / raw |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
+        mamujoco = env_id.startswith("MaMuJoCo-")
         for n_envs in args.n_envs:
-            raw, plain, ours = [], [], []
+            variants: dict[str, Callable[[int], float]] = {
+                "raw": lambda seed, e=env_id: raw_steps_per_second(e, args.steps, seed),
+                "ours": lambda seed, e=env_id, n=n_envs: wrapped_steps_per_second(e, n, args.steps, seed, args.num_cpus),
+            }
+            if not args.no_supersuit:
+                variants["supersuit"] = lambda seed, e=env_id, n=n_envs: supersuit_steps_per_second(e, n, args.steps, seed)
+            if mamujoco and not args.no_build_obs:
+                variants["build_obs"] = lambda seed, e=env_id, n=n_envs: wrapped_steps_per_second(
+                    e, n, args.steps, seed, args.num_cpus, builder=False
+                )
+            if mamujoco and not args.no_ceiling:
+                variants["single"] = lambda seed, e=env_id: single_agent_steps_per_second(e, args.steps, seed)
+            results: dict[str, list[float]] = {name: [] for name in variants}
+            names = list(variants)
             for round_ in range(args.rounds):
                 seed = args.seed + round_
-                raw.append(raw_steps_per_second(env_id, args.steps, seed))
-                if not args.no_supersuit:
-                    plain.append(supersuit_steps_per_second(env_id, n_envs, args.steps, seed))
-                ours.append(wrapped_steps_per_second(env_id, n_envs, args.steps, seed, args.num_cpus))
-            raw_, ours_ = np.array(raw), np.array(ours)
-            plain_ = np.array(plain) if plain else np.full_like(raw_, np.nan)
+                for name in names if round_ % 2 == 0 else names[::-1]:
+                    results[name].append(variants[name](seed))
+            (plain, plain_ratio), (stock_obs, stock_obs_ratio) = _cell(results, "supersuit"), _cell(results, "build_obs")
+            (ours, ours_ratio), (single, single_ratio) = _cell(results, "ours"), _cell(results, "single")
             print(
-                f"| {env_id} | {n_envs} | {args.num_cpus} | {np.median(raw_):.0f} | {np.median(plain_):.0f} "
-                f"| {np.median(ours_):.0f} | {np.median(plain_ / raw_):.2f} | **{np.median(ours_ / raw_):.2f}** |",
+                f"| {env_id} | {n_envs} | {args.num_cpus} | {np.median(results['raw']):.0f} | {plain} | {stock_obs} | {ours} "
+                f"| {single} | {plain_ratio} | {stock_obs_ratio} | **{ours_ratio}** | {single_ratio} |",
                 flush=True,
             )
 
