@@ -199,6 +199,9 @@ class _Recorder:
             for name in ("episodes.csv", "iterations.csv"):  # the rows the checkpoint counts are on disk
                 _fsync(self.folder / name)
             files = Path(tempfile.mkdtemp(prefix=f"{CHECKPOINT_PREFIX}{steps}-", dir=self.folder))
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(files, 0o777 & ~umask)  # as os.mkdir would (mkdtemp gives 0700)
             model.save(files / "checkpoint.zip")
             vec_normalize = model.get_vec_normalize_env()
             if vec_normalize is not None:
