@@ -164,6 +164,7 @@ class TeamCheckpointCallback(CheckpointCallback):
 
     def save_now(self) -> str:
         """Write the checkpoint of the current step; returns the model's path."""
+        self.num_timesteps = self.model.num_timesteps  # also when called after training stopped between callbacks
         with interrupts.protected():
             vec_normalize = self.model.get_vec_normalize_env()
             if vec_normalize is not None:
@@ -214,7 +215,7 @@ def prepare_storage(url: str, attempts: int = 8) -> None:
 
     for attempt in range(attempts):
         try:
-            optuna.storages.RDBStorage(url)
+            optuna.storages.RDBStorage(url).engine.dispose()  # rl_zoo3 opens its own
             return
         except ImportError as error:
             raise ImportError(
