@@ -21,6 +21,11 @@ and a ratio is the median of the per-round ratios, so machine noise hits both si
     python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 MaMuJoCo-Ant-4x2 MaMuJoCo-Humanoid-9_8 --rounds 5
     python scripts/bench_envs.py --num-cpus 2          # also time the subprocess mode
     python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 --profile   # where the time goes (cProfile)
+    python scripts/bench_envs.py --clock cpu --rounds 7              # CPU time: steadier on a busy machine
+
+On a machine shared with other work, wall-clock rounds swing by 2x; ``--clock cpu`` times this process'
+CPU time instead (``time.process_time``: waiting for a core does not count), which is what the stepping
+costs, and gives steadier ratios.
 
 ``--profile`` runs ``make_ma_vec_env`` under cProfile and prints, per joint step, the time spent inside
 each group of files (MuJoCo's ``mj_step``, the single-agent gymnasium env, gymnasium's wrappers, our env
@@ -44,6 +49,8 @@ import numpy as np
 from sb3_ma3po import THESIS_ENV_IDS, make_ma_vec_env
 from sb3_ma3po.envs import make_parallel_env, parse_mamujoco_id
 
+_clock = time.perf_counter  # --clock cpu: time.process_time
+
 
 def stock_env(env_id: str):
     """The env as its own package ships it."""
@@ -60,12 +67,12 @@ def raw_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
     for agent in env.possible_agents:
         env.action_space(agent).seed(seed)
     actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(n_steps)]
-    start = time.perf_counter()
+    start = _clock()
     for action in actions:
         env.step(action)
         if not env.agents:
             env.reset()
-    elapsed = time.perf_counter() - start
+    elapsed = _clock() - start
     env.close()
     return n_steps / elapsed
 
@@ -81,12 +88,12 @@ def single_agent_steps_per_second(env_id: str, n_steps: int, seed: int) -> float
     ]
     single = env.single_agent_env
     single.reset(seed=seed)
-    start = time.perf_counter()
+    start = _clock()
     for action in actions:
         _, _, terminated, truncated, _ = single.step(action)
         if terminated or truncated:
             single.reset()
-    elapsed = time.perf_counter() - start
+    elapsed = _clock() - start
     env.close()
     return n_steps / elapsed
 
@@ -101,10 +108,10 @@ def vec_steps_per_second(vec_env, n_envs: int, n_steps: int, seed: int) -> float
     """Joint steps per second of a row-per-agent VecEnv of ``n_envs`` copies, pre-sampled actions."""
     vec_env.reset()
     actions = presampled_actions(vec_env, n_envs, n_steps, seed)
-    start = time.perf_counter()
+    start = _clock()
     for action in actions:
         vec_env.step(action)
-    elapsed = time.perf_counter() - start
+    elapsed = _clock() - start
     vec_env.close()
     return len(actions) * n_envs / elapsed
 
@@ -169,10 +176,10 @@ def profile(env_id: str, n_envs: int, n_steps: int, seed: int, top: int) -> None
     actions = presampled_actions(vec_env, n_envs, n_steps, seed)
 
     def unprofiled_run() -> float:
-        start = time.perf_counter()
+        start = _clock()
         for action in actions:
             vec_env.step(action)
-        return (time.perf_counter() - start) / (len(actions) * n_envs) * 1e6
+        return (_clock() - start) / (len(actions) * n_envs) * 1e6
 
     before = unprofiled_run()
     profiler = cProfile.Profile()
@@ -221,10 +228,21 @@ def main() -> None:
     parser.add_argument(
         "--no-build-obs", action="store_true", help="skip the column of ours with Gymnasium-Robotics' build_obs"
     )
+    parser.add_argument(
+        "--clock",
+        choices=["wall", "cpu"],
+        default="wall",
+        help="wall: elapsed time; cpu: this process' CPU time (steadier on a shared machine; in process only)",
+    )
     parser.add_argument("--no-ceiling", action="store_true", help="skip the single-agent env column")
     parser.add_argument("--profile", action="store_true", help="instead of timing, profile make_ma_vec_env (cProfile)")
     parser.add_argument("--top", type=int, default=15, help="functions listed by --profile")
     args = parser.parse_args()
+    if args.clock == "cpu":
+        if args.num_cpus > 1:
+            parser.error("--clock cpu measures this process only; the subprocesses of --num-cpus would not count")
+        global _clock
+        _clock = time.process_time
 
     if args.profile:
         for env_id in args.envs:
