@@ -7,10 +7,10 @@ import pytest
 import torch as th
 
 from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
-from sb3_ma3po.common.evaluation import RandomTeamPolicy
+from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
 from sb3_ma3po.common.off_policy.mixers import QMixer, VDNMixer
-from sb3_ma3po.envs.testing import TeamTestEnv
+from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 BASELINES = [MADDPG, FacMADDPG, COVDN, COMIX]
 
@@ -105,7 +105,7 @@ def test_joint_step_counting_training_and_logging(cls, predator_prey):
 
 
 def test_replay_buffer_is_truncation_aware():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0, episode_length=3, leave_at={})
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, episode_length=3, leave_at={})
     model = small(COVDN, env)
     model.learn(6)
     buffer = model.replay_buffer
@@ -115,7 +115,7 @@ def test_replay_buffer_is_truncation_aware():
     assert buffer.next_states[2, 0] == 3 and buffer.states[3, 0] == 0
     assert buffer.next_observations[2, 0, 0] == buffer.observations[2, 0, 0] + 1
     terminating = make_ma_vec_env(
-        TeamTestEnv, n_envs=1, seed=0, obs_dims=(2,), act_dims=(1,), episode_length=5, leave_at={0: 2}
+        MultiAgentTestEnv, n_envs=1, seed=0, obs_dims=(2,), act_dims=(1,), episode_length=5, leave_at={0: 2}
     )
     model = small(COVDN, terminating)
     model.learn(4)
@@ -168,8 +168,8 @@ def test_padded_action_dims_do_not_reach_the_critics():
 
 
 def test_predict_per_agent_dict():
-    model = small(MADDPG, make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0))
-    observations, _ = TeamTestEnv().reset(seed=0)
+    model = small(MADDPG, make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0))
+    observations, _ = MultiAgentTestEnv().reset(seed=0)
     actions, _ = model.predict(observations)
     assert actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
     rows, _ = model.predict(model.env.reset())  # the same observations as VecEnv rows (seed 0), padded
@@ -204,5 +204,5 @@ def test_learns_predator_prey_beyond_random(cls):
     model.learn(30_000)
     eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
-    random, _ = evaluate_policy(RandomTeamPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
+    random, _ = evaluate_policy(RandomMultiAgentPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
     assert trained > random + 0.75, (trained, random)

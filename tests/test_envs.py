@@ -23,7 +23,7 @@ from sb3_ma3po.envs import (
     registered_env_ids,
 )
 from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
-from sb3_ma3po.envs.testing import TeamTestEnv
+from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 
 # --- ids --------------------------------------------------------------------------------------------
@@ -51,14 +51,14 @@ def test_mamujoco_kwargs_pass_through():
 
 
 def test_register_env():
-    register_env("TeamTest-v0", TeamTestEnv, overwrite=True)
+    register_env("TeamTest-v0", MultiAgentTestEnv, overwrite=True)
     assert make_parallel_env("TeamTest-v0", obs_dims=(2, 2, 2)).possible_agents == ["agent_0", "agent_1", "agent_2"]
     with pytest.raises(ValueError, match="already registered"):
-        register_env("TeamTest-v0", TeamTestEnv)
+        register_env("TeamTest-v0", MultiAgentTestEnv)
     with pytest.raises(ValueError, match="reserved"):
-        register_env("MaMuJoCo-Mine-1x1", TeamTestEnv)
+        register_env("MaMuJoCo-Mine-1x1", MultiAgentTestEnv)
     with pytest.raises(ValueError, match="not a valid gymnasium id"):
-        register_env("bad|id", TeamTestEnv)
+        register_env("bad|id", MultiAgentTestEnv)
 
 
 # --- MaMuJoCo: our env against Gymnasium-Robotics' own, in lockstep --------------------------------

@@ -14,8 +14,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from torch.func import functional_call
 
 from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
-from sb3_ma3po.common.evaluation import RandomTeamPolicy
-from sb3_ma3po.envs.testing import TeamTestEnv
+from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
+from sb3_ma3po.envs.testing import MultiAgentTestEnv
 from sb3_ma3po.mappo.mappo import clipped_surrogate
 
 
@@ -388,9 +388,9 @@ def test_seeded_runs_are_identical():
 
 
 def test_predict_per_agent_dict_for_decentralised_execution():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0)
     model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
-    pz_env = TeamTestEnv()
+    pz_env = MultiAgentTestEnv()
     observations, _ = pz_env.reset(seed=0)
     actions, _ = model.predict(observations, deterministic=True)
     assert set(actions) == {"agent_0", "agent_1"} and actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
@@ -402,15 +402,15 @@ def test_predict_per_agent_dict_for_decentralised_execution():
 
 
 def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
-    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, episode_length=4)
-    eval_env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=1, episode_length=4)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, episode_length=4)
+    eval_env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=1, episode_length=4)
     model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, n_epochs=1, device="cpu")
     eval_callback = EvalCallback(eval_env, n_eval_episodes=6, eval_freq=8, log_path=str(tmp_path), verbose=0)
     checkpoints = CheckpointCallback(save_freq=8, save_path=str(tmp_path / "ckpt"), name_prefix="team")
     model.learn(32, callback=[eval_callback, checkpoints], progress_bar=True)
     results = np.load(tmp_path / "evaluations.npz")
     assert results["results"].shape == (2, 6)  # two evaluations of 6 team episodes, not 6 agent rows
-    np.testing.assert_array_equal(results["results"], 10.0)  # team return of TeamTestEnv: 1 + 2 + 3 + 4
+    np.testing.assert_array_equal(results["results"], 10.0)  # team return of MultiAgentTestEnv: 1 + 2 + 3 + 4
     assert eval_callback.last_mean_reward == 10.0
     assert sorted(os.listdir(tmp_path / "ckpt")) == ["team_16_steps.zip", "team_32_steps.zip"]  # joint steps
     assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
@@ -442,9 +442,9 @@ def test_batch_size_larger_than_the_rollout():
 
 
 def test_loading_onto_a_different_team_names_both(tmp_path):
-    model = MA3PO("MlpPolicy", make_ma_vec_env(TeamTestEnv, obs_dims=(3, 5), act_dims=(2, 1)), n_steps=8, batch_size=8)
+    model = MA3PO("MlpPolicy", make_ma_vec_env(MultiAgentTestEnv, obs_dims=(3, 5), act_dims=(2, 1)), n_steps=8, batch_size=8)
     model.save(tmp_path / "m.zip")
-    other = make_ma_vec_env(TeamTestEnv, obs_dims=(5, 5, 5), act_dims=(2, 2, 2))
+    other = make_ma_vec_env(MultiAgentTestEnv, obs_dims=(5, 5, 5), act_dims=(2, 2, 2))
     with pytest.raises(
         ValueError, match=r"model has .* = \(2, \(3, 5\), \(2, 1\), 2\), the env has \(3, \(5, 5, 5\), \(2, 2, 2\), 2\)"
     ):
@@ -458,7 +458,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="gSDE"):
         MA3PO("MlpPolicy", env, use_sde=True)
     with pytest.raises(ValueError, match="Discrete"):
-        make_ma_vec_env(TeamTestEnv, discrete_agent=0)
+        make_ma_vec_env(MultiAgentTestEnv, discrete_agent=0)
 
 
 # --- learning ---------------------------------------------------------------------------------------
@@ -474,7 +474,7 @@ def test_ma3po_learns_predator_prey_beyond_random():
     model.learn(150_000)
     eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
-    random, _ = evaluate_policy(RandomTeamPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
+    random, _ = evaluate_policy(RandomMultiAgentPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
     assert trained > random + 1.0, (trained, random)
 
 

@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from sb3_ma3po import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.envs import THESIS_ENV_IDS, PredatorPreyEnv
 from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
-from sb3_ma3po.envs.testing import TeamTestEnv
+from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 
 def padded(obs: np.ndarray, size: int) -> np.ndarray:
@@ -148,7 +148,7 @@ def test_subprocess_mode_matches_in_process():
 
 
 def test_subprocess_mode_reset_infos_are_expanded_and_unaliased():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=0, num_cpus=2)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=0, num_cpus=2)
     env.reset()
     assert len(env.reset_infos) == env.num_envs and all(isinstance(info, dict) for info in env.reset_infos)
     _, _, _, infos = env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
@@ -193,7 +193,7 @@ def torch_equal(p, q) -> bool:
 
 
 def test_team_episode_statistics_once_per_episode():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, episode_length=4)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, episode_length=4)
     model = PPO("MlpPolicy", env, n_steps=8, batch_size=16, n_epochs=1, device="cpu")
     model.learn(total_timesteps=8 * env.num_envs)
     # 8 steps per copy = 2 episodes per copy; the team return is 1 + 2 + 3 + 4 (reward t at step t).
@@ -202,7 +202,7 @@ def test_team_episode_statistics_once_per_episode():
 
 
 def test_agents_leaving_mid_episode_are_black_death():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=1, seed=0, episode_length=4, leave_at={0: 2})
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, episode_length=4, leave_at={0: 2})
     obs = env.reset()
     zero = np.zeros((2, 2), dtype=np.float32)
     rewards, dones = [], []
@@ -222,7 +222,7 @@ def test_agents_leaving_mid_episode_are_black_death():
 
 
 def test_padded_action_dimensions_never_reach_the_env():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, obs_dims=(3, 5), act_dims=(2, 1))
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, obs_dims=(3, 5), act_dims=(2, 1))
     assert env.action_space.shape == (2,) and env.observation_space.shape == (5,)
     np.testing.assert_array_equal(env.action_mask, [[True, True], [True, False]])
     obs = env.reset()
@@ -271,7 +271,7 @@ def test_mamujoco_state_and_action_map_equal_gymnasium_robotics():
 
 
 def test_env_without_state_uses_concatenated_observations():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0, with_state=False)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, with_state=False)
     obs = env.reset()
     assert env.state_space.shape == (3 + 5,)
     for c in range(2):
@@ -300,7 +300,7 @@ def test_thesis_env_sizes(env_id, obs_dims, act_dims, state_dim):
 
 
 def test_per_copy_attributes_and_methods():
-    env = make_ma_vec_env(TeamTestEnv, n_envs=2, seed=0)
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0)
     assert env.env_method("ping", indices=[0, 1]) == [1, 1]  # rows 0 and 1 are one copy: one call
     assert env.env_method("ping") == [2, 2, 1, 1]
     env.set_attr("episode_length", 7, indices=[2])
@@ -333,7 +333,7 @@ def test_rgb_rendering_one_frame_per_copy():
 # --- bad input --------------------------------------------------------------------------------------
 def test_discrete_action_space_is_rejected_naming_the_agent():
     with pytest.raises(ValueError, match=r"agent_1.*Discrete\(3\)"):
-        make_ma_vec_env(TeamTestEnv, discrete_agent=1)
+        make_ma_vec_env(MultiAgentTestEnv, discrete_agent=1)
 
 
 def test_unknown_id_lists_known_ids_and_the_mamujoco_pattern():
@@ -429,14 +429,14 @@ def test_ma3po_learns_on_multiwalker_through_falls():
 def test_bad_global_state_argument():
     with pytest.raises(ValueError, match="global_state must be one of"):
         make_ma_vec_env("PredatorPrey-3a", global_state="team")
-    with pytest.raises(ValueError, match="global_state='env' but TeamTestEnv has no state"):
-        make_ma_vec_env(TeamTestEnv, global_state="env", with_state=False)
+    with pytest.raises(ValueError, match="global_state='env' but MultiAgentTestEnv has no state"):
+        make_ma_vec_env(MultiAgentTestEnv, global_state="env", with_state=False)
 
 
 # --- bad actions --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("shape", [(5, 2), (6,), (7, 2), (6, 3), (6, 1)])
 def test_actions_of_the_wrong_shape_name_expected_and_received(shape):
-    vec_env = make_ma_vec_env(TeamTestEnv, n_envs=3, seed=0)  # 6 rows, act_dim 2
+    vec_env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=0)  # 6 rows, act_dim 2
     vec_env.reset()
     received = re.escape(str(shape))
     with pytest.raises(ValueError, match=rf"shape \(num_envs, act_dim\) = \(6, 2\).*got shape {received}"):
@@ -469,7 +469,7 @@ def test_observe_state_gives_every_agent_the_state_and_its_id_through_resets():
         for row in np.flatnonzero(dones):
             np.testing.assert_array_equal(infos[row]["terminal_observation"][:11], infos[row]["terminal_state"])
     with pytest.raises(ValueError, match="observe_state=True needs an env with state"):
-        make_ma_vec_env(TeamTestEnv, observe_state=True, with_state=False)
+        make_ma_vec_env(MultiAgentTestEnv, observe_state=True, with_state=False)
 
 
 @pytest.mark.parametrize("env_id, delay", [("PredatorPrey-3a", 20), ("MaMuJoCo-Hopper-3x1", 7)])

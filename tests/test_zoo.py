@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma3po import THESIS_ENV_IDS, MultiAgentVecEnv, find_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
-from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, TeamExperimentManager, hyperparams_folder, register
+from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, hyperparams_folder, register
 from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
 
@@ -88,7 +88,7 @@ def test_unknown_env_id_fails_clearly(tmp_path):
 
 
 def test_intrinsic_lr_schedule():
-    hyperparams = TeamExperimentManager._preprocess_schedules({"intrinsic_lr": "lin_1e-3", "learning_rate": 3e-4})
+    hyperparams = MultiAgentExperimentManager._preprocess_schedules({"intrinsic_lr": "lin_1e-3", "learning_rate": 3e-4})
     assert isinstance(hyperparams["intrinsic_lr"], SimpleLinearSchedule) and hyperparams["intrinsic_lr"](0.5) == 5e-4
 
 
@@ -117,7 +117,7 @@ def model_value(model, key: str):
 def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
     register()
     args = argparse.Namespace(env_kwargs=None)
-    manager = TeamExperimentManager(
+    manager = MultiAgentExperimentManager(
         args, algo, env_id, str(tmp_path), n_eval_episodes=1, eval_freq=-1, config=str(hyperparams_folder() / f"{algo}.yml")
     )
     model, _ = manager.setup_experiment()

@@ -13,7 +13,7 @@ import yaml
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
-from sb3_ma3po.zoo import ALGORITHMS, OFF_POLICY, TeamExperimentManager, hyperparams_folder, register
+from sb3_ma3po.zoo import ALGORITHMS, OFF_POLICY, MultiAgentExperimentManager, hyperparams_folder, register
 from sb3_ma3po.zoo.__main__ import train
 from sb3_ma3po.zoo.enjoy import enjoy
 
@@ -37,7 +37,7 @@ def chain(env) -> list[type]:
 def test_eval_env_is_wrapped_like_the_training_env(tmp_path):
     """SB3's sync_envs_normalization walks both chains in step: they must have the same layers."""
     register()
-    manager = TeamExperimentManager(
+    manager = MultiAgentExperimentManager(
         argparse.Namespace(env_kwargs=None), "mappo", ENV, str(tmp_path), eval_freq=-1,
         config=str(hyperparams_folder() / "mappo.yml"),
     )  # fmt: skip
@@ -47,7 +47,7 @@ def test_eval_env_is_wrapped_like_the_training_env(tmp_path):
         manager.create_envs(1, eval_env=True),
         manager.create_envs(2, no_log=True),
     )
-    assert chain(training)[0] is VecNormalize and len(chain(training)) == 3  # VecNormalize(TeamMonitor(env))
+    assert chain(training)[0] is VecNormalize and len(chain(training)) == 3  # VecNormalize(MultiAgentMonitor(env))
     assert [len(chain(e)) for e in (evaluation, optuna_env)] == [3, 3]
     assert all(isinstance(e, VecNormalize) for e in (evaluation, optuna_env))
     assert not evaluation.training and not evaluation.norm_reward

@@ -70,7 +70,7 @@ def evaluate_policy(
     return mean_reward, std_reward
 
 
-class RandomTeamPolicy:
+class RandomMultiAgentPolicy:
     """Uniform random actions for every row: the baseline a trained team has to beat (``predict`` only)."""
 
     def __init__(self, action_space: spaces.Box, seed: int | None = None) -> None:

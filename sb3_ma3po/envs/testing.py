@@ -14,7 +14,7 @@ from gymnasium.utils import seeding
 from pettingzoo.utils.env import ParallelEnv
 
 
-class TeamTestEnv(ParallelEnv):
+class MultiAgentTestEnv(ParallelEnv):
     """Agent ``k`` observes ``obs_dims[k]`` numbers ``offset + t + k/10``, where ``offset`` is drawn at reset
     from the seeded RNG and ``t`` counts steps; every agent gets the team reward ``t``.
 
@@ -67,7 +67,7 @@ class TeamTestEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         if not self.with_state:
-            raise NotImplementedError("TeamTestEnv(with_state=False) has no state()")
+            raise NotImplementedError("MultiAgentTestEnv(with_state=False) has no state()")
         return np.array([self._t, self._offset], dtype=np.float32)
 
     def ping(self) -> int:

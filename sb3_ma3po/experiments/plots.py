@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from sb3_ma3po.algorithms import ALGORITHMS
 from sb3_ma3po.zoo.learning_curve import running_mean
 
-LABELS = {"ma3po": "MA3PO", "mappo": "MAPPO", "ppo": "IPPO", "ma3po-unshared": "MA3PO (no parameter sharing)"}
-COLORS = {"ma3po": "tab:red", "mappo": "tab:blue", "ppo": "tab:green", "ma3po-unshared": "tab:orange"}
+LABELS = {name: entry.label for name, entry in ALGORITHMS.items()}
+COLORS = {name: entry.color for name, entry in ALGORITHMS.items()}
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -148,14 +149,16 @@ def make_report(results: str, out: str) -> dict[str, list]:
     rows: list[dict] = []
     for env_id in sorted({env for env, _ in runs}):
         by_algo = {algo: runs[(env, algo)] for env, algo in sorted(runs) if env == env_id}
-        main = {a: r for a, r in by_algo.items() if a in ("ma3po", "mappo", "ppo")}
+        # every algorithm in one figure; each variant against the algorithm it varies (e.g. parameter sharing)
+        main = {a: r for a, r in by_algo.items() if a not in ALGORITHMS or not ALGORITHMS[a].is_variant}
         if main:
             figures.append(_figure(out_path / f"{env_id}_curves.png", env_id, main, ("joint_steps", "wall_time")))
-        if "ma3po" in by_algo and "ma3po-unshared" in by_algo:
-            pair = {a: by_algo[a] for a in ("ma3po", "ma3po-unshared")}
-            figures.append(
-                _figure(out_path / f"{env_id}_parameter_sharing.png", f"{env_id}: parameter sharing", pair, ("joint_steps",))
-            )
+        for variant in [a for a in by_algo if a in ALGORITHMS and ALGORITHMS[a].is_variant]:
+            base = ALGORITHMS[variant].zoo_name
+            if base in by_algo:
+                pair = {base: by_algo[base], variant: by_algo[variant]}
+                title = f"{env_id}: {LABELS[variant]} vs {LABELS[base]}"
+                figures.append(_figure(out_path / f"{env_id}_{variant}_vs_{base}.png", title, pair, ("joint_steps",)))
         if "ma3po" in by_algo and "mappo" in by_algo:
             pair = {a: by_algo[a] for a in ("ma3po", "mappo")}
             figures.append(

@@ -20,7 +20,7 @@ from it (the CSV lines written after the checkpoint are dropped and redone), so 
 continues where it stopped. An interrupt during a rollout takes effect at the end of the current env
 step (after its episodes are logged), so the checkpoint and the CSV files agree to the episode.
 
-Algorithms: ``ma3po``, ``mappo``, ``ppo`` (IPPO), ``ma3po-unshared`` (MA3PO with
+Algorithms: those of :mod:`sb3_ma3po.algorithms`: ``ma3po``, ``mappo``, ``ppo`` (IPPO), ``ma3po-unshared`` (MA3PO with
 ``share_parameters=False``, the thesis' ablation 5.1.1) and the thesis' baselines ``maddpg``,
 ``facmaddpg``, ``covdn``, ``comix`` (their replay buffer is not checkpointed: a resumed off-policy run
 refills it).
@@ -29,6 +29,7 @@ refills it).
 from __future__ import annotations
 
 import argparse
+import ast
 import csv
 import json
 import os
@@ -42,10 +43,11 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ma3po.algorithms import ALGORITHMS, get_algorithm
 from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.zoo import interrupts
 
-ALGOS = ("ma3po", "mappo", "ppo", "ma3po-unshared", "maddpg", "facmaddpg", "covdn", "comix")
+ALGOS = tuple(ALGORITHMS)  # the package's registry, variants included
 EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
 ITERATION_FIELDS = ("joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100")
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
@@ -53,14 +55,38 @@ CHECKPOINT_JSON = "checkpoint.json"
 CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
 
 
+def parse_env_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"MaMuJoCo-Hopper-3x1:reward_delay=20,observe_state=True"`` → the env id and the env keyword arguments
+    (values read as Python literals where they are ones), for grids over env variants."""
+    env_id, _, options = spec.partition(":")
+    kwargs: dict[str, Any] = {}
+    for option in filter(None, options.split(",")):
+        key, sep, value = option.partition("=")
+        if not sep or not key:
+            raise ValueError(f"Env spec {spec!r}: options are key=value, separated by commas; got {option!r}.")
+        try:
+            kwargs[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            kwargs[key] = value
+    return env_id, kwargs
+
+
 @dataclass
 class RunSpec:
-    """One training run of the grid."""
+    """One training run of the grid.
+
+    :param algo: a name of the registry (:mod:`sb3_ma3po.algorithms`), variants included
+    :param env_id: an env id, optionally with env keyword arguments: ``ID:key=value,...`` (:func:`parse_env_spec`)
+    :param seed: the run's seed
+    :param n_timesteps: joint env steps (``None``: the YAML's budget)
+    :param checkpoint_freq: joint env steps between checkpoints
+    :param overrides: hyperparameters that replace the YAML's for this run
+    """
 
     algo: str
     env_id: str
     seed: int
-    n_timesteps: int | None = None  # None: the YAML's budget
+    n_timesteps: int | None = None
     checkpoint_freq: int = 50_000
     overrides: dict[str, Any] = field(default_factory=dict)
 
@@ -71,7 +97,7 @@ class RunSpec:
     @property
     def zoo_algo(self) -> str:
         """The zoo algorithm and YAML the run uses."""
-        return "ma3po" if self.algo == "ma3po-unshared" else self.algo
+        return get_algorithm(self.algo).zoo_name
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
@@ -265,7 +291,7 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
 
     from sb3_ma3po.common.vec_env import find_ma_vec_env
     from sb3_ma3po.ippo import IPPO
-    from sb3_ma3po.zoo import ALGORITHMS, TeamExperimentManager, hyperparams_folder, register
+    from sb3_ma3po.zoo import MultiAgentExperimentManager, hyperparams_folder, register
 
     th.set_num_threads(1)  # one CPU per run
     folder = Path(results) / spec.name
@@ -274,10 +300,12 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
 
     register()
-    manager = TeamExperimentManager(
+    env_id, env_kwargs = parse_env_spec(spec.env_id)
+    yaml_env_kwargs = _yaml_entry(spec.zoo_algo, env_id).get("env_kwargs") or {}
+    manager = MultiAgentExperimentManager(
         argparse.Namespace(env_kwargs=None),
         spec.zoo_algo,
-        spec.env_id,
+        env_id,
         str(folder / "zoo"),
         n_timesteps=spec.n_timesteps or 0,
         hyperparams=dict(spec.overrides),
@@ -285,13 +313,13 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         seed=spec.seed,
         verbose=0,
         config=str(hyperparams_folder() / f"{spec.zoo_algo}.yml"),
+        env_kwargs={**yaml_env_kwargs, **env_kwargs} if env_kwargs else None,  # the spec's on top of the YAML's
     )
     raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
     hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw_hyperparams)
-    if spec.algo == "ma3po-unshared":
-        hyperparams["share_parameters"] = False
+    hyperparams.update(get_algorithm(spec.algo).overrides)  # what a variant fixes
     n_timesteps = manager.n_timesteps
-    cls = ALGORITHMS[spec.zoo_algo]
+    cls = get_algorithm(spec.algo).cls
 
     checkpoint = read_checkpoint(folder)
     _remove_stale_checkpoints(folder)  # e.g. a folder a kill left half-written
@@ -419,8 +447,20 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
     return outcomes
 
 
+def _yaml_entry(zoo_algo: str, env_id: str) -> dict[str, Any]:
+    """The YAML hyperparameters of ``env_id`` for ``zoo_algo`` (empty if it has none)."""
+    import yaml
+
+    from sb3_ma3po.zoo import hyperparams_folder
+
+    with open(hyperparams_folder() / f"{zoo_algo}.yml") as file:
+        return dict((yaml.load(file, Loader=yaml.UnsafeLoader) or {}).get(env_id) or {})
+
+
 def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) -> list[RunSpec]:
     unknown = sorted(set(algos) - set(ALGOS))
     if unknown:
         raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {list(ALGOS)}.")
+    for env_spec in env_ids:
+        parse_env_spec(env_spec)  # a malformed spec fails before anything runs
     return [RunSpec(algo, env_id, seed, **kwargs) for env_id in env_ids for algo in algos for seed in seeds]

@@ -1,11 +1,11 @@
 """rl-baselines3-zoo for multi-agent teams: ``python -m sb3_ma3po.zoo train|enjoy ...``.
 
-rl_zoo3 takes neither a third-party algorithm nor a PettingZoo env by itself (``shared/ANCHORS.md``,
-"SB3 / rl_zoo3 extension facts"). This launcher is the documented route: it adds MA3PO, MAPPO, IPPO
+rl_zoo3 takes neither a third-party algorithm nor a PettingZoo env by itself (``docs/algorithm.md``,
+§rl_zoo3). This launcher is the documented route: it adds MA3PO, MAPPO, IPPO
 (SB3's PPO with joint-step budgets, under the zoo name ``ppo``), MADDPG, FacMADDPG, COVDN and COMIX
 to ``rl_zoo3.ALGOS`` and their Optuna
 samplers to rl_zoo3's tables, registers our env ids in the gymnasium registry (rl_zoo3 looks them up
-there), and runs rl_zoo3's own ``train()`` with :class:`TeamExperimentManager`, whose ``create_envs``
+there), and runs rl_zoo3's own ``train()`` with :class:`MultiAgentExperimentManager`, whose ``create_envs``
 builds :func:`~sb3_ma3po.make_ma_vec_env` envs. Everything else — YAML files, ``-params`` overrides,
 ``--eval-freq``, ``--save-freq``, ``-tb``, ``--progress``, ``--optimize`` with ``--storage`` — is the zoo's.
 """
@@ -32,19 +32,16 @@ from rl_zoo3.hyperparams_opt import convert_onpolicy_params
 from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, ProgressBarCallback
-from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecEnvWrapper, VecNormalize
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 
+from sb3_ma3po.algorithms import ALGORITHMS as REGISTRY
+from sb3_ma3po.algorithms import zoo_algorithms
 from sb3_ma3po.common.callbacks import EvalCallback, JointProgressBarCallback, _team_evaluation
-from sb3_ma3po.common.monitor import MONITOR_FILE, TeamMonitor
+from sb3_ma3po.common.monitor import MONITOR_FILE, MultiAgentMonitor
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.common.vec_env import make_ma_vec_env
-from sb3_ma3po.covdn import COMIX, COVDN
 from sb3_ma3po.envs.registry import is_registered, make_parallel_env, registered_env_ids
-from sb3_ma3po.ippo import IPPO
-from sb3_ma3po.ma3po import MA3PO
-from sb3_ma3po.maddpg import MADDPG, FacMADDPG
 from sb3_ma3po.mappo import MAPPO
 from sb3_ma3po.zoo import interrupts
 from sb3_ma3po.zoo.samplers import (
@@ -55,16 +52,9 @@ from sb3_ma3po.zoo.samplers import (
     sample_off_policy_params,
 )
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
-    "ma3po": MA3PO,
-    "mappo": MAPPO,
-    "ppo": IPPO,
-    "maddpg": MADDPG,
-    "facmaddpg": FacMADDPG,
-    "covdn": COVDN,
-    "comix": COMIX,
-}
-OFF_POLICY = ("maddpg", "facmaddpg", "covdn", "comix")
+# the zoo's algorithms, from the package's one registry (sb3_ma3po/algorithms.py)
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = zoo_algorithms()
+OFF_POLICY = tuple(name for name in ALGORITHMS if REGISTRY[name].off_policy)
 # Keys rl_zoo3 consumes itself before the rest goes to the algorithm's constructor.
 ZOO_KEYS = frozenset(
     {
@@ -118,24 +108,17 @@ def check_env_id(env_id: str) -> None:
 
 
 def accepted_arguments(algo: str) -> set[str]:
-    """Hyperparameter names the algorithm's constructor takes (MAPPO: MA3PO's without the intrinsic ones)."""
-    cls = ALGORITHMS.get(algo) or rl_zoo3.utils.ALGOS[algo]
-    if cls is MAPPO:
-        return accepted_arguments("ma3po") - set(MAPPO.intrinsic_arguments)
-    names = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "kwargs", "_init_setup_model"}
-    return names
-
-
-class Unmonitored(VecEnvWrapper):
-    """Stands where a training env has its :class:`~sb3_ma3po.common.monitor.TeamMonitor` (eval envs, Optuna's
-    envs): SB3's ``sync_envs_normalization`` walks the training and eval env's wrappers in step, so both chains
-    must have the same layers (``VecNormalize(TeamMonitor(env))`` against ``VecNormalize(Unmonitored(env))``)."""
-
-    def reset(self) -> VecEnvObs:
-        return self.venv.reset()
-
-    def step_wait(self) -> VecEnvStepReturn:
-        return self.venv.step_wait()
+    """Hyperparameter names the algorithm's constructor takes, with those it passes on as ``**kwargs`` to its
+    base class (MA3PO: its own and MAPPO's)."""
+    names: set[str] = set()
+    for cls in (ALGORITHMS.get(algo) or rl_zoo3.utils.ALGOS[algo]).__mro__:
+        if "__init__" not in vars(cls):
+            continue
+        parameters = inspect.signature(cls.__init__).parameters
+        names |= {name for name, p in parameters.items() if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+        if not any(p.kind == p.VAR_KEYWORD for p in parameters.values()):
+            break
+    return names - {"self", "env", "_init_setup_model"}
 
 
 def save_vec_normalize(vec_normalize: VecNormalize, path: str) -> None:
@@ -229,7 +212,7 @@ def prepare_storage(url: str, attempts: int = 8) -> None:
             time.sleep(0.1 * (attempt + 1) + 0.1 * random.random())  # another process is creating the tables
 
 
-class TeamTrialEvalCallback(TrialEvalCallback):
+class MultiAgentTrialEvalCallback(TrialEvalCallback):
     """rl_zoo3's Optuna evaluation callback, counting team episodes per env copy."""
 
     def _on_step(self) -> bool:
@@ -250,12 +233,12 @@ def register() -> None:
             **dict.fromkeys(OFF_POLICY, convert_off_policy_params),
         }
     )
-    rl_zoo3.exp_manager.TrialEvalCallback = TeamTrialEvalCallback  # what ExperimentManager.objective builds
+    rl_zoo3.exp_manager.TrialEvalCallback = MultiAgentTrialEvalCallback  # what ExperimentManager.objective builds
     for env_id in registered_env_ids():
         register_gym_id(env_id)
 
 
-class TeamExperimentManager(ExperimentManager):
+class MultiAgentExperimentManager(ExperimentManager):
     """rl_zoo3's ``ExperimentManager`` on :func:`~sb3_ma3po.make_ma_vec_env` envs.
 
     - ``create_envs`` builds a :class:`~sb3_ma3po.MultiAgentVecEnv` of ``n_envs`` env copies (the YAML's
@@ -298,9 +281,9 @@ class TeamExperimentManager(ExperimentManager):
         seed = self.seed + (EVAL_SEED_OFFSET if eval_env else 0)
         env: VecEnv = make_ma_vec_env(self.env_name.gym_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus, **env_kwargs)
         if eval_env or no_log:
-            env = Unmonitored(env)
+            env = MultiAgentMonitor(env)
         else:
-            env = TeamMonitor(env, os.path.join(self.save_path, MONITOR_FILE))
+            env = MultiAgentMonitor(env, os.path.join(self.save_path, MONITOR_FILE))
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         return self._maybe_normalize(env, eval_env)
@@ -320,7 +303,7 @@ class TeamExperimentManager(ExperimentManager):
 
     def create_callbacks(self) -> None:
         if self.show_progress:
-            joint = issubclass(ALGORITHMS.get(self.algo, object), (MA3PO, MultiAgentOffPolicyAlgorithm))
+            joint = issubclass(ALGORITHMS.get(self.algo, object), (MAPPO, MultiAgentOffPolicyAlgorithm))
             self.callbacks.append(JointProgressBarCallback() if joint else ProgressBarCallback())
         self.checkpoint_callback: TeamCheckpointCallback | None = None
         if self.save_freq > 0:

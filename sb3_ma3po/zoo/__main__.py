@@ -15,7 +15,7 @@ import sys
 
 import rl_zoo3.train
 
-from sb3_ma3po.zoo import TeamExperimentManager, check_env_id, hyperparams_folder, interrupts, register, register_gym_id
+from sb3_ma3po.zoo import MultiAgentExperimentManager, check_env_id, hyperparams_folder, interrupts, register, register_gym_id
 
 DEFAULT_ALGO = "ma3po"
 DEFAULT_ENV = "PredatorPrey-3a"
@@ -54,7 +54,7 @@ def train(argv: list[str]) -> None:
     check_env_id(env_id)
     register()
     register_gym_id(env_id)
-    rl_zoo3.train.ExperimentManager = TeamExperimentManager  # rl_zoo3.train builds this class by name
+    rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # rl_zoo3.train builds this class by name
     sys.argv = ["python -m sb3_ma3po.zoo train", *argv]
     before = len(interrupts.received())
     with interrupts.handle_termination():  # SIGTERM is a Ctrl-C: rl_zoo3 stops training and saves
