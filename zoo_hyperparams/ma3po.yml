@@ -19,7 +19,7 @@ PredatorPrey-3a: &predator-prey
   gamma: 0.99                     # ours (SB3's default)
   gae_lambda: 0.95                # ours (SB3's default)
   env_kwargs:
-    view_radius: 1.5              # SPEC / FACMAC
+    view_radius: 1.5              # FACMAC (docs/algorithm.md, §Predator-prey)
 
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'

@@ -15,7 +15,7 @@ PredatorPrey-3a: &predator-prey
   gamma: 0.99                     # ours
   gae_lambda: 0.95                # ours
   env_kwargs:
-    view_radius: 1.5              # SPEC / FACMAC
+    view_radius: 1.5              # FACMAC (docs/algorithm.md, §Predator-prey)
 
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'

@@ -1,7 +1,7 @@
 """Continuous predator-prey (``PredatorPrey-3a``): the FACMAC paper's ``continuous_pred_prey_3a`` on mpe2's MPE world.
 
 Three predators chase one prey around two landmarks on a 2-D plane (de Witt et al. 2020; the scenario
-file ``continuous_pred_prey_3a.py`` of ``oxwhirl/facmac``), as ``shared/SPEC.md`` fixes it:
+file ``continuous_pred_prey_3a.py`` of ``oxwhirl/facmac``), as ``docs/algorithm.md`` (§Predator-prey) fixes it:
 
 - predators: size 0.075, accel 3.0, max speed 1.0; action ``Box(-1, 1, (2,))``, the force is
   ``accel * clip(action, -1, 1)`` (FACMAC's continuous MPE actions);
@@ -19,8 +19,8 @@ file ``continuous_pred_prey_3a.py`` of ``oxwhirl/facmac``), as ``shared/SPEC.md`
 - global state: all predators' observations concatenated;
 - episodes last ``max_cycles`` (25) steps and end by truncation.
 
-Where FACMAC's code and ``SPEC.md`` differ: FACMAC's prey checks only the end point of each move for
-``"min"`` (5 waypoints for ``"sum"``); here both check the path, as SPEC says. FACMAC's scripted prey
+Where FACMAC's code and our specification differ: FACMAC's prey checks only the end point of each move for
+``"min"`` (5 waypoints for ``"sum"``); here both check the path (``docs/algorithm.md``). FACMAC's scripted prey
 bypasses the accel scaling that policy agents get: its force is the sampled displacement itself (at most
 1), so with damping 0.25 it tops out at ~0.4 speed against the predators' 1.0 — the thesis' text calls it
 "faster", but its experiments ran this code. The default follows the code (the published results and
