@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import copy
+import functools
 
 import gymnasium
 import mujoco
@@ -14,6 +15,7 @@ from gymnasium_robotics import mamujoco_v1
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
 from gymnasium_robotics.envs.multiagent_mujoco.obsk import Node, get_parts_and_edges
 
+from sb3_ma3po import make_ma_vec_env
 from sb3_ma3po.envs import (
     THESIS_ENV_IDS,
     PredatorPreyEnv,
@@ -535,3 +537,42 @@ def test_bad_predator_prey_arguments():
         PredatorPreyEnv(view_radius=-1.0)
     with pytest.raises(ValueError, match="score_function"):
         PredatorPreyEnv(score_function="max")
+
+
+# --- moved from the VecEnv tests: MaMuJoCo's own env and the thesis sizes ----------------------------
+class ActionSpyHumanoid(MaMuJoCoEnv):
+    def map_local_actions_to_global_action(self, actions):
+        self.seen_actions = {a: np.array(u) for a, u in actions.items()}
+        return super().map_local_actions_to_global_action(actions)
+
+
+def test_humanoid_lower_body_gets_its_eight_actions():
+    env = make_ma_vec_env(functools.partial(ActionSpyHumanoid, "Humanoid", "9|8"), n_envs=1, seed=0)
+    env.reset()
+    actions = np.full((2, 9), 0.25, dtype=np.float32)
+    actions[1, 8] = 0.4  # the padded dimension
+    env.step(actions)
+    seen = env.get_attr("seen_actions")[0]
+    assert seen["agent_0"].shape == (9,) and seen["agent_1"].shape == (8,)
+    np.testing.assert_array_equal(seen["agent_1"], actions[1, :8])
+
+
+@pytest.mark.parametrize(
+    "env_id, obs_dims, act_dims, state_dim",
+    [
+        ("PredatorPrey-3a", (16, 16, 16), (2, 2, 2), 48),
+        ("MaMuJoCo-Humanoid-9_8", (242, 170), (9, 8), 348),
+        ("MaMuJoCo-HumanoidStandup-9_8", (242, 170), (9, 8), 348),
+        ("MaMuJoCo-Walker2d-2x3", (12, 12), (3, 3), 17),
+        ("MaMuJoCo-Hopper-3x1", (8, 9, 8), (1, 1, 1), 11),
+        ("MaMuJoCo-Ant-4x2", (42, 42, 42, 42), (2, 2, 2, 2), 105),
+    ],
+)
+def test_thesis_env_sizes(env_id, obs_dims, act_dims, state_dim):
+    assert env_id in THESIS_ENV_IDS
+    env = make_ma_vec_env(env_id, n_envs=2)
+    assert env.padding.obs_dims == obs_dims and env.padding.act_dims == act_dims
+    assert env.observation_space.shape == (max(obs_dims),) and env.action_space.shape == (max(act_dims),)
+    assert env.state_space.shape == (state_dim,) and env.n_agents == len(obs_dims)
+    assert env.reset().shape == (2 * len(obs_dims), max(obs_dims)) and env.states.shape == (2, state_dim)
+    np.testing.assert_array_equal(env.action_mask.sum(axis=1), act_dims)

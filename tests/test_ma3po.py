@@ -464,6 +464,7 @@ def test_bad_arguments():
 # --- learning ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(1200)  # a hang guard: 17x the ~70 s this takes on an idle 2-core machine
 def test_ma3po_learns_predator_prey_beyond_random():
     """150k joint steps (~70 s here). Measured with this setup, 400 evaluation episodes each: trained

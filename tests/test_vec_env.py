@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import re
 
 import gymnasium
@@ -13,8 +12,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_ma3po import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
-from sb3_ma3po.envs import THESIS_ENV_IDS, PredatorPreyEnv
-from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
+from sb3_ma3po.envs import PredatorPreyEnv
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 
@@ -235,68 +233,12 @@ def test_padded_action_dimensions_never_reach_the_env():
         np.testing.assert_array_equal(step["agent_1"], actions[2 * c + 1, :1])
 
 
-class ActionSpyHumanoid(MaMuJoCoEnv):
-    def map_local_actions_to_global_action(self, actions):
-        self.seen_actions = {a: np.array(u) for a, u in actions.items()}
-        return super().map_local_actions_to_global_action(actions)
-
-
-def test_humanoid_lower_body_gets_its_eight_actions():
-    env = make_ma_vec_env(functools.partial(ActionSpyHumanoid, "Humanoid", "9|8"), n_envs=1, seed=0)
-    env.reset()
-    actions = np.full((2, 9), 0.25, dtype=np.float32)
-    actions[1, 8] = 0.4  # the padded dimension
-    env.step(actions)
-    seen = env.get_attr("seen_actions")[0]
-    assert seen["agent_0"].shape == (9,) and seen["agent_1"].shape == (8,)
-    np.testing.assert_array_equal(seen["agent_1"], actions[1, :8])
-
-
-def test_mamujoco_state_and_action_map_equal_gymnasium_robotics():
-    ours = MaMuJoCoEnv("Ant", "4x2")
-    stock = mamujoco_v1.parallel_env("Ant", "4x2")
-    ours.reset(seed=2)
-    stock.reset(seed=2)
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in ours.possible_agents}
-        np.testing.assert_array_equal(
-            ours.map_local_actions_to_global_action(actions), stock.map_local_actions_to_global_action(actions)
-        )
-        obs_ours = ours.step(actions)[0]
-        obs_stock = stock.step(actions)[0]
-        np.testing.assert_array_equal(ours.state(), stock.state())
-        for agent in ours.possible_agents:
-            np.testing.assert_array_equal(obs_ours[agent], obs_stock[agent])
-
-
 def test_env_without_state_uses_concatenated_observations():
     env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, with_state=False)
     obs = env.reset()
     assert env.state_space.shape == (3 + 5,)
     for c in range(2):
         np.testing.assert_array_equal(env.states[c], np.concatenate([obs[2 * c, :3], obs[2 * c + 1, :5]]))
-
-
-@pytest.mark.parametrize(
-    "env_id, obs_dims, act_dims, state_dim",
-    [
-        ("PredatorPrey-3a", (16, 16, 16), (2, 2, 2), 48),
-        ("MaMuJoCo-Humanoid-9_8", (242, 170), (9, 8), 348),
-        ("MaMuJoCo-HumanoidStandup-9_8", (242, 170), (9, 8), 348),
-        ("MaMuJoCo-Walker2d-2x3", (12, 12), (3, 3), 17),
-        ("MaMuJoCo-Hopper-3x1", (8, 9, 8), (1, 1, 1), 11),
-        ("MaMuJoCo-Ant-4x2", (42, 42, 42, 42), (2, 2, 2, 2), 105),
-    ],
-)
-def test_thesis_env_sizes(env_id, obs_dims, act_dims, state_dim):
-    assert env_id in THESIS_ENV_IDS
-    env = make_ma_vec_env(env_id, n_envs=2)
-    assert env.padding.obs_dims == obs_dims and env.padding.act_dims == act_dims
-    assert env.observation_space.shape == (max(obs_dims),) and env.action_space.shape == (max(act_dims),)
-    assert env.state_space.shape == (state_dim,) and env.n_agents == len(obs_dims)
-    assert env.reset().shape == (2 * len(obs_dims), max(obs_dims)) and env.states.shape == (2, state_dim)
-    np.testing.assert_array_equal(env.action_mask.sum(axis=1), act_dims)
 
 
 def test_per_copy_attributes_and_methods():
