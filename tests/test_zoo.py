@@ -137,7 +137,7 @@ def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
 
 def test_two_trial_optimization_with_a_journal_storage_and_training_with_a_trial(tmp_path):
     storage = tmp_path / "study.log"
-    # --sampler random --seed 11: the two trials sample n_steps 32 and 128 (fast), whatever their results.
+    # --sampler random --seed 11: two trials of the team-PPO space (n_steps 256-1024 per copy: seconds on predator-prey)
     train(
         ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(tmp_path / "logs"), "-n", "256", "--optimize",
          "--n-trials", "2", "--storage", str(storage), "--study-name", "test-study", "--eval-episodes", "2",
@@ -149,8 +149,9 @@ def test_two_trial_optimization_with_a_journal_storage_and_training_with_a_trial
     )
     assert len(study.trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     ppo_space = {"n_steps_pow", "batch_size_pow", "one_minus_gamma", "one_minus_gae_lambda", "learning_rate", "ent_coef",
-                 "clip_range", "n_epochs", "max_grad_norm", "net_arch", "activation_fn"}  # fmt: skip
-    for trial in study.trials:  # rl_zoo3's PPO space plus MA3PO's own two, in their ranges
+                 "clip_range", "n_epochs", "max_grad_norm", "vf_coef", "net_arch", "activation_fn", "log_std_init",
+                 "critic_input", "normalize_state", "normalize_value", "layer_norm"}  # fmt: skip
+    for trial in study.trials:  # the team-PPO space plus MA3PO's own two, in their ranges
         assert set(trial.params) == ppo_space | {"intrinsic_coef", "intrinsic_lr"}
         assert 1e-3 <= trial.params["intrinsic_coef"] <= 1e-1 and 1e-4 <= trial.params["intrinsic_lr"] <= 1e-2
     assert study.trials[0].params != study.trials[1].params
@@ -167,6 +168,8 @@ def test_two_trial_optimization_with_a_journal_storage_and_training_with_a_trial
     assert model_value(model, "learning_rate") == pytest.approx(trial["learning_rate"])
     assert model.clip_range(1.0) == trial["clip_range"]
     assert model.intrinsic_coef == pytest.approx(trial["intrinsic_coef"])
+    assert model.policy.critic_input == trial["critic_input"] and model.policy.log_std_init == trial["log_std_init"]
+    assert model.policy.normalize_value == trial["normalize_value"] and model.policy.layer_norm == trial["layer_norm"]
     assert model_value(model, "intrinsic_lr") == pytest.approx(trial["intrinsic_lr"])
 
 
@@ -178,9 +181,9 @@ def test_samplers_cap_the_batch_at_the_rollout():
     capped = 0
     for _ in range(40):
         trial = study.ask()
-        params = sample_ma3po_params(trial, 2, 4, {})
+        params = sample_ma3po_params(trial, 2, 1, {})  # one env copy: rollouts of 256-1024, batches up to 1024
         study.tell(trial, 0.0)
-        assert params["batch_size"] == min(2 ** trial.params["batch_size_pow"], params["n_steps"] * 4)
+        assert params["batch_size"] == min(2 ** trial.params["batch_size_pow"], params["n_steps"])
         capped += params["batch_size"] < 2 ** trial.params["batch_size_pow"]
         converted = convert_ma3po_params(trial.params)
         assert {k: v for k, v in converted.items() if k != "batch_size"} == {

@@ -28,7 +28,6 @@ import rl_zoo3.hyperparams_opt
 import rl_zoo3.utils
 from rl_zoo3.callbacks import TrialEvalCallback
 from rl_zoo3.exp_manager import ExperimentManager
-from rl_zoo3.hyperparams_opt import convert_onpolicy_params
 from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, ProgressBarCallback
@@ -46,6 +45,7 @@ from sb3_ma3po.mappo import MAPPO
 from sb3_ma3po.zoo import interrupts
 from sb3_ma3po.zoo.samplers import (
     convert_ma3po_params,
+    convert_mappo_params,
     convert_off_policy_params,
     sample_ma3po_params,
     sample_mappo_params,
@@ -229,7 +229,7 @@ def register() -> None:
     rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER.update(
         {
             "ma3po": convert_ma3po_params,
-            "mappo": convert_onpolicy_params,
+            "mappo": convert_mappo_params,
             **dict.fromkeys(OFF_POLICY, convert_off_policy_params),
         }
     )
