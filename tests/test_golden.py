@@ -25,10 +25,17 @@ WRITE = os.environ.get("SB3_MA3PO_WRITE_GOLDEN") == "1"
 
 ON_POLICY = dict(n_steps=16, batch_size=16, n_epochs=2, policy_kwargs=dict(net_arch=[16]))
 OFF_POLICY = dict(learning_starts=32, batch_size=16, buffer_size=1000, train_freq=2, policy_kwargs=dict(net_arch=[16, 16]))
+THESIS = dict(proxy_critic="local", intrinsic_scale="none", meta_gradient="linear", intrinsic_coef=1e-2)
 SMALL_MIXER = dict(mixer_kwargs=dict(embed_dim=8, hypernet_embed=8))
 CASES = {
     "ma3po-predator-prey": (MA3PO, "PredatorPrey-3a", ON_POLICY),
     "ma3po-fresh-hopper": (MA3PO, "MaMuJoCo-Hopper-3x1", {**ON_POLICY, "meta_samples": "fresh"}),
+    "ma3po-unrolled-hopper": (
+        MA3PO,
+        "MaMuJoCo-Hopper-3x1",
+        {**ON_POLICY, "meta_gradient": "unrolled", "meta_unroll_steps": 3},
+    ),
+    "ma3po-thesis-predator-prey": (MA3PO, "PredatorPrey-3a", {**ON_POLICY, **THESIS}),
     "ma3po-unshared-humanoid": (MA3PO, "MaMuJoCo-Humanoid-9_8", {**ON_POLICY, "share_parameters": False}),
     "mappo-hopper": (MAPPO, "MaMuJoCo-Hopper-3x1", ON_POLICY),
     "mappo-predator-prey": (MAPPO, "PredatorPrey-3a", ON_POLICY),

@@ -75,13 +75,18 @@ def gae_by_hand(rewards, values, dones, last_values, gamma, lam):
     return advantages
 
 
-def test_gae_of_both_critics_by_hand_with_truncation_and_termination(predator_prey):
+@pytest.mark.parametrize("proxy_critic", ["centralized", "local"])
+def test_gae_of_both_critics_by_hand_with_truncation_and_termination(proxy_critic):
     env = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0, max_episode_steps=12)
-    model = MA3PO("MlpPolicy", env, n_steps=48, batch_size=48, n_epochs=1, gamma=0.9, gae_lambda=0.8, seed=0, device="cpu")
+    model = MA3PO(
+        "MlpPolicy", env, n_steps=48, batch_size=48, n_epochs=1, gamma=0.9, gae_lambda=0.8, intrinsic_coef=0.5,
+        proxy_critic=proxy_critic, seed=1, device="cpu",
+    )  # fmt: skip
     recorder = RecordRollout()
     model.learn(48 * 2, callback=recorder)
     buffer, policy, A = model.rollout_buffer, recorder.critic, 3
-    gamma, lam = model.gamma, model.gae_lambda
+    gamma, lam, w = model.gamma, model.gae_lambda, buffer.intrinsic_weight
+    assert w > 0 and w == pytest.approx(0.5 * float(model.policy.reward_stats.var.sqrt()))  # λ relative to the reward std
 
     truncated = np.array(
         [[s["infos"][c * A]["TimeLimit.truncated"] if s["dones"][c * A] else False for c in range(2)] for s in recorder.steps]
@@ -91,39 +96,35 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination(predator_pr
     )
     assert truncated.any() and terminated.any(), "the rollout must contain both kinds of episode end"
 
+    def critics(states, obs):
+        states, obs = th.as_tensor(states), th.as_tensor(obs).reshape(-1, A, obs.shape[-1])
+        return policy.predict_values(states, obs)[:, 0].numpy(), policy.predict_proxy_values(states, obs).numpy()
+
     with th.no_grad():
-        # the centralised critic gives each copy one value (repeated for its agents)
-        values = np.array(
-            [
-                policy.predict_values(th.as_tensor(s["states"]), th.as_tensor(s["obs"]).reshape(2, A, -1))[:, 0].numpy()
-                for s in recorder.steps
-            ]
-        )
-        last_values = policy.predict_values(
-            th.as_tensor(recorder.last_states), th.as_tensor(recorder.last_obs).reshape(2, A, -1)
-        )[:, 0].numpy()
-        proxy_values = np.array(
-            [policy.predict_proxy_values(th.as_tensor(s["obs"]).reshape(2, A, -1)).numpy() for s in recorder.steps]
-        )
-        last_proxy = policy.predict_proxy_values(th.as_tensor(recorder.last_obs).reshape(2, A, -1)).numpy()
+        values, proxy_values = (np.array(x) for x in zip(*[critics(s["states"], s["obs"]) for s in recorder.steps]))
+        last_values, last_proxy = critics(recorder.last_states, recorder.last_obs)
     team_rewards = np.array([s["rewards"].reshape(2, A).mean(1) for s in recorder.steps])
     dones = np.array([s["dones"].reshape(2, A)[:, 0] for s in recorder.steps]).astype(np.float64)
     rewards = team_rewards.astype(np.float64).copy()
-    proxy_rewards = team_rewards[..., None] + model.intrinsic_coef * buffer.intrinsic_rewards
+    # the proxy critic's "rewards": the intrinsic rewards alone (U) or the proxy reward r + w r_in (local)
+    proxy_rewards = buffer.intrinsic_rewards.astype(np.float64).copy()
+    if proxy_critic == "local":
+        proxy_rewards = team_rewards[..., None] + w * proxy_rewards
     for t, s in enumerate(recorder.steps):
         for c in np.flatnonzero(truncated[t]):  # bootstrap the time limit from the terminal state / observations
             with th.no_grad():
                 terminal_obs = np.stack([s["infos"][c * A + k]["terminal_observation"] for k in range(A)])
-                terminal_state = th.as_tensor(s["infos"][c * A]["terminal_state"])
-                rewards[t, c] += gamma * policy.predict_values(terminal_state, th.as_tensor(terminal_obs))[0].item()
-                proxy_rewards[t, c] += gamma * policy.predict_proxy_values(th.as_tensor(terminal_obs)).numpy()
+                terminal_value, terminal_proxy = critics(s["infos"][c * A]["terminal_state"][None], terminal_obs[None])
+            rewards[t, c] += gamma * terminal_value[0]
+            proxy_rewards[t, c] += gamma * terminal_proxy[0]
 
     expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)[..., None].repeat(A, axis=-1)
     np.testing.assert_allclose(buffer.advantages, expected, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(buffer.returns, expected + values[..., None], rtol=1e-4, atol=1e-5)
     expected_proxy = gae_by_hand(proxy_rewards, proxy_values, dones[..., None], last_proxy, gamma, lam)
-    np.testing.assert_allclose(buffer.proxy_advantages, expected_proxy, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(buffer.proxy_returns, expected_proxy + proxy_values, rtol=1e-4, atol=1e-5)
+    actor_advantage = expected + w * expected_proxy if proxy_critic == "centralized" else expected_proxy
+    np.testing.assert_allclose(buffer.proxy_advantages, actor_advantage, rtol=1e-4, atol=1e-5)
 
 
 # --- the meta-gradient ------------------------------------------------------------------------------
@@ -152,6 +153,9 @@ def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.
         learning_rate=0.1,
         intrinsic_lr=1.0,
         intrinsic_coef=intrinsic_coef,
+        intrinsic_scale="none",  # the thesis' reading: λ as it is, the local proxy critic, one linearised step
+        proxy_critic="local",
+        meta_gradient="linear",
         share_parameters=share_parameters,
         seed=0,
         device="cpu",
@@ -213,6 +217,100 @@ def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objec
     assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
 
 
+@pytest.mark.parametrize("estimator", ["preconditioned", "unrolled"])
+def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator):
+    """With one full-batch SGD step on one-step advantages (the linearisation exact, no preconditioning, no
+    normalisation) the preconditioned and unrolled estimators must give the brute-force meta-gradient too."""
+    model = exact_linearisation_model(share_parameters=True)
+    model.meta_gradient = estimator
+    snapshot = SnapshotBeforeTraining()
+    model.learn(32, callback=snapshot)
+    _, brute_grad, _ = brute_force_outer_objective(model, snapshot.theta_old, snapshot.eta_old)
+    scale = max(g.abs().max().item() for g in brute_grad.values())
+    for name, param in model.policy.intrinsic_reward.named_parameters():
+        np.testing.assert_allclose(-param.grad.double(), brute_grad[name], rtol=1e-3, atol=1e-5 * scale)
+
+
+def test_zero_lambda_gives_mappos_updates(hopper):
+    """λ = 0: with the centralised proxy critic the actors follow exactly MAPPO's advantage, and U trains in its own
+    clipped optimizer group, so the actors and the critic take MAPPO's steps bit for bit."""
+    common = dict(n_steps=32, batch_size=16, n_epochs=3, seed=4, device="cpu")
+    mappo = MAPPO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
+    ma3po = MA3PO("MlpPolicy", hopper, intrinsic_coef=0.0, **common)
+    for name, param in mappo.policy.named_parameters():  # the same initial actors and critic (built first)
+        assert th.equal(param, dict(ma3po.policy.named_parameters())[name]), name
+    for model in (mappo, ma3po):
+        th.manual_seed(11)  # the same action noise and minibatch order from here on
+        model.learn(128)
+    ma3po_params = dict(ma3po.policy.named_parameters())
+    for name, param in mappo.policy.named_parameters():
+        assert th.equal(param, ma3po_params[name]), name
+    assert not th.equal(
+        ma3po.policy.proxy_critic.net[0].weight, MA3PO("MlpPolicy", hopper, **common).policy.proxy_critic.net[0].weight
+    )
+
+
+def test_unrolled_sensitivity_matches_finite_differences_of_the_real_policy_phase(hopper):
+    """∂J^PPO(θ_upd)/∂r_in from the float64 replay of every step, against central differences of the *actual*
+    training code run twice on the same rollout with r_in ± ε δ (Adam, minibatches, clipping, normalisation)."""
+    model = MA3PO(
+        "MlpPolicy", hopper, n_steps=16, batch_size=8, n_epochs=2, intrinsic_coef=3.0, intrinsic_scale="none",
+        meta_samples="fresh", learning_rate=3e-3, seed=2, device="cpu",
+    )  # fmt: skip
+    model.record_full_phase = True
+    model._setup_learn(32, None)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, model.n_steps)
+    state = (copy.deepcopy(model.policy.state_dict()), copy.deepcopy(model.policy.optimizer.state_dict()), th.get_rng_state())
+    direction = th.randn(model.rollout_buffer.intrinsic_rewards.shape, generator=th.Generator().manual_seed(0))
+    original = model.rollout_buffer.compute_proxy_returns_and_advantage
+
+    def train_with(offset: th.Tensor | None) -> float:
+        """J^PPO after the real phase with r_in + offset (from the same start, same minibatches)."""
+        model.policy.load_state_dict(state[0])
+        model.policy.optimizer.load_state_dict(state[1])
+        th.set_rng_state(state[2])
+        model._pending_record = None
+
+        def shifted(intrinsic_rewards, weight):
+            extra = 0.0 if offset is None else offset.reshape(intrinsic_rewards.shape).numpy()
+            original(intrinsic_rewards + extra, weight)
+
+        model.rollout_buffer.compute_proxy_returns_and_advantage = shifted
+        model.train()
+        flat = model.rollout_buffer.flat_tensors()
+        with th.no_grad():
+            log_prob = model.policy.actor(flat["observations"], flat["actions"])
+            return clipped_surrogate(log_prob, flat["old_log_prob"], model._extrinsic_advantages(flat), 0.2).item()
+
+    train_with(None)
+    record = model._pending_record
+    sensitivity = model.intrinsic_sensitivity(record, "unrolled", double=True)
+    epsilon = 1e-2
+    finite = (train_with(epsilon * direction) - train_with(-epsilon * direction)) / (2 * epsilon)
+    predicted = float((sensitivity.reshape(direction.shape) * direction).sum())
+    assert abs(predicted) > 1e-4, "the test needs a non-trivial sensitivity"
+    assert finite == pytest.approx(predicted, rel=0.05)
+
+
+def test_the_float64_replay_reproduces_the_policy_phase(hopper):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "fidelity", Path(__file__).parents[1] / "scripts" / "meta_gradient_fidelity.py"
+    )
+    fidelity = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fidelity)
+    model = MA3PO("MlpPolicy", hopper, n_steps=32, batch_size=16, n_epochs=3, seed=0, device="cpu", meta_samples="fresh")
+    model.record_full_phase = True
+    model.learn(64)
+    record = model._pending_record
+    assert record.n_steps == 3 * 4 and len(record.snapshots) == record.n_steps
+    assert fidelity.replay_error(model, record) < 1e-5
+    result = fidelity.measure(model, unroll_steps=4)
+    assert result["unrolled"]["cosine"] > 0.5 and -1 <= result["linear"]["cosine"] <= 1
+
+
 def test_zero_intrinsic_coef_gives_eta_no_gradient():
     model = exact_linearisation_model(share_parameters=True, intrinsic_coef=0.0)
     before = [p.detach().clone() for p in model.policy.intrinsic_reward.parameters()]
@@ -229,7 +327,7 @@ def test_fresh_meta_samples_step_eta_from_the_second_iteration_on(predator_prey)
     eta = [p.detach().clone() for p in model.policy.intrinsic_reward.parameters()]
     model.learn(32)  # one iteration: the linearisation is stored, η does not move yet
     assert all(th.equal(a, b) for a, b in zip(eta, model.policy.intrinsic_reward.parameters()))
-    assert model._pending_linearization is not None and "train/meta_grad_norm" not in model.logger.name_to_value
+    assert model._pending_record is not None and "train/meta_grad_norm" not in model.logger.name_to_value
     model.learn(32, reset_num_timesteps=False)
     assert not all(th.equal(a, b) for a, b in zip(eta, model.policy.intrinsic_reward.parameters()))
     assert model.logger.name_to_value["train/meta_grad_norm"] > 0
@@ -293,7 +391,9 @@ def test_logged_keys_and_joint_timestep_counting():
         "train/intrinsic_reward_mean",
         "train/intrinsic_reward_std",
         "train/meta_grad_norm",
-        "train/proxy_value_loss",
+        "train/intrinsic_weight",
+        "train/intrinsic_reward_share",
+        "train/proxy_extrinsic_adv_corr",
         "train/value_loss",
         "train/entropy_loss",
         "train/clip_fraction",
@@ -523,12 +623,12 @@ def test_loading_with_the_wrong_class_names_the_saved_one(saver, loader, tmp_pat
 def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path, predator_prey):
     env = predator_prey
     model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, meta_samples="fresh", seed=0, device="cpu")
-    model.learn(32)  # one iteration: its linearisation waits for the next rollout
-    pending = model._pending_linearization
+    model.learn(32)  # one iteration: its recorded phase waits for the next rollout
+    pending = model._pending_record
     model.save(tmp_path / "model.zip")
     loaded = MA3PO.load(tmp_path / "model.zip", env=env, device="cpu")
-    restored = loaded._pending_linearization
-    assert restored is not None and restored.step_size == pending.step_size
+    restored = loaded._pending_record
+    assert restored is not None and restored.step_size == pending.step_size and restored.n_steps == pending.n_steps
     assert th.equal(restored.observations, pending.observations) and th.equal(restored.actions, pending.actions)
     assert all(th.equal(restored.old_params[n], pending.old_params[n]) for n in pending.old_params)
     eta = [p.detach().clone() for p in loaded.policy.intrinsic_reward.parameters()]

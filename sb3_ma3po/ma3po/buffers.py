@@ -13,22 +13,27 @@ from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer, generalized_advantages
 
 class MA3PORolloutBuffer(MAPPORolloutBuffer):
     """:class:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer` plus, per agent ``(T, n_envs, n_agents)``, the proxy
-    critics' values, the intrinsic rewards ``r_in`` and a second advantage estimate:
+    critic's values, the intrinsic rewards ``r_in`` and the proxy advantage the actors follow
+    (:meth:`compute_proxy_returns_and_advantage`, once ``r_in`` is known at the start of ``train()``), with the
+    proxy reward ``r + w·r_in`` (eq. 3.2; ``w`` is ``λ``, times the team reward's scale if ``λ`` is relative):
 
-    - proxy GAE per agent from ``V^proxy(z)`` on ``r + λ·r_in`` (eq. 3.2 of the thesis;
-      :meth:`compute_proxy_returns_and_advantage`, once ``r_in`` is known at the start of ``train()``),
-      bootstrapped at time limits from ``V^proxy`` of each agent's terminal observation.
+    - ``"centralized"`` proxy critic: ``Â^proxy = Â^ex + w · GAE(r_in; U)``, exactly GAE of the proxy reward with
+      ``V^proxy = V + w·U``; ``U`` regresses onto the intrinsic returns;
+    - ``"local"``: ``Â^proxy = GAE(r + w·r_in; V^proxy(z))``; ``V^proxy`` regresses onto the proxy returns.
+
+    Both bootstrap time limits from the proxy critic's value of the terminal data. Both are linear in ``r_in``:
+    the parts without it are kept (``proxy_base_*``) for the meta-gradient's replay of the phase.
 
     :param args: MAPPO's buffer arguments (``buffer_size``, the spaces, ``device``, ``gae_lambda`` and ``gamma``
         of both estimates, ``n_envs`` copies, ``n_agents``, ``state_dim``)
-    :param intrinsic_coef: λ of eq. 3.2, weight of the intrinsic reward in the proxy reward
+    :param proxy_critic: ``"centralized"`` or ``"local"`` (see above)
     :param kwargs: the same, by name
     """
 
     samples_class: ClassVar[type] = MA3PORolloutBufferSamples
 
-    def __init__(self, *args: Any, intrinsic_coef: float = 0.0, **kwargs: Any):
-        self.intrinsic_coef = intrinsic_coef
+    def __init__(self, *args: Any, proxy_critic: str = "centralized", **kwargs: Any):
+        self.proxy_critic = proxy_critic
         super().__init__(*args, **kwargs)
 
     def reset(self) -> None:
@@ -40,6 +45,9 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
         self.proxy_advantages = np.zeros(per_agent, dtype=np.float32)
         self.proxy_returns = np.zeros(per_agent, dtype=np.float32)
         self.last_proxy_values = np.zeros((self.n_envs, self.n_agents), dtype=np.float32)
+        self.proxy_base_advantages = np.zeros(per_agent, dtype=np.float32)  # Â^proxy without w·r_in's share
+        self.proxy_base_returns = np.zeros(per_agent, dtype=np.float32)  # the proxy critic's targets without it
+        self.intrinsic_weight = 0.0
 
     def add(  # type: ignore[override]
         self,
@@ -62,23 +70,44 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
         self.last_proxy_values = last_values["proxy_value"].cpu().numpy().astype(np.float32)
         super().compute_returns_and_advantage(last_values, dones)
 
-    def compute_proxy_returns_and_advantage(self, intrinsic_rewards: np.ndarray) -> None:
-        """Proxy GAE per agent on ``r^proxy = r + λ·r_in`` (eq. 3.2) from the proxy critics.
+    def compute_proxy_returns_and_advantage(self, intrinsic_rewards: np.ndarray, intrinsic_weight: float) -> None:
+        """The proxy advantage (eq. 3.2-4.3) and the proxy critic's regression targets.
 
         :param intrinsic_rewards: ``(buffer_size, n_envs, n_agents)`` ``r_in = η(z, u)`` of the stored samples
+        :param intrinsic_weight: ``w``, the intrinsic reward's weight in the proxy reward
         """
         self.intrinsic_rewards = intrinsic_rewards.astype(np.float32)
-        proxy_rewards = self.rewards[..., None] + self.intrinsic_coef * self.intrinsic_rewards + self.proxy_bootstrap
-        self.proxy_advantages = generalized_advantages(
-            proxy_rewards,
-            self.proxy_values,
+        w = self.intrinsic_weight = float(intrinsic_weight)
+        nnt, zeros, last_zeros = (
             self.next_non_terminal(),
-            self.last_proxy_values,
-            self.gamma,
-            self.gae_lambda,
+            np.zeros_like(self.proxy_values),
+            np.zeros_like(self.last_proxy_values),
         )
-        self.proxy_returns = self.proxy_advantages + self.proxy_values
+        intrinsic = generalized_advantages(
+            self.intrinsic_rewards, zeros, nnt, last_zeros, self.gamma, self.gae_lambda
+        )  # L(r_in)
+        if self.proxy_critic == "centralized":
+            # Â^in = GAE(r_in; U) = GAE(0; U) + L(r_in); U regresses onto Â^in + U; Â^proxy = Â^ex + w Â^in
+            base = generalized_advantages(
+                self.proxy_bootstrap, self.proxy_values, nnt, self.last_proxy_values, self.gamma, self.gae_lambda
+            )
+            self.proxy_base_advantages = self.advantages + w * base
+            self.proxy_base_returns = base + self.proxy_values
+            self.proxy_returns = self.proxy_base_returns + intrinsic
+        else:
+            # Â^proxy = GAE(r + w r_in; V^proxy) = GAE(r; V^proxy) + w L(r_in); V^proxy regresses onto Â^proxy + V^proxy
+            rewards = self.rewards[..., None] + self.proxy_bootstrap
+            base = generalized_advantages(rewards, self.proxy_values, nnt, self.last_proxy_values, self.gamma, self.gae_lambda)
+            self.proxy_base_advantages = base
+            self.proxy_base_returns = base + self.proxy_values
+            self.proxy_returns = self.proxy_base_returns + w * intrinsic
+        self.proxy_advantages = self.proxy_base_advantages + w * intrinsic
         self._flat = None
+
+    @property
+    def proxy_returns_weight(self) -> float:
+        """How much of ``L(r_in)`` the proxy critic's targets hold: 1 (``U``, in intrinsic units) or ``w``."""
+        return 1.0 if self.proxy_critic == "centralized" else self.intrinsic_weight
 
     def _flat_arrays(self) -> dict[str, np.ndarray]:
         return {
@@ -86,4 +115,17 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
             "proxy_advantages": self.proxy_advantages,
             "old_proxy_values": self.proxy_values,
             "proxy_returns": self.proxy_returns,
+        }
+
+    def replay_arrays(self) -> dict[str, np.ndarray]:
+        """What a replay of the policy phase needs besides the samples: the ``r_in``-free parts of the proxy
+        advantage and targets, and the intrinsic rewards, ``(N, n_agents)`` each."""
+        n = self.buffer_size * self.n_envs
+        return {
+            name: array.reshape(n, self.n_agents)
+            for name, array in (
+                ("proxy_base_advantages", self.proxy_base_advantages),
+                ("proxy_base_returns", self.proxy_base_returns),
+                ("intrinsic_rewards", self.intrinsic_rewards),
+            )
         }

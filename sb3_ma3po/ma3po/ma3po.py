@@ -9,19 +9,31 @@ import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, update_learning_rate
+from torch import nn
+from torch.func import functional_call
 
 from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
 from sb3_ma3po.ma3po.meta_gradient import (
-    Linearization,
+    META_GRADIENTS,
+    PhaseRecorder,
+    PolicyPhaseRecord,
+    adam_preconditioner,
+    double_copy,
+    functional_step,
+    gae_operator,
     intrinsic_surrogate,
-    meta_coefficients,
+    linear_coefficients,
     ppo_objective_gradient,
+    preconditioned_coefficients,
+    replay_policy_phase,
+    to_double,
 )
-from sb3_ma3po.ma3po.policies import MA3POPolicy, MlpPolicy
+from sb3_ma3po.ma3po.policies import PROXY_CRITICS, MA3POPolicy, MlpPolicy
 from sb3_ma3po.ma3po.type_aliases import MA3PORolloutBufferSamples
-from sb3_ma3po.mappo.mappo import MAPPO, value_loss
+from sb3_ma3po.mappo.mappo import MAPPO, clipped_surrogate, value_loss
 
 SelfMA3PO = TypeVar("SelfMA3PO", bound="MA3PO")
+INTRINSIC_SCALES = ("reward_std", "none")
 
 
 class MA3PO(MAPPO):
@@ -43,11 +55,20 @@ class MA3PO(MAPPO):
 
     :param policy: the policy model (``"MlpPolicy"``)
     :param env: a :class:`~sb3_ma3po.MultiAgentVecEnv` (possibly in ``VecNormalize``) or a registered env id
-    :param intrinsic_coef: λ of eq. 3.2, weight of the intrinsic reward in the proxy reward (1e-2)
-    :param intrinsic_lr: β, learning rate of ``η`` (float or schedule; 1e-3)
+    :param intrinsic_coef: λ of eq. 3.2, the intrinsic reward's weight in the proxy reward ``r + w·r_in``; with
+        ``intrinsic_scale="reward_std"`` it is relative, ``w = λ · std(r)`` (running std of the team reward), so
+        ``λ`` says how large the intrinsic reward may be against the task's own (default 0.1)
+    :param intrinsic_lr: β, learning rate of ``η`` (float or schedule; 1e-3, the thesis')
+    :param intrinsic_scale: ``"reward_std"`` (default, ``λ`` relative) or ``"none"`` (``w = λ``, the thesis' reading)
+    :param proxy_critic: ``"centralized"`` (default: ``V + w·U`` on the agent-specific state, so ``λ = 0`` is MAPPO) or
+        ``"local"`` (the thesis' ``V^proxy(z^a)``), see :class:`~sb3_ma3po.ma3po.policies.MA3POPolicy`
+    :param meta_gradient: the estimator of ``∂J^PPO/∂r_in`` (``docs/algorithm.md``, §Estimators): ``"linear"`` (the
+        thesis' one SGD step), ``"preconditioned"`` (the phase's Adam steps, linearised) or ``"unrolled"``
+        (differentiation through the phase's last ``meta_unroll_steps`` minibatch steps)
+    :param meta_unroll_steps: ``K`` of ``"unrolled"``
     :param meta_samples: ``"importance"`` (default): the meta step reuses this iteration's rollout with
         the importance ratio ``π_θupd/π_θold``; ``"fresh"``: it waits for the next rollout, which ``θ_upd``
-        collected, and differentiates the stored linearisation of this iteration (Algorithm 1's two variants)
+        collected, and differentiates the stored record of this iteration (Algorithm 1's two variants)
     :param _init_setup_model: whether to build the networks at creation
     :param kwargs: MAPPO's arguments (every one of SB3 PPO's, same names and defaults, and
         ``share_parameters``): see :class:`~sb3_ma3po.MAPPO`. Here ``learning_rate`` (α) trains the actors and
@@ -67,20 +88,38 @@ class MA3PO(MAPPO):
         self,
         policy: str | type[MA3POPolicy],
         env: GymEnv | str,
-        intrinsic_coef: float = 1e-2,
+        intrinsic_coef: float = 0.1,
         intrinsic_lr: float | Schedule = 1e-3,
+        intrinsic_scale: str = "reward_std",
+        proxy_critic: str = "centralized",
+        meta_gradient: str = "preconditioned",
+        meta_unroll_steps: int = 16,
         meta_samples: str = "importance",
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
-        if meta_samples not in ("importance", "fresh"):
-            raise ValueError(f"meta_samples must be 'importance' or 'fresh', got {meta_samples!r}.")
+        for name, value, allowed in (
+            ("meta_samples", meta_samples, ("importance", "fresh")),
+            ("meta_gradient", meta_gradient, META_GRADIENTS),
+            ("intrinsic_scale", intrinsic_scale, INTRINSIC_SCALES),
+            ("proxy_critic", proxy_critic, PROXY_CRITICS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {value!r}.")
+        if isinstance(meta_unroll_steps, bool) or not isinstance(meta_unroll_steps, int) or meta_unroll_steps < 1:
+            raise ValueError(f"meta_unroll_steps must be a positive integer, got {meta_unroll_steps!r}.")
         super().__init__(policy, env, _init_setup_model=False, **kwargs)
         self.intrinsic_coef = intrinsic_coef
         self.intrinsic_lr = intrinsic_lr
+        self.intrinsic_scale = intrinsic_scale
+        self.proxy_critic = proxy_critic
+        self.meta_gradient = meta_gradient
+        self.meta_unroll_steps = meta_unroll_steps
         self.meta_samples = meta_samples
-        # the linearised step of this iteration, waiting for its meta step (saved with the model)
-        self._pending_linearization: Linearization | None = None
+        # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
+        self._pending_record: PolicyPhaseRecord | None = None
+        self._recorder: PhaseRecorder | None = None
+        self.record_full_phase = False  # keep a snapshot before every step (for scripts/meta_gradient_fidelity.py)
         if _init_setup_model:
             self._setup_model()
 
@@ -90,73 +129,125 @@ class MA3PO(MAPPO):
         super()._setup_model()
 
     def _rollout_buffer_kwargs(self) -> dict[str, Any]:
-        return {**super()._rollout_buffer_kwargs(), "intrinsic_coef": self.intrinsic_coef}
+        return {**super()._rollout_buffer_kwargs(), "proxy_critic": self.proxy_critic}
 
     def _team_policy_kwargs(self) -> dict[str, Any]:
-        return {**super()._team_policy_kwargs(), "intrinsic_lr_schedule": self.intrinsic_lr_schedule}
+        return {
+            **super()._team_policy_kwargs(),
+            "intrinsic_lr_schedule": self.intrinsic_lr_schedule,
+            "proxy_critic": self.proxy_critic,
+        }
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
         return [*state_dicts, "policy.intrinsic_optimizer"], variables
 
-    # --- rollouts: the proxy critics' values too ----------------------------------------------------
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_recorder"]
+
+    # --- rollouts: the proxy critic's values too ----------------------------------------------------
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
-        return {**super()._rollout_values(obs, states), "proxy_value": self.policy.predict_proxy_values(obs)}
+        return {**super()._rollout_values(obs, states), "proxy_value": self.policy.predict_proxy_values(states, obs)}
 
     def _time_limit_bootstrap(self, truncated: np.ndarray, infos: list[dict]) -> dict[str, np.ndarray]:
-        """MAPPO's, plus ``γ V^proxy(terminal obs)`` of every agent whose episode hit its time limit."""
+        """MAPPO's, plus ``γ`` times the proxy critic's value of every agent whose episode hit its time limit."""
         bootstrap = super()._time_limit_bootstrap(truncated, infos)
         proxy_bootstrap = np.zeros(truncated.shape, dtype=np.float32)
         copies = np.flatnonzero(truncated.any(axis=1))
         if copies.size:
-            A = self.n_agents
-            terminal_obs = np.stack([[infos[c * A + k]["terminal_observation"] for k in range(A)] for c in copies])
+            obs, states = self._terminal_tensors(copies, infos)
             with th.inference_mode():
-                values = self.policy.predict_proxy_values(th.as_tensor(terminal_obs, dtype=th.float32, device=self.device))
+                values = self.policy.predict_proxy_values(states, obs)
             proxy_bootstrap[copies] = np.where(truncated[copies], self.gamma * values.cpu().numpy(), 0.0)
         return {**bootstrap, "proxy_bootstrap": proxy_bootstrap}
 
     # --- training: the hooks of MAPPO's train() -----------------------------------------------------
+    def intrinsic_weight(self) -> float:
+        """``w``, the intrinsic reward's weight in the proxy reward: ``λ``, times the team reward's running std if
+        ``λ`` is relative."""
+        if self.intrinsic_scale == "none":
+            return float(self.intrinsic_coef)
+        return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
+
     def _before_policy_phase(self) -> None:
-        """The meta step of the ``"fresh"`` variant (on the rollout ``θ_upd`` collected), then ``r_in`` and the
-        proxy GAE (eq. 3.2), and ``θ_old`` kept for this iteration's linearisation."""
+        """The meta step of the ``"fresh"`` variant (on the rollout ``θ_upd`` collected), then ``r_in``, the proxy
+        advantage (eq. 3.2), and the recorder of the phase the meta step differentiates."""
         policy, buffer = self.policy, self.rollout_buffer
         intrinsic_lr = self.intrinsic_lr_schedule(self._current_progress_remaining)
         update_learning_rate(policy.intrinsic_optimizer, intrinsic_lr)
         self.logger.record("train/intrinsic_lr", intrinsic_lr)
         if self.meta_samples == "fresh":
             self._meta_step()
+        policy.reward_stats.update(th.as_tensor(buffer.rewards, device=self.device))
+        weight = self.intrinsic_weight()
         with th.no_grad():
             observations = th.as_tensor(buffer.observations, device=self.device)
             actions = th.as_tensor(buffer.actions, device=self.device)
             intrinsic_rewards = policy.intrinsic_reward(observations, actions).cpu().numpy()
-        buffer.compute_proxy_returns_and_advantage(intrinsic_rewards)
+        buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
+        team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", float(intrinsic_rewards.mean()))
         self.logger.record("train/intrinsic_reward_std", float(intrinsic_rewards.std()))
-        self._old_actor_params = {name: p.detach().clone() for name, p in policy.actor.named_parameters()}
+        self.logger.record("train/intrinsic_weight", weight)
+        self.logger.record("train/intrinsic_reward_share", weight * float(intrinsic_rewards.std()) / max(team_std, 1e-8))
+        proxy, extrinsic = buffer.proxy_advantages.ravel(), buffer.advantages.ravel()
+        if proxy.std() > 0 and extrinsic.std() > 0:
+            self.logger.record("train/proxy_extrinsic_adv_corr", float(np.corrcoef(proxy, extrinsic)[0, 1]))
+        keep = None if self.record_full_phase else (self.meta_unroll_steps if self.meta_gradient == "unrolled" else 0)
+        self._recorder = PhaseRecorder(self._phase_parameters(), policy.optimizer, keep_last=keep)
+        self._old_params = {name: p.detach().clone() for name, p in self._phase_parameters().items()}
         self._proxy_value_losses: list[th.Tensor] = []
+
+    def _phase_parameters(self) -> dict[str, nn.Parameter]:
+        """The parameters of the policy optimizer's group 0 (actors, critic, and the local proxy critic), by name."""
+        group = {id(p) for p in self.policy.clip_groups[0]}
+        return {name: p for name, p in self.policy.named_parameters() if id(p) in group}
 
     def _actor_advantages(self, batch: MA3PORolloutBufferSamples) -> th.Tensor:
         """The actors follow the proxy advantage (eq. 4.2)."""
         return batch.proxy_advantages
 
-    def _extra_loss(self, batch: MA3PORolloutBufferSamples, clip_range_vf: float | None) -> th.Tensor:
-        """The proxy critics' regression on the proxy returns."""
-        loss = value_loss(
-            self.policy.predict_proxy_values(batch.observations), batch.old_proxy_values, batch.proxy_returns, clip_range_vf
-        )
-        self._proxy_value_losses.append(loss.detach())
+    def _extra_loss(self, policy: MA3POPolicy, batch: MA3PORolloutBufferSamples, clip_range_vf: float | None) -> th.Tensor:
+        """The proxy critic's regression (onto the intrinsic returns, or the proxy returns for the local one)."""
+        proxy_values = policy.predict_proxy_values(batch.states, batch.observations)
+        loss = value_loss(proxy_values, batch.old_proxy_values, batch.proxy_returns, clip_range_vf)
         return self.vf_coef * loss
 
+    def _before_optimizer_step(self, indices: th.Tensor, grad_norms: list[th.Tensor]) -> None:
+        assert self._recorder is not None
+        self._recorder.before_step(indices)
+        self._recorder.clipped(float(grad_norms[0]), self.max_grad_norm)
+
     def _after_policy_phase(self) -> None:
-        """Linearise this iteration's policy step; the ``"importance"`` variant takes its meta step now."""
-        flat = self.rollout_buffer.flat_tensors()
-        step_size = self.lr_schedule(self._current_progress_remaining)  # α
-        self._pending_linearization = Linearization(self._old_actor_params, flat["observations"], flat["actions"], step_size)
+        """Record this iteration's policy phase; the ``"importance"`` variant takes its meta step now."""
+        buffer, recorder = self.rollout_buffer, self._recorder
+        assert recorder is not None
+        flat = buffer.flat_tensors()
+        actor_names = [f"actor.{name}" for name, _ in self.policy.actor.named_parameters()]
+        preconditioner = adam_preconditioner(self.policy.optimizer, self._phase_parameters())
+        data = {**flat, **{k: th.as_tensor(v, device=self.device) for k, v in buffer.replay_arrays().items()}}
+        self._pending_record = PolicyPhaseRecord(
+            old_params=self._old_params,
+            actor_names=actor_names,
+            observations=flat["observations"],
+            actions=flat["actions"],
+            next_non_terminal=th.as_tensor(buffer.next_non_terminal(), device=self.device),
+            decay=self.gamma * self.gae_lambda,
+            intrinsic_weight=buffer.intrinsic_weight,
+            proxy_returns_weight=buffer.proxy_returns_weight,
+            step_size=self.lr_schedule(self._current_progress_remaining),
+            n_steps=len(recorder.batch_indices),
+            clip_factor=float(np.mean(recorder.clip_factors)) if recorder.clip_factors else 1.0,
+            preconditioner=preconditioner,
+            advantage_std=float(buffer.proxy_advantages.std()) if self.normalize_advantage else 1.0,
+            normalized=self.normalize_advantage,
+            snapshots=list(recorder.snapshots),
+            batch_indices=recorder.batch_indices,
+            data=data if (recorder.keep or self.record_full_phase) else {},
+        )
+        self._recorder = None
         if self.meta_samples == "importance":
             self._meta_step()
-        buffer = self.rollout_buffer
-        self.logger.record("train/proxy_value_loss", th.stack(self._proxy_value_losses).mean().item())
         self.logger.record(
             "train/proxy_explained_variance", explained_variance(buffer.proxy_values.ravel(), buffer.proxy_returns.ravel())
         )
@@ -170,41 +261,91 @@ class MA3PO(MAPPO):
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         return advantages
 
-    def _meta_step(self) -> None:
-        """Step ``η`` along ``∇_η J^PPO`` (§Meta-gradient) for the pending linearisation, if any.
+    def intrinsic_sensitivity(self, record: PolicyPhaseRecord, estimator: str | None = None, **replay: Any) -> th.Tensor:
+        """``g = ∂J^PPO/∂r_in`` ``(N, n_agents)`` of a recorded phase, by ``estimator`` (default: ``meta_gradient``);
+        ``J^PPO`` is taken on the current rollout at the actor's current parameters (§Meta samples).
 
-        ``d`` is taken on the current rollout at the actor's current parameters ``θ_upd``: for
-        ``"importance"`` that is the rollout ``θ_old`` collected (ratio ``π_θupd/π_θold``), for ``"fresh"`` the
-        next one, which ``θ_upd`` collected (ratio 1). It is chained through the linearisation by one JVP;
-        ``η`` ascends ``mean c_t r_in,t``.
+        :param replay: for ``"unrolled"``: ``steps`` (how many of the last steps to replay, default all kept) and
+            ``double`` (replay in float64)
         """
-        linearization, self._pending_linearization = self._pending_linearization, None
-        if linearization is None:
-            return
-        policy = self.policy
+        estimator = estimator or self.meta_gradient
         flat = self.rollout_buffer.flat_tensors()
         clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        if estimator == "unrolled":
+            return self._unrolled_sensitivity(record, flat, clip_range, **replay)
         _, direction = ppo_objective_gradient(
-            policy.actor,
+            self.policy.actor,
             flat["observations"],
             flat["actions"],
             flat["old_log_prob"],
             self._extrinsic_advantages(flat),
             clip_range,
         )
-        coefficients = meta_coefficients(
-            policy.actor,
-            linearization.old_params,
-            direction,
-            linearization.observations,
-            linearization.actions,
-            linearization.step_size,
-            self.intrinsic_coef,
-        )
-        intrinsic_rewards = policy.intrinsic_reward(linearization.observations, linearization.actions)
+        direction = {f"actor.{name}": value for name, value in direction.items()}
+        if estimator == "linear":
+            old_actor = {name.removeprefix("actor."): record.old_params[name] for name in record.actor_names}
+            c = linear_coefficients(
+                self.policy.actor, old_actor, {n.removeprefix("actor."): v for n, v in direction.items()},
+                record.observations, record.actions, record.step_size, record.intrinsic_weight,
+            )  # fmt: skip
+            return c / c.numel()
+        return preconditioned_coefficients(self.policy.actor, record, direction)
+
+    def _unrolled_sensitivity(
+        self,
+        record: PolicyPhaseRecord,
+        flat: dict[str, th.Tensor],
+        clip_range: float,
+        steps: int | None = None,
+        double: bool = False,
+    ) -> th.Tensor:
+        """Differentiate ``J^PPO(θ_T)`` through the replay of the phase's last ``steps`` minibatch steps."""
+        if not record.snapshots:
+            raise ValueError("The phase was recorded without snapshots; use meta_gradient='unrolled' or record_full_phase.")
+        policy = double_copy(self.policy) if double else self.policy
+        cast = (lambda x: x.double() if x.is_floating_point() else x) if double else (lambda x: x)
+        first = 0 if steps is None else max(len(record.snapshots) - steps, 0)
+        step, start_params, start_state = record.snapshots[first]
+        start = {name: cast(value) for name, value in start_params.items()}
+        state = to_double(start_state) if double else start_state
+        data = {name: cast(value) for name, value in record.data.items()}
+        T, n_envs = record.next_non_terminal.shape[:2]
+        r_in = data["intrinsic_rewards"].detach().clone().requires_grad_(True)
+        spread = gae_operator(r_in.reshape(T, n_envs, -1), cast(record.next_non_terminal), record.decay).reshape_as(r_in)
+        replace = {
+            "proxy_advantages": data["proxy_base_advantages"] + record.intrinsic_weight * spread,
+            "proxy_returns": data["proxy_base_returns"] + record.proxy_returns_weight * spread,
+        }
+        fields = self.rollout_buffer.samples_class._fields
+        clip_range_vf = self.clip_range_vf(self._current_progress_remaining) if self.clip_range_vf is not None else None  # type: ignore[operator]
+
+        def minibatch_loss(indices: th.Tensor) -> th.Tensor:
+            batch = self.rollout_buffer.samples_class(
+                *((replace.get(f) if f in replace else data[f])[indices] for f in fields)
+            )
+            return self._minibatch_loss(policy, batch, clip_range, clip_range_vf)[0]
+
+        end = replay_policy_phase(
+            policy, start, state, record.batch_indices[step:], minibatch_loss, functional_step(self.policy.optimizer),
+            lr=record.step_size, max_grad_norm=self.max_grad_norm,
+        )  # fmt: skip
+        actor_end = {name.removeprefix("actor."): end[name] for name in record.actor_names}
+        log_prob = functional_call(policy.actor, actor_end, (cast(flat["observations"]), cast(flat["actions"])))
+        objective = clipped_surrogate(log_prob, cast(flat["old_log_prob"]), cast(self._extrinsic_advantages(flat)), clip_range)
+        (sensitivity,) = th.autograd.grad(objective, r_in)
+        return sensitivity.to(dtype=th.float32)
+
+    def _meta_step(self) -> None:
+        """Step ``η`` along ``∇_η J^PPO = Σ g ∇_η r_in`` (§Meta-gradient) for the pending record, if any."""
+        record, self._pending_record = self._pending_record, None
+        if record is None:
+            return
+        policy = self.policy
+        sensitivity = self.intrinsic_sensitivity(record)
+        intrinsic_rewards = policy.intrinsic_reward(record.observations, record.actions)
         policy.intrinsic_optimizer.zero_grad()
-        (-intrinsic_surrogate(coefficients, intrinsic_rewards)).backward()
+        (-intrinsic_surrogate(sensitivity * sensitivity.numel(), intrinsic_rewards)).backward()
         grads = [p.grad for p in policy.intrinsic_reward.parameters() if p.grad is not None]
         self.logger.record("train/meta_grad_norm", th.linalg.vector_norm(th.stack([g.norm() for g in grads])).item())
-        self.logger.record("train/meta_coef_mean", coefficients.mean().item())
+        self.logger.record("train/meta_coef_mean", sensitivity.mean().item())
         policy.intrinsic_optimizer.step()

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_ma3po.common.torch_layers import AgentMLP
+from sb3_ma3po.common.torch_layers import AgentMLP, RunningNormalizer
 from sb3_ma3po.mappo.policies import MAPPOPolicy
 
 
@@ -35,11 +35,24 @@ class IntrinsicReward(nn.Module):
         return self.bound * th.tanh(x / self.bound)
 
 
+PROXY_CRITICS = ("centralized", "local")
+
+
 class MA3POPolicy(MAPPOPolicy):
-    """:class:`~sb3_ma3po.mappo.policies.MAPPOPolicy` plus proxy critics ``V^proxy_φ(z)`` and ``η(z, u)``.
+    """:class:`~sb3_ma3po.mappo.policies.MAPPOPolicy` plus a proxy critic and the intrinsic reward ``η(z, u)``.
+
+    The proxy critic (``docs/algorithm.md``, §Modules) is
+
+    - ``"centralized"`` (default): ``V^proxy_a = V(s) + w · U_a``, the centralised critic plus a per-agent
+      intrinsic-return head ``U_a`` on the agent-specific state ``s ⊕ z^a ⊕ onehot(a)`` (the critic's state
+      normalisation applied), so the proxy advantage is MAPPO's plus ``w`` times the intrinsic one and with
+      ``w = 0`` MA3PO is MAPPO; ``U`` has its own optimizer group (its own gradient clipping), so it never
+      changes the actors' and the critic's steps;
+    - ``"local"``: the thesis' ``V^proxy(z^a)`` on the agent's own observation, trained with the actors and the
+      critic in one clipped group (eq. 4.2-4.3).
 
     ``optimizer`` (learning rate α) trains the actors and both critics; ``intrinsic_optimizer`` (β) trains
-    ``η`` only.
+    ``η`` only. ``reward_stats`` keeps the running statistics of the team reward, the scale of a relative ``λ``.
 
     :param observation_space: the common (padded) per-agent observation space
     :param action_space: the common (padded) per-agent action space
@@ -48,6 +61,7 @@ class MA3POPolicy(MAPPOPolicy):
     :param intrinsic_reward_bound: ``|r_in| < bound``
     :param intrinsic_optimizer_class: optimizer of ``η``
     :param intrinsic_optimizer_kwargs: its keyword arguments
+    :param proxy_critic: ``"centralized"`` (``V + w U`` on the agent-specific state) or ``"local"`` (the thesis')
     :param kwargs: :class:`~sb3_ma3po.mappo.policies.MAPPOPolicy`'s arguments; ``net_arch`` may be a
         ``dict(pi=..., vf=..., intrinsic=...)`` (``vf`` sizes both critics), and ``share_parameters`` applies to
         the actors, the proxy critics and ``η``
@@ -64,8 +78,12 @@ class MA3POPolicy(MAPPOPolicy):
         intrinsic_reward_bound: float = 10.0,
         intrinsic_optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         intrinsic_optimizer_kwargs: dict[str, Any] | None = None,
+        proxy_critic: str = "centralized",
         **kwargs: Any,
     ):
+        if proxy_critic not in PROXY_CRITICS:
+            raise ValueError(f"proxy_critic must be one of {PROXY_CRITICS}, got {proxy_critic!r}.")
+        self.proxy_critic_kind = proxy_critic
         self.intrinsic_lr_schedule = intrinsic_lr_schedule
         self.intrinsic_reward_bound = intrinsic_reward_bound
         self.intrinsic_optimizer_class = intrinsic_optimizer_class
@@ -75,15 +93,28 @@ class MA3POPolicy(MAPPOPolicy):
     def _build_networks(self) -> None:
         super()._build_networks()
         hidden = self.hidden_sizes
-        self.proxy_critic = self.agent_mlp(self.obs_dim, 1, hidden["vf"])
+        if self.proxy_critic_kind == "centralized":  # U_a(s, z^a): one network for the team, the agent id as bias
+            self.proxy_critic = AgentMLP(
+                self.state_dim + self.obs_dim, 1, hidden["vf"], self.activation_fn, self.n_agents, True, 1.0,
+                self.ortho_init, self.layer_norm,
+            )  # fmt: skip
+        else:
+            self.proxy_critic = self.agent_mlp(self.obs_dim, 1, hidden["vf"], 1.0, self.ortho_init, self.layer_norm)
         self.intrinsic_reward = IntrinsicReward(
             self.agent_mlp(self.obs_dim + self.act_dim, 1, hidden["intrinsic"]),
             self.action_mask_array,
             self.intrinsic_reward_bound,
         )
+        self.reward_stats = RunningNormalizer(1)
 
     def policy_phase_parameters(self) -> list[nn.Parameter]:
-        return [*super().policy_phase_parameters(), *self.proxy_critic.parameters()]
+        if self.proxy_critic_kind == "local":
+            return [*super().policy_phase_parameters(), *self.proxy_critic.parameters()]
+        return super().policy_phase_parameters()
+
+    def optimizer_groups(self) -> list[list[nn.Parameter]]:
+        groups = super().optimizer_groups()
+        return groups if self.proxy_critic_kind == "local" else [*groups, list(self.proxy_critic.parameters())]
 
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
         super()._build_optimizers(lr_schedule)
@@ -99,12 +130,21 @@ class MA3POPolicy(MAPPOPolicy):
             intrinsic_reward_bound=self.intrinsic_reward_bound,
             intrinsic_optimizer_class=self.intrinsic_optimizer_class,
             intrinsic_optimizer_kwargs=self.intrinsic_optimizer_kwargs,
+            proxy_critic=self.proxy_critic_kind,
         )
         return data
 
-    def predict_proxy_values(self, obs: th.Tensor) -> th.Tensor:
-        """Proxy values ``V^proxy(z)``, ``(..., n_agents)`` for observations ``(..., n_agents, obs_dim)``."""
-        return self.proxy_critic(obs).squeeze(-1)
+    def predict_proxy_values(self, states: th.Tensor, obs: th.Tensor) -> th.Tensor:
+        """The proxy critic's values ``(..., n_agents)`` for states ``(..., state_dim)`` and observations
+        ``(..., n_agents, obs_dim)``: ``U_a(s, z^a)`` (the intrinsic return, ``"centralized"``) or ``V^proxy(z^a)``
+        (``"local"``)."""
+        if self.proxy_critic_kind == "local":
+            return self.proxy_critic(obs).squeeze(-1)
+        normalizer = self.centralized_critic.state_normalizer
+        if normalizer is not None:
+            states = normalizer(states)
+        per_agent = states.unsqueeze(-2).expand(*obs.shape[:-1], states.shape[-1])
+        return self.proxy_critic(th.cat([per_agent, obs], dim=-1)).squeeze(-1)
 
 
 MlpPolicy = MA3POPolicy

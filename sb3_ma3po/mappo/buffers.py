@@ -192,17 +192,28 @@ class MAPPORolloutBuffer(RolloutBuffer):
             start += width
         return fields
 
-    def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:  # type: ignore[override]
-        """Minibatches of ``batch_size`` joint transitions, in a random order (all of them if ``None``)."""
+    def minibatch_indices(self, batch_size: int | None = None) -> Generator[th.Tensor, None, None]:
+        """The joint transitions of each minibatch of ``batch_size``, in a random order (one batch if ``None``)."""
         assert self.full, "The rollout buffer is not full"
         n = self.buffer_size * self.n_envs
         self.flat_tensors()
         indices = th.randperm(n, device=self.device)
         batch_size = n if batch_size is None else batch_size
         for start in range(0, n, batch_size):
-            yield self._get_samples(indices[start : start + batch_size])
+            yield indices[start : start + batch_size]
+
+    def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:  # type: ignore[override]
+        """Minibatches of ``batch_size`` joint transitions, in a random order (all of them if ``None``)."""
+        for indices in self.minibatch_indices(batch_size):
+            yield self.samples(indices)
+
+    def samples(self, indices: th.Tensor, **replace: th.Tensor) -> Any:
+        """The samples of the joint transitions ``indices``: one gather for every field. ``replace`` gives fields
+        computed elsewhere over the whole rollout (``(N, ...)``; a replay of the phase substitutes advantages)."""
+        self.flat_tensors()
+        fields = self._unpack(self._packed[indices])
+        fields.update({name: value[indices] for name, value in replace.items()})
+        return self.samples_class(*(fields[name] for name in self.samples_class._fields))
 
     def _get_samples(self, batch_inds: th.Tensor, env: VecNormalize | None = None) -> Any:  # type: ignore[override]
-        self.flat_tensors()
-        fields = self._unpack(self._packed[batch_inds])  # one gather for every field
-        return self.samples_class(*(fields[name] for name in self.samples_class._fields))
+        return self.samples(batch_inds)

@@ -312,12 +312,46 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         """Hook: the ``(B, n_agents)`` advantages that train the actors (MAPPO: the centralised critic's GAE)."""
         return batch.advantages
 
-    def _extra_loss(self, batch: Any, clip_range_vf: float | None) -> th.Tensor | None:
+    def _extra_loss(self, policy: MAPPOPolicy, batch: Any, clip_range_vf: float | None) -> th.Tensor | None:
         """Hook: a loss added to each minibatch's PPO loss (MA3PO: its proxy critics' regression)."""
         return None
 
+    def _before_optimizer_step(self, indices: th.Tensor, grad_norms: list[th.Tensor]) -> None:
+        """Hook: after a minibatch's gradients are computed and clipped, before the step (MA3PO records the phase).
+
+        :param indices: the minibatch's joint transitions in the rollout
+        :param grad_norms: the gradient norm of each optimizer group before clipping
+        """
+
     def _after_policy_phase(self) -> None:
         """Hook: runs after the PPO epochs, before the logging (MA3PO: the meta step on ``η``)."""
+
+    def _minibatch_loss(
+        self, policy: MAPPOPolicy, batch: Any, clip_range: float, clip_range_vf: float | None
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor, th.Tensor | None, th.Tensor]:
+        """The policy phase's loss of one minibatch, with ``policy`` (the model's, or a copy a replay runs).
+
+        :return: the loss, its policy, critic and entropy parts, the extra (hook) loss, and the actors' log-probabilities
+        """
+        # Actors: the clipped surrogate on every agent sample of the minibatch
+        mean, log_std = policy.actor.distribution(batch.observations)
+        log_prob = policy.actor.log_prob_of(mean, log_std, batch.actions)
+        advantages = self._actor_advantages(batch)
+        if self.normalize_advantage and advantages.numel() > 1:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        policy_loss = -clipped_surrogate(log_prob, batch.old_log_prob, advantages, clip_range)
+        entropy_loss = -policy.actor.entropy().mean()
+        # Centralised critic: regression on the GAE returns (in its normalised units with ValueNorm)
+        critic = policy.centralized_critic
+        critic_loss = value_loss(
+            critic(batch.states, batch.observations), critic.normalize(batch.old_values), critic.normalize(batch.returns),
+            clip_range_vf,
+        )  # fmt: skip
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * critic_loss
+        extra = self._extra_loss(policy, batch, clip_range_vf)
+        if extra is not None:
+            loss = loss + extra
+        return loss, policy_loss, critic_loss, entropy_loss, extra, log_prob
 
     def train(self) -> None:
         """The PPO epochs: each minibatch of joint transitions trains every actor and the centralised critic."""
@@ -339,26 +373,11 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         continue_training = True
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
-            for batch in buffer.get(self.batch_size):
-                # Actors: the clipped surrogate on every agent sample of the minibatch
-                mean, log_std = policy.actor.distribution(batch.observations)
-                log_prob = policy.actor.log_prob_of(mean, log_std, batch.actions)
-                advantages = self._actor_advantages(batch)
-                if self.normalize_advantage and advantages.numel() > 1:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-                policy_loss = -clipped_surrogate(log_prob, batch.old_log_prob, advantages, clip_range)
-                entropy_loss = -policy.actor.entropy().mean()
-                # Centralised critic: regression on the GAE returns (in its normalised units with ValueNorm)
-                critic_loss = value_loss(
-                    critic(batch.states, batch.observations),
-                    critic.normalize(batch.old_values),
-                    critic.normalize(batch.returns),
-                    clip_range_vf,
+            for indices in buffer.minibatch_indices(self.batch_size):
+                batch = buffer.samples(indices)
+                loss, policy_loss, critic_loss, entropy_loss, _, log_prob = self._minibatch_loss(
+                    policy, batch, clip_range, clip_range_vf
                 )
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * critic_loss
-                extra = self._extra_loss(batch, clip_range_vf)
-                if extra is not None:
-                    loss = loss + extra
 
                 # Early stopping on the approximate KL (SB3's estimator), before the step
                 with th.no_grad():
@@ -373,10 +392,11 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
                         print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_div.item():.2f}")
                     break
 
-                # One clipped gradient step on actors and critic(s)
+                # One gradient step, each optimizer group clipped on its own (MAPPO has one: actors and critic)
                 policy.optimizer.zero_grad()
                 loss.backward()
-                th.nn.utils.clip_grad_norm_(policy.optimized_parameters, self.max_grad_norm)
+                grad_norms = [th.nn.utils.clip_grad_norm_(params, self.max_grad_norm) for params in policy.clip_groups]
+                self._before_optimizer_step(indices, grad_norms)
                 policy.optimizer.step()
             self._n_updates += 1
             if not continue_training:

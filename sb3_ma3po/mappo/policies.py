@@ -221,9 +221,15 @@ class MAPPOPolicy(MultiAgentPolicy):
         """What ``optimizer`` trains and the policy phase clips: the actors and the critic(s)."""
         return [*self.actor.parameters(), *self.centralized_critic.parameters()]
 
+    def optimizer_groups(self) -> list[list[nn.Parameter]]:
+        """The parameter groups of ``optimizer``; the policy phase clips each group's gradients on its own. MAPPO has
+        one: :meth:`policy_phase_parameters`."""
+        return [self.policy_phase_parameters()]
+
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
-        self.optimizer = self.optimizer_class(self.policy_phase_parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.optimized_parameters = [p for group in self.optimizer.param_groups for p in group["params"]]
+        groups = [{"params": params} for params in self.optimizer_groups()]
+        self.optimizer = self.optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.clip_groups = [list(group["params"]) for group in self.optimizer.param_groups]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -1,0 +1,64 @@
+# MA3PO as the thesis describes it, for exact reproduction:
+#   python -m sb3_ma3po.zoo train --algo ma3po --env <id> -conf zoo_hyperparams/thesis/ma3po.yml
+# The thesis' reading of the method (docs/algorithm.md, "Deviations from the thesis"): lambda is absolute
+# (intrinsic_scale: none), the proxy critic is each agent's local V^proxy(z) (proxy_critic: local), and the
+# meta-gradient linearises one SGD step (meta_gradient: linear). zoo_hyperparams/ma3po.yml holds the tuned defaults.
+# From the thesis (Section 5.0.2): intrinsic_coef (lambda) 1e-2, intrinsic_lr (beta) 1e-3, learning_rate
+# (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden layer of 64 ReLU units for every network,
+# and the budgets (n_timesteps, in joint env steps). Every value marked "ours" the thesis does not state.
+# Schedules work as in rl_zoo3, for intrinsic_lr too (`intrinsic_lr: lin_1e-3`).
+
+PredatorPrey-3a: &predator-prey
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 2e6        # thesis
+  learning_rate: !!float 1e-2     # thesis (alpha). We measured 1e-3 to learn faster with Adam: after 150k steps,
+                                  # seed 0, team return 3.15 (1e-3) vs 1.90 (1e-2); the random policy gets ~0.9
+  intrinsic_coef: !!float 1e-2    # thesis (lambda)
+  intrinsic_scale: none           # thesis: lambda weighs r_in as it is
+  intrinsic_lr: !!float 1e-3      # thesis (beta)
+  proxy_critic: local             # thesis (Section 4.0.1): V^proxy(z^a) per agent
+  meta_gradient: linear           # thesis (eq. 4.7): one linearised SGD step
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  n_envs: 8                       # ours: 8 env copies on 2 cores
+  n_steps: 256                    # ours: 2048 joint transitions (~82 episodes of 25 steps) per rollout
+  batch_size: 512                 # ours: joint transitions per minibatch (1536 agent samples)
+  n_epochs: 5                     # ours; with n_steps and batch_size, the setup of the learning test
+  gamma: 0.99                     # ours (SB3's default)
+  gae_lambda: 0.95                # ours (SB3's default)
+  env_kwargs:
+    view_radius: 1.5              # FACMAC (docs/algorithm.md, §Predator-prey)
+
+MaMuJoCo-Humanoid-9_8: &mamujoco
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 4e6        # thesis
+  learning_rate: !!float 1e-3     # thesis (alpha)
+  intrinsic_coef: !!float 1e-2    # thesis (lambda)
+  intrinsic_scale: none           # thesis
+  intrinsic_lr: !!float 1e-3      # thesis (beta)
+  proxy_critic: local             # thesis
+  meta_gradient: linear           # thesis
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  n_envs: 8                       # ours
+  n_steps: 512                    # ours: 4096 joint transitions per rollout
+  batch_size: 256                 # ours: joint transitions per minibatch
+  n_epochs: 10                    # ours (SB3 PPO's default)
+  gamma: 0.99                     # ours
+  gae_lambda: 0.95                # ours
+  normalize: true                 # ours: VecNormalize (observations, rewards), as rl-zoo's MuJoCo PPO settings;
+                                  # the centralised critic sees the raw global state
+  env_kwargs:
+    agent_obsk: 1                 # Gymnasium-Robotics' and the original MaMuJoCo's default (FACMAC used 0)
+
+MaMuJoCo-HumanoidStandup-9_8:
+  <<: *mamujoco                   # n_timesteps 4e6: thesis
+
+MaMuJoCo-Ant-4x2:
+  <<: *mamujoco                   # n_timesteps 4e6: thesis
+
+MaMuJoCo-Walker2d-2x3:
+  <<: *mamujoco
+  n_timesteps: !!float 1e6        # thesis
+
+MaMuJoCo-Hopper-3x1:
+  <<: *mamujoco
+  n_timesteps: !!float 1e6        # thesis

@@ -1,0 +1,49 @@
+# The thesis' settings (mappo), for exact reproduction: -conf zoo_hyperparams/thesis/mappo.yml.
+# zoo_hyperparams/mappo.yml holds the tuned defaults.
+# MAPPO (MA3PO with the intrinsic part off), keyed by env id: `python -m sb3_ma3po.zoo train --algo mappo`.
+# Every value equals zoo_hyperparams/ma3po.yml, so the two differ only by the intrinsic part (ablation 5.1.2).
+# From the thesis (Section 5.0.2): learning_rate (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden
+# layer of 64 ReLU units, the budgets (n_timesteps, joint env steps). Values marked "ours": see ma3po.yml.
+
+PredatorPrey-3a: &predator-prey
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 2e6        # thesis
+  learning_rate: !!float 1e-2     # thesis (alpha)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  n_envs: 8                       # ours
+  n_steps: 256                    # ours
+  batch_size: 512                 # ours: joint transitions per minibatch
+  n_epochs: 5                     # ours
+  gamma: 0.99                     # ours
+  gae_lambda: 0.95                # ours
+  env_kwargs:
+    view_radius: 1.5              # FACMAC (docs/algorithm.md, §Predator-prey)
+
+MaMuJoCo-Humanoid-9_8: &mamujoco
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 4e6        # thesis
+  learning_rate: !!float 1e-3     # thesis (alpha)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  n_envs: 8                       # ours
+  n_steps: 512                    # ours
+  batch_size: 256                 # ours: joint transitions per minibatch
+  n_epochs: 10                    # ours
+  gamma: 0.99                     # ours
+  gae_lambda: 0.95                # ours
+  normalize: true                 # ours
+  env_kwargs:
+    agent_obsk: 1                 # Gymnasium-Robotics' default (FACMAC used 0)
+
+MaMuJoCo-HumanoidStandup-9_8:
+  <<: *mamujoco                   # n_timesteps 4e6: thesis
+
+MaMuJoCo-Ant-4x2:
+  <<: *mamujoco                   # n_timesteps 4e6: thesis
+
+MaMuJoCo-Walker2d-2x3:
+  <<: *mamujoco
+  n_timesteps: !!float 1e6        # thesis
+
+MaMuJoCo-Hopper-3x1:
+  <<: *mamujoco
+  n_timesteps: !!float 1e6        # thesis

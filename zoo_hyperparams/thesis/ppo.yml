@@ -1,0 +1,52 @@
+# The thesis' settings (ppo), for exact reproduction: -conf zoo_hyperparams/thesis/ppo.yml.
+# zoo_hyperparams/ppo.yml holds the tuned defaults.
+# IPPO baseline: SB3's PPO shared by all agents of a make_ma_vec_env env (independent learners with one policy
+# and one decentralised critic, no global state): `python -m sb3_ma3po.zoo train --algo ppo`.
+# Not in the thesis: every value copies zoo_hyperparams/mappo.yml, so IPPO vs MAPPO isolates the centralised
+# critic. n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's
+# meaning, agent rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
+
+PredatorPrey-3a:
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 2e6        # thesis budget
+  learning_rate: !!float 1e-2     # as MAPPO (thesis alpha)
+  policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
+  n_envs: 8
+  n_steps: 256
+  batch_size: 1536                # 512 joint transitions x 3 predators
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  env_kwargs:
+    view_radius: 1.5
+
+MaMuJoCo-Humanoid-9_8: &mamujoco
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 4e6        # thesis budget
+  learning_rate: !!float 1e-3     # as MAPPO (thesis alpha)
+  policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
+  n_envs: 8
+  n_steps: 512
+  batch_size: 512                 # 256 joint transitions x 2 agents
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  normalize: true
+  env_kwargs:
+    agent_obsk: 1
+
+MaMuJoCo-HumanoidStandup-9_8:
+  <<: *mamujoco                   # 2 agents, n_timesteps 4e6
+
+MaMuJoCo-Ant-4x2:
+  <<: *mamujoco
+  batch_size: 1024                # 256 joint transitions x 4 agents
+
+MaMuJoCo-Walker2d-2x3:
+  <<: *mamujoco                   # 2 agents
+  n_timesteps: !!float 1e6        # thesis budget
+
+MaMuJoCo-Hopper-3x1:
+  <<: *mamujoco
+  n_timesteps: !!float 1e6        # thesis budget
+  batch_size: 768                 # 256 joint transitions x 3 agents
