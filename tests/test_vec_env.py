@@ -134,13 +134,24 @@ def test_subprocess_mode_matches_in_process():
         actions = random_actions(envs[0], rng)
         for env, result, state in zip(envs, results, states):
             obs, rewards, dones, infos = env.step(actions)
-            result.append((obs, rewards, dones, [sorted(info) for info in infos]))
+            # the workers send infos only at episode ends: compare those (every key and value)
+            ended = [dict(info) if done else None for info, done in zip(infos, dones)]
+            result.append((obs, rewards, dones, ended))
             state.append(env.states.copy())
     for env in envs:
         env.close()
-    for a, b in zip(results[0][1:], results[1][1:]):
-        for x, y in zip(a, b):
-            np.testing.assert_array_equal(np.asarray(x, dtype=object), np.asarray(y, dtype=object))
+    assert sum(d.sum() for _, _, d, _ in results[0][1:]) > 0, "the run must cross episode ends"
+    for (obs_a, rew_a, done_a, infos_a), (obs_b, rew_b, done_b, infos_b) in zip(results[0][1:], results[1][1:]):
+        np.testing.assert_array_equal(obs_a, obs_b)
+        np.testing.assert_array_equal(rew_a, rew_b)
+        np.testing.assert_array_equal(done_a, done_b)
+        for info_a, info_b in zip(infos_a, infos_b):
+            if info_a is not None:
+                assert sorted(info_a) == sorted(info_b)
+                for key in set(info_a) - {"episode"}:
+                    np.testing.assert_array_equal(np.asarray(info_a[key]), np.asarray(info_b[key]), err_msg=key)
+                if "episode" in info_a:  # the same episode; "t" is the wall time
+                    assert (info_a["episode"]["r"], info_a["episode"]["l"]) == (info_b["episode"]["r"], info_b["episode"]["l"])
     np.testing.assert_array_equal(np.array(states[0]), np.array(states[1]))
     np.testing.assert_array_equal(results[0][0], results[1][0])
 
@@ -443,3 +454,72 @@ def test_delayed_rewards_are_paid_every_k_steps_and_at_the_end_with_unchanged_ep
     assert np.abs(delayed).sum() > 0 and not np.array_equal(dense, delayed)
     with pytest.raises(ValueError, match="reward_delay must be a positive integer"):
         make_ma_vec_env(env_id, reward_delay=0)
+
+
+# --- subprocess mode: SuperSuit's per-env wrappers, MaMuJoCo, worker errors ---------------------------------
+def supersuit_wrapped_predator_prey():
+    """SuperSuit stays the users' wrapper library: action clipping and frame stacking on the ParallelEnv."""
+    import supersuit
+
+    return supersuit.frame_stack_v1(supersuit.clip_actions_v0(PredatorPreyEnv()), 2)
+
+
+def failing_env(fail_at: int = 3):
+    env = MultiAgentTestEnv(episode_length=50)
+    original = env.step
+
+    def step(actions):
+        if env._t + 1 >= fail_at:
+            raise RuntimeError(f"the env broke at step {fail_at}")
+        return original(actions)
+
+    env.step = step
+    return env
+
+
+@pytest.mark.parametrize(
+    "env, kwargs",
+    [(supersuit_wrapped_predator_prey, {}), ("MaMuJoCo-Hopper-3x1", {"max_episode_steps": 20}), ("MaMuJoCo-Humanoid-9_8", {})],
+    ids=["supersuit-wrapped-predator-prey", "hopper", "humanoid"],
+)
+def test_subprocess_mode_equals_in_process_for_wrapped_and_mamujoco_envs(env, kwargs):
+    envs = [make_ma_vec_env(env, n_envs=3, seed=5, num_cpus=cpus, **kwargs) for cpus in (0, 2)]
+    if env is supersuit_wrapped_predator_prey:
+        assert envs[0].observation_space.shape == (32,)  # the frames are stacked
+    rng = np.random.default_rng(3)
+    first = [vec.reset() for vec in envs]
+    np.testing.assert_array_equal(first[0], first[1])
+    ended = 0
+    for _ in range(40):
+        actions = random_actions(envs[0], rng) * 3  # beyond the bounds: the clipping wrapper / the layer clips
+        outs = [vec.step(actions) for vec in envs]
+        for a, b in zip(outs[0][:3], outs[1][:3]):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(envs[0].states, envs[1].states)
+        for row in np.flatnonzero(outs[0][2]):
+            ended += 1
+            for key in ("terminal_observation", "terminal_state", "TimeLimit.truncated"):
+                np.testing.assert_array_equal(outs[0][3][row][key], outs[1][3][row][key])
+    assert ended > 0
+    for vec in envs:
+        vec.close()
+
+
+def test_a_failing_env_in_a_worker_raises_in_the_main_process_with_its_message():
+    vec_env = make_ma_vec_env(failing_env, n_envs=2, seed=0, num_cpus=2)
+    vec_env.reset()
+    actions = np.zeros((4, 2), dtype=np.float32)
+    vec_env.step(actions)
+    with pytest.raises(RuntimeError, match=r"(?s)An env worker failed:.*the env broke at step 3"):
+        for _ in range(3):
+            vec_env.step(actions)
+    vec_env.close()
+
+
+def test_closing_stops_the_workers():
+    vec_env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0, num_cpus=2)
+    vec_env.reset()
+    processes = list(vec_env._vec._processes)
+    assert all(p.is_alive() for p in processes)
+    vec_env.close()
+    assert not any(p.is_alive() for p in processes)

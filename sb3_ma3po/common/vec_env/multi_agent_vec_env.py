@@ -11,11 +11,11 @@ from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
-from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
+from sb3_ma3po.common.vec_env.subproc import SubprocessCopies
 from sb3_ma3po.envs.wrappers import DelayedReward, StateObservation
 
 # Attributes that are the same in every copy, answered from the template (also in subprocess mode).
@@ -40,19 +40,19 @@ class MultiAgentVecEnv(VecEnv):
       to each agent (padded action dimensions never reach the env);
     - :meth:`seed` / ``reset(seed=...)``: copy ``c`` is seeded with ``seed + c``.
 
-    :param vec: the copies: a :class:`ParallelEnvCopies` (in process) or SuperSuit's ``ProcConcatVec`` of
-        them (subprocesses)
+    :param vec: the copies: a :class:`ParallelEnvCopies` (in process) or a :class:`SubprocessCopies` (worker
+        processes)
     :param template: a :class:`ParallelEnvCopies` of the same env, for the spaces
     :param n_envs: number of env copies
     :param env_id: the registered id it was built from, if any
     """
 
     def __init__(
-        self, vec: ParallelEnvCopies | ProcConcatVec, template: ParallelEnvCopies, n_envs: int, env_id: str | None = None
+        self, vec: ParallelEnvCopies | SubprocessCopies, template: ParallelEnvCopies, n_envs: int, env_id: str | None = None
     ):
         self._vec = vec
         self._template = template
-        self._multiprocess = isinstance(vec, ProcConcatVec)
+        self._multiprocess = isinstance(vec, SubprocessCopies)
         self.padding: AgentPadding = template.padding
         self.n_envs = n_envs
         self.n_agents = self.padding.n_agents
@@ -108,30 +108,12 @@ class MultiAgentVecEnv(VecEnv):
         first_rows = [first_row_of_copy(c, self.n_agents) for c in range(self.n_envs)]
         seeds = [self._seeds[row] for row in first_rows]
         options_ = self._options[0] or None
-        if self._multiprocess:
-            obs, infos = self._reset_subprocesses(seeds, options_)
-        else:
-            obs, infos = self._vec.reset(seed=seeds, options=options_)
+        obs, infos = self._vec.reset(seed=seeds, options=options_)
         self._reset_seeds()
         self._reset_options()
         self._read_states(infos)
         self.reset_infos = infos
         return obs
-
-    def _reset_subprocesses(self, seeds: list[int | None], options: dict | None) -> tuple[np.ndarray, list[dict]]:
-        # SuperSuit's ProcConcatVec.reset seeds worker p with seed + p, so copies of different workers
-        # collide; each worker here is a ParallelEnvCopies seeding its copies first + j: send it its first seed.
-        proc = self._vec
-        for worker, pipe in enumerate(proc.pipes):
-            first, end = (copy_of_row(row, self.n_agents) for row in proc.idx_starts[worker : worker + 2])
-            worker_seeds = seeds[first:end]
-            if worker_seeds[0] is not None and worker_seeds != list(range(worker_seeds[0], worker_seeds[0] + end - first)):
-                raise ValueError(f"Subprocess mode needs consecutive seeds per worker, got {worker_seeds}.")
-            pipe.send(("reset", (worker_seeds[0], options)))
-        compressed = proc._receive_info()
-        # ProcConcatVec hands reset infos back compressed; expand them, one fresh dict per row.
-        infos = [dict(info) for info in decompress_info(proc.num_envs, proc.idx_starts, compressed)]
-        return proc.observations_buffers.copy(), infos
 
     def _read_states(self, infos: list[dict]) -> None:
         states = np.empty_like(self.states)
@@ -156,20 +138,12 @@ class MultiAgentVecEnv(VecEnv):
         return actions
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = self._check_actions(actions)
-        if self._multiprocess:
-            self._vec.step_async(actions)
-        else:
-            self._actions = actions
+        self._actions = self._check_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
-        if self._multiprocess:
-            obs, rewards, terminations, truncations, infos = self._vec.step_wait()
-            infos = [dict(info) for info in infos]  # ProcConcatVec aliases all empty info dicts
-        else:
-            obs, rewards, terminations, truncations, infos = self._vec.step(self._actions)
-            for row in np.flatnonzero(terminations | truncations):  # SB3 keeps auto-reset infos in reset_infos
-                self.reset_infos[row] = self._vec.reset_infos[row]
+        obs, rewards, terminations, truncations, infos = self._vec.step(self._actions)
+        for row in np.flatnonzero(terminations | truncations):  # SB3 keeps auto-reset infos in reset_infos
+            self.reset_infos[row] = self._vec.reset_infos[row]
         self._read_states(infos)
         return obs, rewards, terminations | truncations, infos
 
@@ -212,7 +186,7 @@ class MultiAgentVecEnv(VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One frame per env copy (not per row: the agents of a copy share one scene)."""
         if self._multiprocess:
-            return [self._vec.render()]
+            return self._vec.render_all()
         return [self._vec.render(c) for c in range(self.n_envs)]
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
@@ -240,7 +214,7 @@ def find_ma_vec_env(env: VecEnv) -> MultiAgentVecEnv:
 
 
 def _worker_sizes(n_envs: int, n_workers: int) -> list[int]:
-    """Env copies per subprocess, as even as possible (SuperSuit's split)."""
+    """Env copies per worker process, as even as possible."""
     per_worker = -(-n_envs // n_workers)
     sizes = []
     while sum(sizes) < n_envs:
@@ -276,7 +250,8 @@ def make_ma_vec_env(
     :param n_envs: number of env copies (``num_envs`` of the result is ``n_envs * n_agents``)
     :param seed: seed of the first reset (copy ``c`` gets ``seed + c``); ``None`` for random
     :param num_cpus: 0 or 1 steps every copy in this process; more spreads the copies over that many
-        subprocesses (SuperSuit's ``ProcConcatVec``, shared-memory observations)
+        worker processes (:class:`~sb3_ma3po.common.vec_env.subproc.SubprocessCopies`: the step's arrays in shared
+        memory, infos only at episode ends)
     :param global_state: where :attr:`~MultiAgentVecEnv.states` come from: ``"auto"`` (the env's ``state()`` if
         it has one, else the agents' observations concatenated), ``"env"`` (``state()``, required) or
         ``"observations"`` (always the agents' observations, zeros for agents that left — for envs whose
@@ -309,18 +284,11 @@ def make_ma_vec_env(
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)
     if n_workers <= 1:
-        vec: ParallelEnvCopies | ProcConcatVec = ParallelEnvCopies(factory, n_envs, probe=probe, global_state=global_state)
+        vec: ParallelEnvCopies | SubprocessCopies = ParallelEnvCopies(factory, n_envs, probe=probe, global_state=global_state)
         template = vec
     else:
         template = ParallelEnvCopies(factory, 0, probe=probe, global_state=global_state)
-        sizes = _worker_sizes(n_envs, n_workers)
-        vec = ProcConcatVec(
-            [functools.partial(ParallelEnvCopies, factory, size, global_state=global_state) for size in sizes],
-            template.observation_space,
-            template.action_space,
-            n_envs * template.n_agents,
-            template.metadata,
-        )
+        vec = SubprocessCopies(factory, _worker_sizes(n_envs, n_workers), template, global_state=global_state)
     vec_env = MultiAgentVecEnv(vec, template, n_envs, env_id=env_id)
     if seed is not None:
         vec_env.seed(seed)

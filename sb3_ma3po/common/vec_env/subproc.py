@@ -1,0 +1,223 @@
+"""Env copies in worker processes, with a lean protocol: the arrays of a step travel in shared memory.
+
+Each worker runs a :class:`~sb3_ma3po.common.vec_env.parallel_env_copies.ParallelEnvCopies` of its share of the
+copies. Observations, global states, rewards, terminations, truncations and actions live in shared-memory
+arrays that the workers and the main process read and write in place; the pipes carry only a short command
+per step and, back, the infos of copies whose episode just ended (terminal observations and state, the team
+episode statistics, ``TimeLimit.truncated``, the reset infos) — per-step infos of the envs themselves are
+not sent. SuperSuit's ``ProcConcatVec``, which this replaces, deep-copies every row's info every step; on
+2 cores it ran slower than stepping in process.
+
+Workers are started with ``forkserver`` (no copy of the parent's threads); the env factory must be picklable
+(a registered id, or a module-level callable / ``functools.partial`` of one).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable, Sequence
+from multiprocessing import shared_memory
+from typing import Any
+
+import numpy as np
+from pettingzoo.utils.env import ParallelEnv
+
+from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
+
+
+def _shared_arrays(shapes: dict[str, tuple[tuple[int, ...], Any]], names: dict[str, str] | None = None):
+    """Shared-memory blocks and the NumPy arrays over them (created, or attached to by ``names``)."""
+    blocks, arrays = {}, {}
+    for field, (shape, dtype) in shapes.items():
+        size = max(int(np.prod(shape)) * np.dtype(dtype).itemsize, 1)
+        block = shared_memory.SharedMemory(create=names is None, size=size, name=None if names is None else names[field])
+        blocks[field] = block
+        arrays[field] = np.ndarray(shape, dtype=dtype, buffer=block.buf)
+    return blocks, arrays
+
+
+def _end_of_episode_infos(
+    infos: list[dict], terminations: np.ndarray, truncations: np.ndarray, reset_infos: list[dict], row_start: int
+) -> list:
+    """``(row, info, reset_info)`` of the rows whose episode ended (rows of the whole VecEnv): all a worker sends
+    back after a step."""
+    ended = np.flatnonzero(terminations | truncations)
+    return [(row_start + int(row), infos[row], reset_infos[row]) for row in ended]
+
+
+def _worker(
+    factory: Callable[[], ParallelEnv],
+    n_envs: int,
+    global_state: str,
+    row_start: int,
+    copy_start: int,
+    names: dict[str, str],
+    shapes: dict[str, tuple[tuple[int, ...], Any]],
+    pipe: Any,
+) -> None:
+    blocks, arrays = _shared_arrays(shapes, names)
+    copies = ParallelEnvCopies(factory, n_envs, global_state=global_state)
+    n_agents = copies.n_agents
+    rows = slice(row_start, row_start + n_envs * n_agents)
+
+    def write_states(infos: list[dict]) -> None:
+        for c in range(n_envs):
+            arrays["states"][copy_start + c] = infos[c * n_agents].pop("state")
+
+    try:
+        while True:
+            command, payload = pipe.recv()
+            if command == "step":
+                obs, rewards, terminations, truncations, infos = copies.step(arrays["actions"][rows])
+                arrays["obs"][rows], arrays["rewards"][rows] = obs, rewards
+                arrays["terminations"][rows], arrays["truncations"][rows] = terminations, truncations
+                write_states(infos)
+                pipe.send(_end_of_episode_infos(infos, terminations, truncations, copies.reset_infos, row_start))
+            elif command == "reset":
+                seeds, options = payload
+                obs, infos = copies.reset(seed=seeds, options=options)
+                arrays["obs"][rows] = obs
+                write_states(infos)
+                pipe.send(infos)
+            elif command == "render":
+                pipe.send([copies.render(c) for c in range(n_envs)])
+            elif command == "close":
+                copies.close()
+                pipe.send(None)
+                break
+            else:
+                raise ValueError(f"unknown command {command!r}")
+    except KeyboardInterrupt:  # the main process handles Ctrl-C / SIGTERM and closes us
+        pass
+    except BaseException as error:  # hand the error to the main process instead of dying silently
+        pipe.send(("error", f"{type(error).__name__}: {error}\n{traceback.format_exc()}"))
+    finally:
+        for block in blocks.values():
+            block.close()
+
+
+class SubprocessCopies:
+    """``n_envs`` env copies spread over worker processes, with :class:`ParallelEnvCopies`' interface.
+
+    :param factory: builds one PettingZoo ``ParallelEnv`` (picklable)
+    :param sizes: env copies per worker
+    :param template: a :class:`ParallelEnvCopies` of the same env (for the spaces)
+    :param global_state: passed to every worker's :class:`ParallelEnvCopies`
+    :param start_method: the multiprocessing start method
+    """
+
+    def __init__(
+        self,
+        factory: Callable[[], ParallelEnv],
+        sizes: Sequence[int],
+        template: ParallelEnvCopies,
+        global_state: str = "auto",
+        start_method: str = "forkserver",
+    ):
+        n_agents, n_envs = template.n_agents, int(sum(sizes))
+        self.n_agents, self.n_envs, self.num_envs = n_agents, n_envs, n_envs * n_agents
+        rows = self.num_envs
+        shapes = {
+            "obs": ((rows, template.padding.obs_dim), np.float32),
+            "rewards": ((rows,), np.float32),
+            "terminations": ((rows,), np.bool_),
+            "truncations": ((rows,), np.bool_),
+            "actions": ((rows, template.padding.act_dim), np.float32),
+            "states": ((n_envs, int(template.state_space.shape[0])), np.float32),
+        }
+        self._blocks, self._arrays = _shared_arrays(shapes)
+        names = {field: block.name for field, block in self._blocks.items()}
+        context = mp.get_context(start_method)
+        self._pipes, self._processes, self._copy_starts = [], [], []
+        row_start = copy_start = 0
+        for size in sizes:
+            parent, child = context.Pipe()
+            process = context.Process(
+                target=_worker,
+                args=(factory, size, global_state, row_start, copy_start, names, shapes, child),
+                daemon=True,
+            )
+            process.start()
+            child.close()
+            self._pipes.append(parent)
+            self._processes.append(process)
+            self._copy_starts.append(copy_start)
+            row_start += size * n_agents
+            copy_start += size
+        self.sizes = list(sizes)
+        self.reset_infos: list[dict] = [{} for _ in range(rows)]
+        self._closed = False
+
+    def _receive(self) -> list[Any]:
+        answers = [pipe.recv() for pipe in self._pipes]
+        for answer in answers:
+            if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
+                raise RuntimeError(f"An env worker failed:\n{answer[1]}")
+        return answers
+
+    def _with_states(self, infos: list[dict]) -> list[dict]:
+        """The global states in the first row's info of every copy, as :class:`ParallelEnvCopies` gives them."""
+        states = self._arrays["states"].copy()
+        for c in range(self.n_envs):
+            infos[c * self.n_agents]["state"] = states[c]
+        return infos
+
+    def reset(self, seed: Sequence[int | None] | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:
+        """Reset every copy; copy ``c`` gets ``seed[c]``."""
+        seeds = list(seed) if seed is not None else [None] * self.n_envs
+        for pipe, start, size in zip(self._pipes, self._copy_starts, self.sizes):
+            pipe.send(("reset", (seeds[start : start + size], options)))
+        infos = [info for answer in self._receive() for info in answer]
+        self.reset_infos = [dict(info) for info in infos]
+        return self._arrays["obs"].copy(), self._with_states(infos)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        self._arrays["actions"][:] = actions
+        for pipe in self._pipes:
+            pipe.send(("step", None))
+        ended = [item for answer in self._receive() for item in answer]
+        infos: list[dict] = [{} for _ in range(self.num_envs)]  # per-step infos of the envs are not sent
+        for row, info, reset_info in ended:
+            infos[row] = info
+            self.reset_infos[row] = reset_info
+        a = self._arrays
+        return (
+            a["obs"].copy(),
+            a["rewards"].copy(),
+            a["terminations"].copy(),
+            a["truncations"].copy(),
+            self._with_states(infos),
+        )
+
+    def render_all(self) -> list[Any]:
+        """One frame per env copy."""
+        for pipe in self._pipes:
+            pipe.send(("render", None))
+        return [frame for answer in self._receive() for frame in answer]
+
+    def render(self, copy: int = 0) -> Any:
+        return self.render_all()[copy]
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for pipe in self._pipes:
+            try:
+                pipe.send(("close", None))
+                pipe.recv()
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+        for process in self._processes:
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+        for block in self._blocks.values():
+            block.close()
+            block.unlink()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
