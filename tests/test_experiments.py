@@ -78,8 +78,16 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         "PredatorPrey-3a_curves.png",
         "PredatorPrey-3a_ma3po_vs_mappo.png",
         "PredatorPrey-3a_intrinsic_reward.png",
+        "PredatorPrey-3a_eta.png",
     }
     assert all(Path(f).stat().st_size > 10_000 for f in report["figures"])
+    iterations = rows(ma3po / "iterations.csv")  # MA3PO's diagnostics per iteration, NaN for MAPPO
+    assert all(
+        np.isfinite(float(r["intrinsic_reward_share"])) and abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations
+    )
+    assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
+    samples = np.load(ma3po / "intrinsic_samples.npz")  # what eta learned: the last rollout and the final r_in
+    assert samples["intrinsic_rewards"].shape == (50 * 2, 3) and samples["states"].shape == (50 * 2, 48)
     summary = rows(tmp_path / "out" / "summary.csv")
     assert [(r["algo"], r["seeds"], r["joint_steps"]) for r in summary] == [("ma3po", "1", "300"), ("mappo", "1", "300")]
     expected = np.mean([float(e["return"]) for e in episodes][-100:])
@@ -96,8 +104,29 @@ def test_mean_and_ci_and_iqm():
     assert iqm == pytest.approx(2.0) and low <= iqm <= high  # the outlier does not move the IQM
 
 
-def test_unknown_algorithm():
+def test_unknown_algorithm_and_bad_env_spec():
     from sb3_ma3po.experiments.runner import grid
 
     with pytest.raises(ValueError, match="Unknown algorithm"):
         grid(["maddpg-v9"], ["PredatorPrey-3a"], [0])
+    with pytest.raises(ValueError, match="options are key=value"):
+        grid(["mappo"], ["PredatorPrey-3a:reward_delay"], [0])
+
+
+def test_env_specs_give_env_variants_their_own_runs(tmp_path):
+    """``ID:key=value``: the same env with keyword arguments (here LIRPG's delayed rewards) is a run of its own, and the
+    YAML's env kwargs stay (view_radius); the first rollout's episodes have the same returns as the dense env's."""
+    from sb3_ma3po.experiments.runner import RunSpec, parse_env_spec, train_run
+
+    assert parse_env_spec("MaMuJoCo-Hopper-3x1:reward_delay=20,observe_state=True") == (
+        "MaMuJoCo-Hopper-3x1", {"reward_delay": 20, "observe_state": True}
+    )  # fmt: skip
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    for env in ("PredatorPrey-3a", "PredatorPrey-3a:reward_delay=5"):
+        train_run(RunSpec("mappo", env, 0, n_timesteps=100, overrides=small), str(tmp_path))
+    dense = rows(tmp_path / "mappo__PredatorPrey-3a__seed0" / "episodes.csv")
+    delayed = rows(tmp_path / "mappo__PredatorPrey-3a:reward_delay=5__seed0" / "episodes.csv")
+    assert len(dense) == len(delayed) == 4 and [e["return"] for e in dense] == [e["return"] for e in delayed]
+    config = json.loads((tmp_path / "mappo__PredatorPrey-3a:reward_delay=5__seed0" / "config.json").read_text())
+    assert config["env_id"] == "PredatorPrey-3a:reward_delay=5"
+    assert config["env_kwargs"] == {"view_radius": 1.5, "reward_delay": 5}

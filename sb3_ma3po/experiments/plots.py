@@ -43,10 +43,23 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
         if len(episodes.get("return", [])) == 0:
             continue
         iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
+        samples_path = folder / "intrinsic_samples.npz"
+        intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
         runs[(config["env_id"], config["algo"])].append(
-            {"seed": config["seed"], "episodes": episodes, "iterations": iterations, "done": (folder / "done.json").is_file()}
+            {
+                "seed": config["seed"],
+                "episodes": episodes,
+                "iterations": iterations,
+                "done": (folder / "done.json").is_file(),
+                "intrinsic_samples": intrinsic_samples,
+            }
         )
     return dict(runs)
+
+
+def file_stem(env_spec: str) -> str:
+    """A file name for an env spec: ``MaMuJoCo-Hopper-3x1:reward_delay=20`` → ``MaMuJoCo-Hopper-3x1_reward_delay-20``."""
+    return env_spec.replace(":", "_").replace("=", "-").replace(",", "_")
 
 
 def mean_and_ci(values: np.ndarray, axis: int = 0, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
@@ -112,26 +125,71 @@ def _figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]], x_keys:
     return str(path)
 
 
-def _intrinsic_figure(path: Path, title: str, runs: list[dict]) -> str | None:
+INTRINSIC_PANELS = (
+    ("intrinsic_reward_mean", "mean intrinsic reward r_in"),
+    ("intrinsic_reward_share", "intrinsic share w·std(r_in)/std(r)"),
+    ("proxy_extrinsic_adv_corr", "corr(proxy advantage, MAPPO's)"),
+)
+
+
+def _intrinsic_figure(path: Path, title: str, runs: list[dict], color: str | None = None) -> str | None:
+    """What the intrinsic reward did over training: its mean, its share of the proxy reward, and how far the
+    actors' advantage moved from MAPPO's (mean over seeds, 95% band)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = [(r["iterations"]["joint_steps"], r["iterations"]["intrinsic_reward_mean"]) for r in runs if r["iterations"]]
-    curves = [(x, y) for x, y in curves if np.isfinite(y).any()]
-    if not curves:
+    panels = [(key, label) for key, label in INTRINSIC_PANELS if any(key in r["iterations"] for r in runs)]
+    figure, axes = plt.subplots(1, max(len(panels), 1), figsize=(5 * max(len(panels), 1), 3.6), squeeze=False)
+    drawn = False
+    for ax, (key, label) in zip(axes[0], panels):
+        curves = [(r["iterations"]["joint_steps"], r["iterations"][key]) for r in runs if key in r["iterations"]]
+        curves = [(x, y) for x, y in curves if len(x) > 1 and np.isfinite(y).any()]
+        if not curves:
+            continue
+        grid = np.linspace(max(x[0] for x, _ in curves), min(x[-1] for x, _ in curves), 100)
+        mean, half = mean_and_ci(np.stack([np.interp(grid, x[np.isfinite(y)], y[np.isfinite(y)]) for x, y in curves]))
+        ax.plot(grid, mean, color=color or COLORS["ma3po"], label=f"{len(curves)} seeds")
+        ax.fill_between(grid, mean - half, mean + half, color=color or COLORS["ma3po"], alpha=0.2)
+        ax.set_xlabel("sampled joint env steps")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8)
+        drawn = True
+    if not drawn:
+        plt.close(figure)
         return None
-    end = min(x[-1] for x, _ in curves)
-    grid = np.linspace(max(x[0] for x, _ in curves), end, 100)
-    mean, half = mean_and_ci(np.stack([np.interp(grid, x, y) for x, y in curves]))
-    figure, axes = plt.subplots(figsize=(6, 4))
-    axes.plot(grid, mean, color=COLORS["ma3po"], label=f"MA3PO ({len(curves)} seeds)")
-    axes.fill_between(grid, mean - half, mean + half, color=COLORS["ma3po"], alpha=0.2)
-    axes.set_xlabel("sampled joint env steps")
-    axes.set_ylabel("mean intrinsic reward r_in")
-    axes.set_title(title)
-    axes.legend()
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
+def _eta_figure(path: Path, title: str, samples: dict[str, np.ndarray], n_features: int = 3) -> str:
+    """What ``η`` learned at the end of a run: ``r_in`` (mean over agents) against the state features it moves with
+    most (the largest |correlation|), and against the team reward."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    states, intrinsic = samples["states"], samples["intrinsic_rewards"].mean(axis=1)
+    spread = states.std(axis=0) > 0
+    corr = np.zeros(states.shape[1])
+    if intrinsic.std() > 0:
+        corr[spread] = [np.corrcoef(states[:, j], intrinsic)[0, 1] for j in np.flatnonzero(spread)]
+    features = np.argsort(-np.abs(corr))[:n_features]
+    columns = [(f"state[{j}] (corr {corr[j]:+.2f})", states[:, j]) for j in features]
+    rewards = samples["team_rewards"]
+    reward_corr = np.corrcoef(rewards, intrinsic)[0, 1] if rewards.std() > 0 and intrinsic.std() > 0 else float("nan")
+    columns.append((f"team reward (corr {reward_corr:+.2f})", rewards))
+    figure, axes = plt.subplots(1, len(columns), figsize=(4 * len(columns), 3.4), squeeze=False)
+    for ax, (label, x) in zip(axes[0], columns):
+        ax.scatter(x, intrinsic, s=2, alpha=0.3, color=COLORS["ma3po"])
+        ax.set_xlabel(label)
+        ax.set_ylabel("r_in (mean over agents)")
+    figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
@@ -148,28 +206,40 @@ def make_report(results: str, out: str) -> dict[str, list]:
     figures: list[str] = []
     rows: list[dict] = []
     for env_id in sorted({env for env, _ in runs}):
+        stem = file_stem(env_id)
         by_algo = {algo: runs[(env, algo)] for env, algo in sorted(runs) if env == env_id}
         # every algorithm in one figure; each variant against the algorithm it varies (e.g. parameter sharing)
         main = {a: r for a, r in by_algo.items() if a not in ALGORITHMS or not ALGORITHMS[a].is_variant}
         if main:
-            figures.append(_figure(out_path / f"{env_id}_curves.png", env_id, main, ("joint_steps", "wall_time")))
+            figures.append(_figure(out_path / f"{stem}_curves.png", env_id, main, ("joint_steps", "wall_time")))
         for variant in [a for a in by_algo if a in ALGORITHMS and ALGORITHMS[a].is_variant]:
             base = ALGORITHMS[variant].zoo_name
             if base in by_algo:
                 pair = {base: by_algo[base], variant: by_algo[variant]}
                 title = f"{env_id}: {LABELS[variant]} vs {LABELS[base]}"
-                figures.append(_figure(out_path / f"{env_id}_{variant}_vs_{base}.png", title, pair, ("joint_steps",)))
+                figures.append(_figure(out_path / f"{stem}_{variant}_vs_{base}.png", title, pair, ("joint_steps",)))
         if "ma3po" in by_algo and "mappo" in by_algo:
             pair = {a: by_algo[a] for a in ("ma3po", "mappo")}
             figures.append(
-                _figure(out_path / f"{env_id}_ma3po_vs_mappo.png", f"{env_id}: MA3PO vs MAPPO", pair, ("joint_steps",))
+                _figure(out_path / f"{stem}_ma3po_vs_mappo.png", f"{env_id}: MA3PO vs MAPPO", pair, ("joint_steps",))
             )
-        if "ma3po" in by_algo:
+        for algo in [a for a in by_algo if a in ALGORITHMS and ALGORITHMS[a].zoo_name == "ma3po"]:
+            name = f"{stem}_{algo}" if algo != "ma3po" else stem
             intrinsic = _intrinsic_figure(
-                out_path / f"{env_id}_intrinsic_reward.png", f"{env_id}: intrinsic reward", by_algo["ma3po"]
-            )
+                out_path / f"{name}_intrinsic_reward.png", f"{env_id}: {LABELS[algo]}'s intrinsic reward", by_algo[algo],
+                COLORS.get(algo),
+            )  # fmt: skip
             if intrinsic:
                 figures.append(intrinsic)
+            with_samples = [run for run in by_algo[algo] if run.get("intrinsic_samples") is not None]
+            if with_samples:
+                figures.append(
+                    _eta_figure(
+                        out_path / f"{name}_eta.png",
+                        f"{env_id}: what {LABELS[algo]}'s eta learned (seed {with_samples[0]['seed']})",
+                        with_samples[0]["intrinsic_samples"],
+                    )
+                )
         for algo, algo_runs in by_algo.items():
             scores = final_returns(algo_runs)
             mean, half = mean_and_ci(scores)

@@ -49,7 +49,16 @@ from sb3_ma3po.zoo import interrupts
 
 ALGOS = tuple(ALGORITHMS)  # the package's registry, variants included
 EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
-ITERATION_FIELDS = ("joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100")
+ITERATION_FIELDS = (
+    "joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100",
+    "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm",
+)  # fmt: skip
+# MA3PO's logged diagnostics the iteration lines carry (NaN for the other algorithms)
+LOGGED = {
+    name: f"train/{name}"
+    for name in ("intrinsic_reward_mean", "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm")
+}
+INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"
 CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
@@ -209,14 +218,41 @@ class _Recorder:
             self.n_episodes += len(rows)
 
     def iteration(self, model: Any) -> None:
-        intrinsic = model.logger.name_to_value.get("train/intrinsic_reward_mean", float("nan"))
-        recent = np.mean(self.recent) if self.recent else float("nan")
+        logged = {name: model.logger.name_to_value.get(key, float("nan")) for name, key in LOGGED.items()}
+        values = {
+            "joint_steps": self.joint_steps(model),
+            "wall_time": f"{self.wall_time():.3f}",
+            "return_mean_100": f"{np.mean(self.recent) if self.recent else float('nan'):.6g}",
+            **{name: f"{value:.6g}" for name, value in logged.items()},
+        }
         with interrupts.protected():
             with open(self.folder / "iterations.csv", "a", newline="") as file:
-                csv.writer(file).writerow(
-                    [self.joint_steps(model), f"{self.wall_time():.3f}", f"{intrinsic:.6g}", f"{recent:.6g}"]
-                )
+                csv.writer(file).writerow([values[name] for name in ITERATION_FIELDS])
             self.n_iterations += 1
+
+    def intrinsic_samples(self, model: Any) -> None:
+        """What ``η`` learned, for the plots: the last rollout's states, team rewards and the final ``r_in``."""
+        from sb3_ma3po.ma3po import MA3PO
+
+        if not isinstance(model, MA3PO) or not model.rollout_buffer.full:
+            return
+        import io
+
+        import torch as th
+
+        buffer = model.rollout_buffer
+        with th.no_grad():
+            intrinsic = model.policy.intrinsic_reward(th.as_tensor(buffer.observations), th.as_tensor(buffer.actions))
+        n = buffer.buffer_size * buffer.n_envs
+        content = io.BytesIO()
+        np.savez_compressed(
+            content,
+            states=buffer.states.reshape(n, -1),
+            team_rewards=buffer.rewards.reshape(n),
+            intrinsic_rewards=intrinsic.numpy().reshape(n, -1),
+            intrinsic_weight=np.float32(buffer.intrinsic_weight),
+        )
+        write_atomically(self.folder / INTRINSIC_SAMPLES, content.getvalue())
 
     def checkpoint(self, model: Any) -> None:
         """Write a new checkpoint folder, then commit it by replacing ``checkpoint.json`` (one rename)."""
@@ -332,7 +368,12 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     else:
         _write_json(
             folder / "config.json",
-            {**asdict(spec), "n_timesteps": n_timesteps, "hyperparams": {k: str(v) for k, v in saved_hyperparams.items()}},
+            {
+                **asdict(spec),
+                "n_timesteps": n_timesteps,
+                "hyperparams": {k: str(v) for k, v in saved_hyperparams.items()},
+                "env_kwargs": manager.env_kwargs,  # the YAML's, with the env spec's on top
+            },
         )
         model = cls(env=env, seed=spec.seed, device="cpu", verbose=0, **hyperparams)
     n_agents = find_ma_vec_env(env).n_agents
@@ -350,6 +391,7 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
             with interrupts.protected():
                 recorder.iteration(model)
                 recorder.checkpoint(model)
+                recorder.intrinsic_samples(model)
                 env.close()
                 done = {
                     "joint_steps": recorder.joint_steps(model),
