@@ -70,6 +70,9 @@ def test_default_arguments():
     assert argv[argv.index("--algo") + 1] == "ma3po" and argv[argv.index("--env") + 1] == "PredatorPrey-3a"
     assert argv[argv.index("-conf") + 1] == str(hyperparams_folder() / "ma3po.yml")
     assert argv[argv.index("-tb") + 1] == "logs/tensorboard"
+    assert argv[argv.index("--num-threads") + 1] == "1"  # small networks: one torch thread per run on the CPU
+    assert train_argv(["--num-threads", "2"]).count("--num-threads") == 1
+    assert "--num-threads" not in train_argv(["--device", "cuda"])
     assert "-conf" not in train_argv(["--algo", "mappo", "-conf", "x.yml"])[4:]
 
 

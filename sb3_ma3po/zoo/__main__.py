@@ -2,7 +2,8 @@
 
 train   rl_zoo3's ``train`` (every flag of ``python -m rl_zoo3.train``) on multi-agent envs; defaults:
         ``--algo ma3po --env PredatorPrey-3a``, ``-conf zoo_hyperparams/<algo>.yml``,
-        ``-tb <log folder>/tensorboard``. SIGTERM stops it like Ctrl-C (the model, its VecNormalize
+        ``-tb <log folder>/tensorboard``,
+        ``--num-threads 1`` on the CPU. SIGTERM stops it like Ctrl-C (the model, its VecNormalize
         statistics and the learning curve are saved), then it exits with 143.
 enjoy   evaluate the team return of a trained model, optionally ``--record`` a video; takes rl_zoo3's
         ``enjoy`` flags (``python -m sb3_ma3po.zoo enjoy --help``).
@@ -44,6 +45,10 @@ def train_argv(argv: list[str]) -> list[str]:
         argv += ["-conf", str(hyperparams_folder() / f"{algo}.yml")]
     if _value(argv, "-tb", "--tensorboard-log") is None:
         argv += ["-tb", f"{_value(argv, '-f', '--log-folder') or 'logs'}/tensorboard"]
+    if _value(argv, "--num-threads") is None and (_value(argv, "--device") or "auto") in ("cpu", "auto"):
+        # One torch thread: the networks are small, and with more threads several runs (or Optuna workers) on a
+        # few cores thrash — measured 6x slower with two 2-thread workers on 2 cores.
+        argv += ["--num-threads", "1"]
     return argv
 
 
