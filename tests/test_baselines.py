@@ -8,7 +8,7 @@ import torch as th
 
 from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
-from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
+from sb3_ma3po.common.off_policy.cem import _cem_argmax_reference, cem_argmax, cem_noise
 from sb3_ma3po.common.off_policy.mixers import QMixer, VDNMixer
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
@@ -22,16 +22,128 @@ def small(cls, env, **kwargs):
 # --- CEM and mixers ---------------------------------------------------------------------------------
 def test_cem_finds_the_maximiser_of_a_concave_function_within_bounds():
     centres = th.tensor([[0.3, -0.6], [-0.2, 0.1], [0.9, 0.0]])  # three problems, 2-d actions, inside the box
+
+    def score(u):  # candidates (3, n, 2), or (n, 2) shared by the three problems
+        return -((u - centres.unsqueeze(-2)) ** 2).sum(-1)
+
     fine = cem_noise(n_iterations=8, n_samples=256, act_dim=2)
-    found = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), fine, n_elites=16)
+    found = cem_argmax(score, tuple(centres.shape), fine, n_elites=16)
     np.testing.assert_allclose(found.numpy(), centres.numpy(), atol=0.02)
     outside = th.tensor([[2.0, -3.0]])  # the maximiser over the box is its corner
-    corner = cem_argmax(lambda u: -((u - outside) ** 2).sum(-1), (1, 2), fine, n_elites=16)
+    corner = cem_argmax(lambda u: -((u - outside.unsqueeze(-2)) ** 2).sum(-1), (1, 2), fine, n_elites=16)
     assert (corner.abs() <= 1).all()
     np.testing.assert_allclose(corner.numpy(), [[1.0, -1.0]], atol=0.02)
     # FACMAC's budget (64 / 6 / 2) is coarser but still much better than a random action
-    coarse = cem_argmax(lambda u: -((u - centres) ** 2).sum(-1), tuple(centres.shape), cem_noise(2, 64, 2), n_elites=6)
+    coarse = cem_argmax(score, tuple(centres.shape), cem_noise(2, 64, 2), n_elites=6)
     assert ((coarse - centres) ** 2).sum(-1).max() < 0.05
+
+
+@pytest.mark.parametrize(("n_iterations", "n_elites"), [(1, 6), (2, 6), (3, 1), (4, 16)])
+def test_cem_is_the_candidates_first_cem_it_replaced(n_iterations, n_elites):
+    """The batched CEM (a problem's candidates together, the first iteration's scored once) is the same search as the
+    straightforward one (candidates first): same elites, same refits, same pick, on a score with many local optima."""
+    th.manual_seed(0)
+    centres, freqs = th.rand(4, 5, 3) * 2 - 1, th.rand(4, 5, 3) * 6 + 1  # 20 problems, 3-d actions
+
+    def score(u, centres, freqs):
+        return (th.cos(freqs * (u - centres)) - (u - centres) ** 2).sum(-1)
+
+    noise = cem_noise(n_iterations, 64, 3)
+    new = cem_argmax(lambda u: score(u, centres.unsqueeze(-2), freqs.unsqueeze(-2)), (4, 5, 3), noise, n_elites)
+    old = _cem_argmax_reference(lambda u: score(u, centres, freqs), (4, 5, 3), noise, n_elites)
+    assert new.shape == (4, 5, 3) and (new.abs() <= 1).all()
+    np.testing.assert_allclose(new.numpy(), old.numpy(), rtol=0, atol=1e-6)
+    assert not th.allclose(new, th.tanh(noise[0, 0]).expand_as(new), atol=1e-3)  # it did search
+
+
+def cem_model(cls, env_id: str, share_parameters: bool, **policy_kwargs):
+    """A model whose online and target Q-networks are trained a little apart, and real observations of its buffer."""
+    env = make_ma_vec_env(env_id, n_envs=2, seed=0)
+    model = cls(
+        "MlpPolicy", env, learning_starts=50, batch_size=50, buffer_size=1000, tau=0.05, train_freq=5, seed=0,
+        device="cpu", share_parameters=share_parameters, policy_kwargs=policy_kwargs,
+    )  # fmt: skip
+    model.learn(110)  # 6 gradient steps, from joint step 60 on
+    obs = th.as_tensor(model.replay_buffer.observations[: model.replay_buffer.pos])  # (110, n_agents, obs_dim)
+    return model, obs
+
+
+@pytest.mark.parametrize("share_parameters", [True, False], ids=["shared", "unshared"])
+@pytest.mark.parametrize(
+    "activation_fn", [th.nn.ReLU, th.nn.Tanh, th.nn.ELU], ids=lambda fn: fn.__name__
+)  # in place (ReLU, Tanh) or not
+def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activation_fn):
+    """The split first layer (observation part once, action part per candidate) computes ``Q^a(z^a, u)`` of the whole
+    network, padded action dimensions (agent_1 has 1 of 2) masked, for per-problem and for shared candidates."""
+    from sb3_ma3po.covdn.policies import CandidateScorer, Workspace
+
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, obs_dims=(3, 5), act_dims=(2, 1))
+    policy = small(COMIX, env, share_parameters=share_parameters, policy_kwargs={"activation_fn": activation_fn}).policy
+    th.manual_seed(0)
+    for net in (policy.q_net, policy.q_net_target):
+        for p in net.parameters():
+            p.data.normal_(0.0, 0.5)  # agent biases, per-agent weights and all: nothing zero, online != target
+    obs = th.randn(7, 4, 2, 5)  # (..., n_agents, obs_dim), two leading dims
+    candidates = th.rand(2, 28, 16, 2) * 2 - 1  # (n_agents, n_obs, n_samples, act_dim), agent-major
+    for target in (False, True):
+        q_net = policy.q_net_target if target else policy.q_net
+        with th.no_grad():
+            scorer = CandidateScorer(q_net, obs, policy.action_mask, Workspace())
+            assert scorer.problem_shape == (2, 28, 2)
+            per_problem = scorer(candidates).clone()
+            shared = scorer(candidates[0, 0]).clone()  # (n_samples, act_dim) for every agent and observation
+            flat_obs = obs.reshape(28, 2, 5).transpose(0, 1).unsqueeze(2).expand(2, 28, 16, 5)  # agent-major too
+            expected = policy.agent_q(flat_obs.transpose(0, 2), candidates.transpose(0, 2), target).transpose(0, 2)
+            expected_shared = policy.agent_q(
+                flat_obs.transpose(0, 2), candidates[0, 0].expand(2, 28, 16, 2).transpose(0, 2), target
+            ).transpose(0, 2)
+        th.testing.assert_close(per_problem, expected, rtol=1e-5, atol=1e-5)
+        th.testing.assert_close(shared, expected_shared, rtol=1e-5, atol=1e-5)
+        assert per_problem.std() > 0.1  # the values do depend on the candidates
+        # a padded action dimension changes nothing
+        padded = candidates.clone()
+        padded[1, ..., 1] = 5.0
+        with th.no_grad():
+            th.testing.assert_close(scorer(padded)[1], per_problem[1])
+
+
+@pytest.mark.parametrize("share_parameters", [True, False], ids=["shared", "unshared"])
+@pytest.mark.parametrize(
+    ("cls", "env_id"),
+    [(COVDN, "PredatorPrey-3a"), (COMIX, "MaMuJoCo-Hopper-3x1"), (COVDN, MultiAgentTestEnv)],
+    ids=["covdn-predator-prey", "comix-hopper", "covdn-padded-actions"],
+)
+def test_batched_cem_greedy_actions_are_the_old_computations(cls, env_id, share_parameters):
+    """Greedy actions of the batched CEM equal those of the computation it replaced (the whole Q-network on the
+    observation concatenated to every candidate) on real observations, online and target networks.
+
+    The two round their Q-values differently (~1e-7), so where two candidates tie within rounding the CEM may
+    choose the other one: at the last argmax (near the optimum ``Q^a`` is flat; both actions then have the same
+    value) or at the elites' boundary (the 6th and 7th candidates of the first iteration; the second iteration
+    then searches a slightly different Gaussian). Measured on 57,600 problems (Hopper and predator-prey, shared
+    and unshared, 4 training stages): 15 differ by more than 1e-5, 14 last-argmax ties (values equal to 1e-6
+    relative) and one elite tie (gap 6e-8). The test allows a difference only as such a tie, in at most 1% of the
+    problems."""
+    model, obs = cem_model(cls, env_id, share_parameters)
+    policy = model.policy
+    n_elites, first = policy.cem["n_elites"], th.tanh(policy.cem_noise[0])  # the first iteration's candidates
+    for target in (False, True):
+        new = policy.greedy_scaled_actions(obs, target)
+        old = policy._greedy_scaled_actions_reference(obs, target)
+        assert new.shape == old.shape == (*obs.shape[:-1], policy.act_dim)
+        differ = (new - old).abs().amax(-1) > 1e-5  # (n_obs, n_agents)
+        assert differ.float().mean() <= 0.01, differ.sum()
+        with th.no_grad():
+            q_new, q_old = policy.agent_q(obs, new, target), policy.agent_q(obs, old, target)
+            n = len(first)
+            first_scores = policy.agent_q(obs.expand(n, *obs.shape), first[:, None, None].expand(n, *new.shape), target)
+        last_tie = th.isclose(q_new, q_old, rtol=1e-5, atol=1e-6)
+        ranked = first_scores.sort(dim=0, descending=True).values
+        elite_tie = ranked[n_elites - 1] - ranked[n_elites] <= 1e-5 * ranked.abs().amax(0) + 1e-6
+        assert (~differ | last_tie | elite_tie).all(), (new - old)[differ & ~last_tie & ~elite_tie]
+        # the last call's buffers were the largest: a smaller batch afterwards gets the same actions
+        np.testing.assert_allclose(policy.greedy_scaled_actions(obs[:5], target).numpy(), new[:5].numpy(), atol=1e-6)
+    assert not th.allclose(policy.greedy_scaled_actions(obs), policy.greedy_scaled_actions(obs, target=True))
 
 
 @pytest.mark.parametrize("cls", [COVDN, COMIX])

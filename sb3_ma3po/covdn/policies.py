@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import torch as th
@@ -9,9 +10,10 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_ma3po.common.off_policy.cem import cem_argmax, cem_noise
+from sb3_ma3po.common.off_policy.cem import _cem_argmax_reference, cem_argmax, cem_noise
 from sb3_ma3po.common.off_policy.mixers import VDNMixer
 from sb3_ma3po.common.off_policy.policies import OffPolicyTeamPolicy, frozen_copy
+from sb3_ma3po.common.torch_layers import AgentLinear, AgentMLP
 
 
 class CEMQPolicy(OffPolicyTeamPolicy):
@@ -52,6 +54,7 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         self.cem = {"n_samples": cem_samples, "n_elites": cem_elites, "n_iterations": cem_iterations}
         # fixed CEM draws (saved with the model): greedy actions are a function of the observation alone
         self.register_buffer("cem_noise", cem_noise(cem_iterations, cem_samples, self.act_dim))
+        self._cem_workspace = Workspace()  # the CEM's scratch buffers (not saved)
         self.q_net = self.agent_mlp(self.obs_dim + self.act_dim, 1, self.net_arch)
         self.mixer: nn.Module = VDNMixer() if mixer == "vdn" else self.qmix_mixer()
         self.q_net_target, self.mixer_target = frozen_copy(self.q_net), frozen_copy(self.mixer)
@@ -78,14 +81,143 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         return mixer(self.agent_q(obs, actions, target), states)
 
     def greedy_scaled_actions(self, obs: th.Tensor, target: bool = False) -> th.Tensor:
+        """Every agent's CEM-argmax of its own ``Q^a(z^a, ·)``, all agents and observations in one batch (see
+        :class:`CandidateScorer`): ``(..., n_agents, act_dim)`` for ``(..., n_agents, obs_dim)`` observations.
+
+        :param obs: ``(..., n_agents, obs_dim)`` observations
+        :param target: of the target Q-network
+        :return: ``(..., n_agents, act_dim)`` greedy actions in ``[-1, 1]``
+        """
+        with th.no_grad():
+            q_net = self.q_net_target if target else self.q_net
+            scorer = CandidateScorer(q_net, obs, self.action_mask, self._cem_workspace)
+            best = cem_argmax(scorer, scorer.problem_shape, self.cem_noise, n_elites=self.cem["n_elites"])
+            return scorer.unflatten(best)
+
+    def _greedy_scaled_actions_reference(self, obs: th.Tensor, target: bool = False) -> th.Tensor:
+        """:meth:`greedy_scaled_actions` as it was computed before :class:`CandidateScorer`: the whole Q-network on
+        the observation concatenated to every candidate. The reference of the tests and of ``scripts/bench_cem.py``.
+
+        :param obs: ``(..., n_agents, obs_dim)`` observations
+        :param target: of the target Q-network
+        :return: ``(..., n_agents, act_dim)`` greedy actions in ``[-1, 1]``
+        """
         expanded = obs.unsqueeze(0)
         with th.no_grad():
-            return cem_argmax(
+            return _cem_argmax_reference(
                 lambda candidates: self.agent_q(expanded.expand(candidates.shape[0], *obs.shape), candidates, target),
                 (*obs.shape[:-1], self.act_dim),
                 self.cem_noise,
                 n_elites=self.cem["n_elites"],
             )
+
+
+class Workspace:
+    """Scratch buffers kept from one call to the next, so that the CEM's large intermediate tensors (every candidate
+    of every agent and observation, times the hidden width) are not allocated, and their pages not faulted in
+    anew, every iteration of every call. A slot grows to the largest size asked of it and hands out views of its
+    front; a view is valid until the next :meth:`get` of its slot. Not for concurrent use from several threads.
+    """
+
+    def __init__(self) -> None:
+        self._slots: dict[int, th.Tensor] = {}
+
+    def get(self, slot: int, shape: tuple[int, ...], like: th.Tensor) -> th.Tensor:
+        """A contiguous tensor of ``shape`` (uninitialised) in buffer ``slot``.
+
+        :param slot: which buffer
+        :param shape: the tensor's shape
+        :param like: gives dtype and device
+        :return: a view of the buffer
+        """
+        numel = math.prod(shape)
+        buffer = self._slots.get(slot)
+        if buffer is None or buffer.numel() < numel or buffer.dtype != like.dtype or buffer.device != like.device:
+            buffer = self._slots[slot] = th.empty(numel, dtype=like.dtype, device=like.device)
+        return buffer[:numel].view(shape)
+
+
+class CandidateScorer:
+    """Scores CEM candidates of every agent and observation with a per-agent Q-network, reusing the observation.
+
+    ``Q^a(z, u)``'s first layer is linear in the concatenation ``[z; u]``: ``W [z; u] + b = (W_z z + b) + W_u u``.
+    The observation part ``W_z z + b`` (with the agent bias of shared parameters) is computed once per
+    (observation, agent); the candidates' part ``W_u u`` for all candidates of all agents and observations in one
+    batched product, and every further layer is one product over all of them, written into the ``workspace``'s
+    two alternating buffers, activations in place: no observation is copied per candidate, nothing loops over
+    agents or samples, and nothing large is allocated. The action mask (padded action dimensions) is folded into
+    ``W_u``. Inference only (``out=`` products: call under ``torch.no_grad()``).
+
+    Problems are laid out agent-major, ``(n_agents, n_obs, ...)``, so that the per-agent weights of unshared
+    parameters apply as one ``bmm`` over agents.
+
+    :param q_net: the per-agent Q-network on ``[z; u]``, output size 1 (its first module the first linear layer)
+    :param obs: ``(..., n_agents, obs_dim)`` observations
+    :param action_mask: ``(n_agents, act_dim)``: 1 for an agent's own action dimensions, 0 for padded ones
+    :param workspace: scratch buffers; the scores returned are valid until the next call
+    """
+
+    def __init__(self, q_net: AgentMLP, obs: th.Tensor, action_mask: th.Tensor, workspace: Workspace):
+        first, *rest = q_net.net
+        if not isinstance(first, AgentLinear):
+            raise TypeError(f"The Q-network's first module must be an AgentLinear, got {type(first).__name__}.")
+        self.lead_shape = obs.shape[:-2]
+        n_agents, obs_dim = obs.shape[-2:]
+        act_dim = action_mask.shape[-1]
+        obs = obs.reshape(-1, n_agents, obs_dim).transpose(0, 1)  # (n_agents, n_obs, obs_dim)
+        self.problem_shape = (n_agents, obs.shape[1], act_dim)
+        if first.share_parameters:  # weight (hidden, obs_dim + act_dim)
+            self.obs_part = nn.functional.linear(obs, first.weight[:, :obs_dim], first.bias)
+            if first.agent_bias is not None:
+                self.obs_part += first.agent_bias.unsqueeze(1)
+            action_weight = first.weight[:, obs_dim:].t()  # (act_dim, hidden), per agent once masked below
+        else:  # weight (n_agents, obs_dim + act_dim, hidden)
+            self.obs_part = th.baddbmm(first.bias.unsqueeze(1), obs, first.weight[:, :obs_dim])
+            action_weight = first.weight[:, obs_dim:]
+        self.action_weight = action_weight * action_mask.unsqueeze(-1)  # (n_agents, act_dim, hidden)
+        self.rest, self.workspace = rest, workspace
+
+    def __call__(self, candidates: th.Tensor) -> th.Tensor:
+        """``Q^a`` of every candidate, ``(n_agents, n_obs, n_samples)``.
+
+        :param candidates: ``(n_agents, n_obs, n_samples, act_dim)`` actions in ``[-1, 1]``, or ``(n_samples,
+            act_dim)`` the same for every agent and observation
+        :return: ``(n_agents, n_obs, n_samples)`` scores, a view of the workspace
+        """
+        n_agents, n_obs, act_dim = self.problem_shape
+        n_samples = candidates.shape[-2]
+        rows = n_obs * n_samples
+        x = self.workspace.get(0, (n_agents, rows, self.obs_part.shape[-1]), candidates)
+        if candidates.dim() == 2:  # W_u u once per agent and candidate, added to every observation's part
+            action_part = th.matmul(candidates, self.action_weight)  # (n_agents, n_samples, hidden)
+            th.add(self.obs_part.unsqueeze(2), action_part.unsqueeze(1), out=x.view(n_agents, n_obs, n_samples, -1))
+        else:
+            th.bmm(candidates.reshape(n_agents, rows, act_dim), self.action_weight, out=x)
+            x.view(n_agents, n_obs, n_samples, -1).add_(self.obs_part.unsqueeze(2))
+        slot = 1
+        for module in self.rest:
+            if isinstance(module, AgentLinear):
+                y = self.workspace.get(slot, (n_agents, rows, module.bias.shape[-1]), x)
+                if module.share_parameters:
+                    th.addmm(module.bias, x.view(-1, x.shape[-1]), module.weight.t(), out=y.view(-1, y.shape[-1]))
+                else:
+                    th.baddbmm(module.bias.unsqueeze(1), x, module.weight, out=y)
+                x, slot = y, 1 - slot
+            elif isinstance(module, nn.ReLU):
+                x = x.relu_()
+            elif isinstance(module, nn.Tanh):
+                x = x.tanh_()
+            else:
+                x = module(x)
+        return x.view(n_agents, n_obs, n_samples)
+
+    def unflatten(self, actions: th.Tensor) -> th.Tensor:
+        """Back from the agent-major layout: ``(n_agents, n_obs, act_dim)`` → ``(..., n_agents, act_dim)``.
+
+        :param actions: ``(n_agents, n_obs, act_dim)`` actions
+        :return: ``(..., n_agents, act_dim)`` in the observations' layout
+        """
+        return actions.transpose(0, 1).reshape(*self.lead_shape, *actions.shape[::2])
 
 
 MlpPolicy = CEMQPolicy
