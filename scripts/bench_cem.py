@@ -1,0 +1,156 @@
+"""COVDN's and COMIX's cross-entropy method (CEM): the batched CEM against the computation it replaced, in one invocation.
+
+Every gradient step of COVDN / COMIX finds the target's greedy actions by CEM (64 candidates, 6 elites, 2 iterations:
+the target Q-network on 64 x 2 candidates for every agent of every sample of the batch), and acting does the same for
+the rollout's observations. ``new`` is :meth:`CEMQPolicy.greedy_scaled_actions
+<sb3_ma3po.covdn.policies.CEMQPolicy.greedy_scaled_actions>` (the observation's part of the first layer once per
+(sample, agent), all candidates of all agents and samples in one product per layer, in reused buffers); ``old`` is
+the computation it replaced, kept as ``CEMQPolicy._greedy_scaled_actions_reference`` (the whole Q-network on the
+observation concatenated to every candidate). Both run on the same model, swapped in for each timing.
+
+FACMAC's settings: batch 100, two hidden layers of 64, 64 / 6 / 2; ``--n-envs`` copies act (FACMAC: 1). Figures are
+ms of this process' CPU time (``time.process_time``) per gradient step (``model.train``, everything included: replay
+sampling, the target's CEM, the loss, backward, Adam, Polyak), the minor page faults of a gradient step, ms per CEM
+of a batch's next observations on the target network (the CEM part of a step alone) and per acting call (the
+greedy actions of the copies' observations). Each round times both, in an order that alternates between rounds; a
+ratio is the median of the per-round ratios, so machine noise hits both alike.
+
+The old computation's cost swings with the page faults: its large temporaries are allocated afresh every iteration
+and, when the allocator has handed their memory back to the system, faulted in again page by page (the column
+shows how many); the new one reuses its buffers. Without faults the floor of both is the 64 x 64 hidden layer on
+64 x 2 candidates of every agent of every sample (157M multiply-adds a step for 3 agents), which the new one cannot
+avoid either.
+
+    python scripts/bench_cem.py                          # Hopper 3x1 and predator-prey, COVDN and COMIX
+    python scripts/bench_cem.py --rounds 11 --steps 20
+    python scripts/bench_cem.py --threads 2              # torch's intra-op threads (default 1, as bench_algos)
+
+One torch thread by default: on a machine shared with other work a second thread mostly waits for a core (and its
+spinning counts as CPU time), so multi-threaded figures say more about the load than about the code.
+
+Target (throughput issue, part 4): gradient steps >= 3x faster, greedy actions unchanged within float rounding
+(``tests/test_baselines.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+from collections.abc import Callable
+from functools import partial
+
+import numpy as np
+import torch as th
+
+from sb3_ma3po import COMIX, COVDN, make_ma_vec_env
+
+ALGOS = {"covdn": COVDN, "comix": COMIX}
+
+
+def build(algo: str, env_id: str, args: argparse.Namespace):
+    """A model with FACMAC's settings and a buffer of ``--learning-starts`` random joint transitions.
+
+    :param algo: ``"covdn"`` or ``"comix"``
+    :param env_id: a registered env id
+    :param args: the command line
+    :return: the model and a tensor of the copies' observations ``(n_envs, n_agents, obs_dim)``
+    """
+    env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=args.seed)
+    model = ALGOS[algo](
+        "MlpPolicy", env, learning_starts=args.learning_starts, batch_size=args.batch_size, buffer_size=100_000,
+        seed=args.seed, device="cpu", policy_kwargs=dict(net_arch=[64, 64], cem_samples=64, cem_elites=6, cem_iterations=2),
+    )  # fmt: skip
+    model.learn(args.learning_starts)  # random actions: fills the buffer, no training yet
+    obs = th.as_tensor(env.reset(), dtype=th.float32).reshape(args.n_envs, env.n_agents, -1)
+    return model, obs
+
+
+def timed(function: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """ms of CPU time and page faults per call of ``function``, over ``repeats`` calls.
+
+    :param function: what to time
+    :param repeats: calls
+    :return: ms per call, minor page faults per call
+    """
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    start = time.process_time()
+    for _ in range(repeats):
+        function()
+    elapsed = time.process_time() - start
+    return elapsed / repeats * 1e3, (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / repeats
+
+
+def run(algo: str, env_id: str, args: argparse.Namespace) -> dict[str, dict[str, list[float]]]:
+    """Interleaved rounds of old and new: ms per gradient step, its page faults, ms per CEM of a batch's next
+    observations (the target's, as in the step) and per acting call.
+
+    :param algo: ``"covdn"`` or ``"comix"``
+    :param env_id: a registered env id
+    :param args: the command line
+    :return: ``{"step" | "faults" | "cem" | "act": {"old" | "new": [per round]}}``
+    """
+    model, obs = build(algo, env_id, args)
+    policy = model.policy
+    next_obs = model.replay_buffer.sample(args.batch_size).next_observations
+    greedy = {"new": policy.greedy_scaled_actions, "old": policy._greedy_scaled_actions_reference}
+    results: dict[str, dict[str, list[float]]] = {key: {"old": [], "new": []} for key in ("step", "faults", "cem", "act")}
+    for variant in greedy.values():  # warm up both
+        policy.greedy_scaled_actions = variant
+        model.train(gradient_steps=2, batch_size=args.batch_size)
+        variant(obs)
+    for round_ in range(args.rounds):
+        for name in ("old", "new") if round_ % 2 == 0 else ("new", "old"):
+            policy.greedy_scaled_actions = variant = greedy[name]
+            ms, faults = timed(lambda: model.train(gradient_steps=1, batch_size=args.batch_size), args.steps)
+            results["step"][name].append(ms)
+            results["faults"][name].append(faults)
+            results["cem"][name].append(timed(partial(variant, next_obs, target=True), args.steps)[0])
+            results["act"][name].append(timed(partial(variant, obs), args.acts)[0])
+    return results
+
+
+def cells(runs: dict[str, list[float]]) -> list[str]:
+    """Table cells: the median old and new ms, and the median of the per-round ratios old / new.
+
+    :param runs: ``{"old" | "new": [ms per round]}``
+    :return: three cells
+    """
+    old, new = np.array(runs["old"]), np.array(runs["new"])
+    return [f"{np.median(old):.2f}", f"{np.median(new):.2f}", f"{np.median(old / new):.2f}x"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
+    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
+    parser.add_argument("--batch-size", type=int, default=100, help="joint transitions per gradient step (FACMAC: 100)")
+    parser.add_argument("--n-envs", type=int, default=1, help="env copies acting (FACMAC: 1)")
+    parser.add_argument("--learning-starts", type=int, default=1000, help="random joint transitions in the buffer")
+    parser.add_argument("--rounds", type=int, default=11)
+    parser.add_argument("--steps", type=int, default=10, help="gradient steps per round and variant")
+    parser.add_argument("--acts", type=int, default=50, help="acting calls per round and variant")
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+
+    print(
+        f"batch_size={args.batch_size} n_envs={args.n_envs} net_arch=[64, 64] CEM 64/6/2 rounds={args.rounds} "
+        f"steps={args.steps} acts={args.acts} threads={args.threads}; ms of CPU time, medians over rounds\n"
+    )
+    print(
+        "| env | algorithm | gradient step old ms | new ms | ratio | page faults/step old | new "
+        "| target CEM old ms | new ms | ratio | acting call old ms | new ms | ratio |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for env_id in args.envs:
+        for algo in args.algos:
+            results = run(algo, env_id, args)
+            faults = [f"{np.median(results['faults'][name]):.0f}" for name in ("old", "new")]
+            row = [env_id, algo, *cells(results["step"]), *faults, *cells(results["cem"]), *cells(results["act"])]
+            print("| " + " | ".join(row) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
