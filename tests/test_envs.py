@@ -10,7 +10,10 @@ import gymnasium
 import mujoco
 import numpy as np
 import pytest
+from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from gymnasium.envs.registration import parse_env_id
+from gymnasium.error import ResetNeeded
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from gymnasium_robotics import mamujoco_v1
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
 from gymnasium_robotics.envs.multiagent_mujoco.obsk import Node, get_parts_and_edges
@@ -25,6 +28,7 @@ from sb3_ma3po.envs import (
     registered_env_ids,
 )
 from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
+from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 
@@ -71,12 +75,28 @@ def assert_bit_identical(ours, reference, what: str) -> None:
     assert ours.tobytes() == reference.tobytes(), f"{what}: equal values, different bits (signed zeros or NaN payloads)"
 
 
+def assert_same_value(ours, reference, what: str) -> None:
+    """The same type and the same bits (arrays: dtype, shape and bytes; numpy scalars: bytes; others: ==)."""
+    assert type(ours) is type(reference), f"{what}: {type(ours).__name__} instead of {type(reference).__name__}"
+    if isinstance(reference, (np.ndarray, np.generic)):
+        assert_bit_identical(ours, reference, what)
+    else:
+        assert ours == reference or (ours != ours and reference != reference), f"{what}: {ours!r} != {reference!r}"
+
+
 def assert_same_infos(ours: dict, reference: dict) -> None:
-    assert ours.keys() == reference.keys()
+    """Every agent's info: the same keys in the same order, each value of the same type with the same bits."""
+    assert list(ours) == list(reference)
     for agent in reference:
-        assert ours[agent].keys() == reference[agent].keys()
+        assert list(ours[agent]) == list(reference[agent]), f"info keys of {agent}"
         for key, value in reference[agent].items():
-            np.testing.assert_array_equal(ours[agent][key], value, err_msg=f"info[{agent!r}][{key!r}]")
+            assert_same_value(ours[agent][key], value, f"info[{agent!r}][{key!r}]")
+
+
+def assert_same_agent_values(ours: dict, reference: dict, what: str) -> None:
+    assert list(ours) == list(reference), what
+    for agent, value in reference.items():
+        assert_same_value(ours[agent], value, f"{what} of {agent}")
 
 
 def pin_tie_order(reference: MultiAgentMujocoEnv, ours: MultiAgentMujocoEnv) -> None:
@@ -98,8 +118,40 @@ def pin_tie_order(reference: MultiAgentMujocoEnv, ours: MultiAgentMujocoEnv) -> 
             ref_k_dict[depth] = [by_key[key(node)] for node in nodes]
 
 
+def random_actions(env: MultiAgentMujocoEnv, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    return {a: rng.uniform(-1.0, 1.0, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+
+
+def assert_same_reset(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, seed: int | None, what: str) -> None:
+    observations, infos = ours.reset(seed=seed)
+    ref_observations, ref_infos = reference.reset(seed=seed)
+    for agent in reference.possible_agents:
+        assert_bit_identical(observations[agent], ref_observations[agent], f"{what}: observation of {agent}")
+    assert_same_infos(infos, ref_infos)
+    assert_bit_identical(ours.state(), reference.state(), f"{what}: state()")
+
+
+def assert_same_step(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, actions: dict, what: str) -> str | None:
+    """Step both with ``actions``; everything they return (and ``state()``) must be bit-identical, of the same
+    types. Returns how the episode ended ("terminated", "truncated") or ``None``."""
+    observations, rewards, terminations, truncations, infos = ours.step(actions)
+    ref_observations, ref_rewards, ref_terminations, ref_truncations, ref_infos = reference.step(actions)
+    for agent in reference.possible_agents:
+        assert_bit_identical(observations[agent], ref_observations[agent], f"{what}: observation of {agent}")
+    assert_same_agent_values(rewards, ref_rewards, f"{what}: reward")
+    assert_same_agent_values(terminations, ref_terminations, f"{what}: termination")
+    assert_same_agent_values(truncations, ref_truncations, f"{what}: truncation")
+    assert_same_infos(infos, ref_infos)
+    assert_bit_identical(ours.state(), reference.state(), f"{what}: state()")
+    assert ours.agents == reference.agents
+    if reference.agents:
+        return None
+    return "terminated" if any(ref_terminations.values()) else "truncated"
+
+
 def run_lockstep(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, n_steps: int, seed: int = 3) -> collections.Counter:
-    """Step both envs with the same seeds and actions; everything they return must be bit-identical."""
+    """Step both envs with the same seeds and actions through episode ends; everything they return must be
+    bit-identical. Returns how many episodes ended by termination and by truncation."""
     assert ours.possible_agents == reference.possible_agents
     for agent in reference.possible_agents:
         assert ours.observation_space(agent) == reference.observation_space(agent)
@@ -109,29 +161,12 @@ def run_lockstep(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, n_steps: int
     rng = np.random.default_rng(seed)
     ends: collections.Counter = collections.Counter()
     for episode_seed in (seed, None):
-        observations, infos = ours.reset(seed=episode_seed)
-        ref_observations, ref_infos = reference.reset(seed=episode_seed)
-        for agent in reference.possible_agents:
-            assert_bit_identical(observations[agent], ref_observations[agent], f"reset observation of {agent}")
-        assert_same_infos(infos, ref_infos)
-        assert_bit_identical(ours.state(), reference.state(), "state() after reset")
+        assert_same_reset(ours, reference, episode_seed, "reset")
         for t in range(n_steps):
-            actions = {a: rng.uniform(-1.0, 1.0, reference.action_space(a).shape).astype(np.float32) for a in reference.agents}
-            observations, rewards, terminations, truncations, infos = ours.step(actions)
-            ref_observations, ref_rewards, ref_terminations, ref_truncations, ref_infos = reference.step(actions)
-            for agent in reference.possible_agents:
-                assert_bit_identical(observations[agent], ref_observations[agent], f"step {t}: observation of {agent}")
-            assert rewards == ref_rewards and terminations == ref_terminations and truncations == ref_truncations
-            assert_same_infos(infos, ref_infos)
-            assert_bit_identical(ours.state(), reference.state(), f"step {t}: state()")
-            assert ours.agents == reference.agents
-            if not reference.agents:
-                ends["terminated" if any(ref_terminations.values()) else "truncated"] += 1
-                observations, infos = ours.reset()
-                ref_observations, ref_infos = reference.reset()
-                for agent in reference.possible_agents:
-                    assert_bit_identical(observations[agent], ref_observations[agent], f"auto-reset observation of {agent}")
-                assert_bit_identical(ours.state(), reference.state(), "state() after a reset")
+            end = assert_same_step(ours, reference, random_actions(reference, rng), f"step {t}")
+            if end is not None:
+                ends[end] += 1
+                assert_same_reset(ours, reference, None, f"reset after step {t}")
     return ends
 
 
@@ -151,9 +186,14 @@ _UPSTREAM_BROKEN = pytest.mark.xfail(
     reason="Gymnasium-Robotics' CoupledHalfCheetah indexes data.ten_J as a dense (ntendon, nv) matrix; MuJoCo 4 "
     "stores it sparse (shape (6,)), so the stock env fails to build. When this passes, it is covered.",
 )
+# The robots whose single-agent step is sb3_ma3po's exact fast one (ManySegmentAnt is Ant-v5 on another model).
+_FAST_STEP = {"Hopper", "Walker2d", "HalfCheetah", "Ant", "Humanoid", "HumanoidStandup", "ManySegmentAnt"}
 _LOCKSTEP_CASES = [
     *(pytest.param(s, c, k, id=f"{s}-{c}-obsk{k}") for s, c in _SHIPPED for k in (0, 1, 2)),
-    *(pytest.param(s, c, None, id=f"{s}-{c}-obskNone") for s, c in (("Hopper", "3x1"), ("Ant", "4x2"), ("Reacher", "2x1"))),
+    *(
+        pytest.param(s, c, None, id=f"{s}-{c}-obskNone")
+        for s, c in (("Hopper", "3x1"), ("Ant", "4x2"), ("Reacher", "2x1"), ("Walker2d", "2x3"), ("Humanoid", "9|8"))
+    ),
     *(
         pytest.param(s, None, 1, id=f"{s}-single-agent")
         for s in ("Ant", "HalfCheetah", "Hopper", "Humanoid", "HumanoidStandup", "Reacher", "Pusher", "Swimmer", "Walker2d")
@@ -172,8 +212,315 @@ def test_mamujoco_lockstep_with_gymnasium_robotics(scenario, agent_conf, agent_o
     ours = MaMuJoCoEnv(scenario, agent_conf, agent_obsk=agent_obsk, **kwargs)
     if ours.agent_obsk is not None:
         assert ours.observation_builder is not None, ours.observation_fallback_reason
+    if scenario in _FAST_STEP:
+        assert ours.single_agent_step is not None, ours.single_agent_step_fallback_reason
+    else:
+        assert ours.single_agent_step is None and "has no fast step" in ours.single_agent_step_fallback_reason
     ends = run_lockstep(ours, reference, n_steps=150 if falls else 45)
     assert ends["terminated" if falls else "truncated"] >= 1, ends
+
+
+# --- the single-agent robots' exact fast step (sb3_ma3po/envs/mamujoco_single_agent.py) ---------------------
+# Gymnasium-Robotics maps the single-agent observation onto the agents' categories when it builds the env; that
+# mapping fails for the default categories once cinert / cvel / qfrc_actuator / cfrc_ext are left out of the
+# single-agent observation, so those cases observe qpos and qvel only.
+_QPOS_QVEL = [["qpos", "qvel"], ["qpos"], ["qpos"]]
+# Every argument of the six v5 robots at a value other than its default, over two or three cases per robot and
+# every agent_obsk; the ints, the np.float32, a one-sided clip range and a body named by string or number also
+# check that the fast step's values keep gymnasium's types. (scenario, agent_conf, agent_obsk, how episodes end, kwargs)
+_FAST_KWARGS = [
+    ("Hopper", "3x1", 0, "terminated", dict(
+        forward_reward_weight=2, ctrl_cost_weight=0.5, healthy_reward=3, healthy_state_range=(-5.0, 5.0),
+        healthy_z_range=(0.9, 1.5), healthy_angle_range=(-0.3, 0.3), reset_noise_scale=0.1, frame_skip=2)),
+    ("Hopper", "3x1", 2, "truncated", dict(
+        terminate_when_unhealthy=False, exclude_current_positions_from_observation=False, max_episode_steps=60,
+        disable_env_checker=True)),
+    ("Hopper", "3x1", None, "terminated", dict(healthy_reward=0.5, ctrl_cost_weight=np.float32(0.01))),
+    ("Walker2d", "2x3", 1, "terminated", dict(
+        forward_reward_weight=0.5, ctrl_cost_weight=np.float32(0.01), healthy_reward=2, healthy_z_range=(0.9, 1.8),
+        healthy_angle_range=(-0.5, 0.5), reset_noise_scale=0.05, frame_skip=3)),
+    ("Walker2d", "2x3", None, "truncated", dict(
+        terminate_when_unhealthy=False, exclude_current_positions_from_observation=False, max_episode_steps=60)),
+    ("HalfCheetah", "6x1", 2, "truncated", dict(
+        forward_reward_weight=3.0, ctrl_cost_weight=0.2, reset_noise_scale=0.3, frame_skip=3, max_episode_steps=30)),
+    ("HalfCheetah", "2x3", 0, "truncated", dict(exclude_current_positions_from_observation=False, max_episode_steps=30)),
+    ("Ant", "4x2", 1, "terminated", dict(
+        forward_reward_weight=2, ctrl_cost_weight=0.1, contact_cost_weight=5e-3, healthy_reward=2, main_body="torso",
+        healthy_z_range=(0.3, 0.9), contact_force_range=(-0.5, 0.5), reset_noise_scale=0.2)),
+    ("Ant", "2x4", 2, "truncated", dict(
+        contact_force_range=(-0.5, None), main_body=2, terminate_when_unhealthy=False,
+        exclude_current_positions_from_observation=False, max_episode_steps=60)),
+    ("Ant", "4x2", 0, "terminated", dict(include_cfrc_ext_in_observation=False, local_categories=_QPOS_QVEL[:1])),
+    ("Humanoid", "9|8", 0, "terminated", dict(
+        forward_reward_weight=2.0, ctrl_cost_weight=0.2, contact_cost_weight=5e-5, contact_cost_range=(-np.inf, 0.05),
+        healthy_reward=3.0, healthy_z_range=(1.1, 1.9), reset_noise_scale=0.05)),
+    ("Humanoid", "9|8", 2, "truncated", dict(
+        terminate_when_unhealthy=False, exclude_current_positions_from_observation=False,
+        include_cinert_in_observation=False, include_cvel_in_observation=False, include_qfrc_actuator_in_observation=False,
+        include_cfrc_ext_in_observation=False, local_categories=_QPOS_QVEL, max_episode_steps=40)),
+    ("HumanoidStandup", "9|8", 1, "truncated", dict(
+        uph_cost_weight=2.0, ctrl_cost_weight=0.2, impact_cost_weight=5e-5, impact_cost_range=(-np.inf, 0.05),
+        reset_noise_scale=0.05, max_episode_steps=30)),
+    ("HumanoidStandup", "9|8", None, "truncated", dict(
+        exclude_current_positions_from_observation=False, include_cinert_in_observation=False,
+        include_cvel_in_observation=False, include_qfrc_actuator_in_observation=False,
+        include_cfrc_ext_in_observation=False, frame_skip=3, max_episode_steps=30)),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "scenario, agent_conf, agent_obsk, ending, kwargs",
+    [pytest.param(*case, id=f"{case[0]}-{case[1]}-obsk{case[2]}-{i}") for i, case in enumerate(_FAST_KWARGS)],
+)
+def test_fast_step_lockstep_with_non_default_arguments(scenario, agent_conf, agent_obsk, ending, kwargs):
+    """The fast step reads every argument from the env: with any of them changed it still returns gymnasium's
+    rewards, ends, infos and observation bit for bit (and type for type)."""
+    ours = MaMuJoCoEnv(scenario, agent_conf, agent_obsk=agent_obsk, **kwargs)
+    assert ours.single_agent_step is not None, ours.single_agent_step_fallback_reason
+    reference = mamujoco_v1.parallel_env(scenario, agent_conf, agent_obsk=agent_obsk, **kwargs)
+    ends = run_lockstep(ours, reference, n_steps=70)
+    assert ends[ending] >= 1 and sum(ends.values()) == ends[ending], ends
+
+
+def _change_the_robot(env: MultiAgentMujocoEnv) -> None:
+    """What a user may change between steps: a parameter, the time step, a body's mass, the state, the main body."""
+    robot = env.single_agent_env.unwrapped
+    robot._ctrl_cost_weight = 0.3
+    robot._forward_reward_weight = 0.7
+    robot.model.opt.timestep *= 0.5
+    robot.model.body_mass[2] *= 1.5
+    robot.set_state(robot.data.qpos + 0.01, robot.data.qvel - 0.1)
+    if hasattr(robot, "_main_body"):
+        robot._main_body = 3  # aux_1, a body off the torso's centre
+    if hasattr(robot, "_contact_force_range"):
+        robot._contact_force_range = (-0.3, 0.2)
+    if hasattr(robot, "_include_cvel_in_observation"):
+        robot._include_cvel_in_observation = False
+
+
+@pytest.mark.parametrize("scenario, agent_conf", [("Humanoid", "9|8"), ("Ant", "4x2"), ("Hopper", "3x1")])
+def test_fast_step_follows_changes_between_steps(scenario, agent_conf):
+    """Parameters are read every step, MjModel's time step through the model, and Humanoid's mass centre (kept
+    from one step to the next) is recomputed once its inputs' bytes change: after the change both envs agree."""
+    ours, reference = MaMuJoCoEnv(scenario, agent_conf), mamujoco_v1.parallel_env(scenario, agent_conf)
+    pin_tie_order(reference, ours)
+    rng = np.random.default_rng(0)
+    assert_same_reset(ours, reference, 0, "reset")
+    for t in range(8):
+        assert assert_same_step(ours, reference, random_actions(reference, rng), f"step {t}") is None
+    before = ours.step(random_actions(reference, np.random.default_rng(1)))  # what the unchanged robot does
+    reference.step(random_actions(reference, np.random.default_rng(1)))
+    _change_the_robot(ours)
+    _change_the_robot(reference)
+    after = assert_same_step_returning(ours, reference, random_actions(reference, np.random.default_rng(1)))
+    info_before, info_after = before[4]["agent_0"], after[4]["agent_0"]
+    assert info_after["x_velocity"] != info_before["x_velocity"] and info_after["reward_ctrl"] != info_before["reward_ctrl"]
+    for t in range(5):
+        assert_same_step(ours, reference, random_actions(reference, rng), f"step {t} after the change")
+
+
+def assert_same_step_returning(ours: MaMuJoCoEnv, reference: MultiAgentMujocoEnv, actions: dict) -> tuple:
+    """Like :func:`assert_same_step` (same checks), returning our env's step result."""
+    step = ours.step
+
+    def recorded(actions):
+        recorded.result = step(actions)
+        return recorded.result
+
+    ours.step = recorded
+    try:
+        assert_same_step(ours, reference, actions, "the changed step")
+    finally:
+        del ours.step
+    return recorded.result
+
+
+class _OwnHopper(HopperEnv):
+    """A subclass: it may override anything, so it keeps gymnasium's step."""
+
+
+def _own_hopper():
+    return TimeLimit(OrderEnforcing(PassiveEnvChecker(_OwnHopper())), max_episode_steps=1000)
+
+
+def _hopper_without_control_cost():
+    env = gymnasium.make("Hopper-v5")
+    env.unwrapped.control_cost = lambda action: 0.0  # replaced on the instance: the stock step calls it
+    return env
+
+
+@pytest.mark.parametrize(
+    "make_gym_env, reason",
+    [
+        (_own_hopper, "_OwnHopper is a subclass of HopperEnv"),
+        (lambda: gymnasium.wrappers.ClipAction(gymnasium.make("Hopper-v5")), "wrapper ClipAction"),
+        (_hopper_without_control_cost, "control_cost replaced on the env instance"),
+    ],
+)
+def test_fast_step_falls_back_to_gymnasiums_step(make_gym_env, reason):
+    ours = MaMuJoCoEnv("Hopper", "3x1", gym_env=make_gym_env())
+    assert ours.single_agent_step is None and reason in ours.single_agent_step_fallback_reason
+    reference = mamujoco_v1.parallel_env("Hopper", "3x1", gym_env=make_gym_env())
+    assert run_lockstep(ours, reference, n_steps=100)["terminated"] >= 1
+    if make_gym_env is _hopper_without_control_cost:  # the replaced method is what both envs used
+        assert ours.step(random_actions(ours, np.random.default_rng(0)))[4]["agent_0"]["reward_ctrl"] == -0.0
+
+
+def test_fast_step_falls_back_for_human_rendering_and_other_robots():
+    human = MaMuJoCoEnv("Hopper", "3x1", render_mode="human")  # no window opens before the first render
+    assert human.single_agent_step is None and "render_mode='human'" in human.single_agent_step_fallback_reason
+    step, reason = fast_single_agent_step(gymnasium.make("InvertedPendulum-v5"))
+    assert step is None and "InvertedPendulumEnv has no fast step" in reason
+
+
+def test_fast_step_keeps_the_wrappers_checks_and_gymnasiums_handling_of_other_actions():
+    """Before a reset it raises OrderEnforcing's ResetNeeded, the first two steps are the PassiveEnvChecker's, an
+    action that is not an array of the right shape goes to gymnasium's step, which accepts lists and tuples and
+    says what is wrong with a wrong size; TimeLimit truncates as it does."""
+    ours, stock = gymnasium.make("Walker2d-v5", max_episode_steps=7), gymnasium.make("Walker2d-v5", max_episode_steps=7)
+    step, reason = fast_single_agent_step(ours)
+    assert reason is None
+    with pytest.raises(ResetNeeded):
+        step(np.zeros(6))
+    for env in (ours, stock):
+        env.reset(seed=0)
+    actions = [np.full(6, 0.5), np.zeros(6, np.float32), [0.1, -0.2, 0.3, 0.0, 0.5, -1.0], (0.3,) * 6, np.ones(6)]
+    for t, action in enumerate(actions * 2):
+        result, expected = step(action), stock.step(action)
+        for what, value, reference in zip(("observation", "reward", "terminated", "truncated"), result, expected):
+            assert_same_value(value, reference, f"step {t}: {what}")
+        assert_same_infos({"": result[4]}, {"": expected[4]})
+        assert result[3] == (t == 6)
+        if t == 6:
+            for env in (ours, stock):
+                env.reset()
+    for env_step in (step, stock.step):
+        with pytest.raises(ValueError, match=r"Action dimension mismatch. Expected \(6,\), found \(5,\)"):
+            env_step(np.zeros(5))
+
+
+def test_fast_step_of_a_copied_env_steps_the_copy():
+    """Its cached views of MjData are rebound in a copy (views of the original's memory would step the original)."""
+    ours, reference = MaMuJoCoEnv("Humanoid", "9|8"), mamujoco_v1.parallel_env("Humanoid", "9|8")
+    rng = np.random.default_rng(0)
+    assert_same_reset(ours, reference, 1, "reset")
+    for t in range(3):
+        assert_same_step(ours, reference, random_actions(reference, rng), f"step {t}")
+    ours_copy, reference_copy = copy.deepcopy(ours), copy.deepcopy(reference)
+    for t in range(10):
+        assert_same_step(ours_copy, reference_copy, random_actions(reference, rng), f"copy's step {t}")
+    for t in range(3):  # the originals did not move meanwhile, and go on alike
+        assert_same_step(ours, reference, random_actions(reference, rng), f"original's step {t}")
+
+
+# --- step_padded: what make_ma_vec_env's copies call ---------------------------------------------------------
+class _HalvedActionsHopper(MaMuJoCoEnv):
+    """A subclass with its own action map: step_padded must go through it (as step does)."""
+
+    def map_local_actions_to_global_action(self, actions):
+        return 0.5 * super().map_local_actions_to_global_action(actions)
+
+
+@pytest.mark.parametrize(
+    "env_class, scenario, agent_conf",
+    [
+        (MaMuJoCoEnv, "Hopper", "3x1"),
+        (MaMuJoCoEnv, "Humanoid", "9|8"),
+        (MaMuJoCoEnv, "Ant", "2x4d"),
+        (_HalvedActionsHopper, "Hopper", "3x1"),
+    ],
+)
+def test_step_padded_is_step_with_rows(env_class, scenario, agent_conf):
+    """step_padded takes the global action from padded rows and gathers the observations into rows, zero-padded:
+    the same step as step with the rows' actions, bit for bit (a subclass's overrides included)."""
+    by_rows, by_dicts = env_class(scenario, agent_conf), env_class(scenario, agent_conf)
+    agents = by_rows.possible_agents
+    act_sizes = [by_rows.action_space(a).shape[0] for a in agents]
+    obs_sizes = [by_rows.observation_space(a).shape[0] for a in agents]
+    rng = np.random.default_rng(0)
+    by_rows.reset(seed=0)
+    by_dicts.reset(seed=0)
+    ends = 0
+    for t in range(80):
+        action_rows = rng.uniform(-1.0, 1.0, (len(agents), max(act_sizes) + 1)).astype(np.float32)
+        for k, n in enumerate(act_sizes):
+            action_rows[k, n:] = 7.0  # padding, which must not reach the env
+        observation_rows = np.full((len(agents), max(obs_sizes) + 2), np.nan)  # float64: compared bit for bit
+        result = by_rows.step_padded(action_rows, observation_rows)
+        observations, *expected = by_dicts.step({a: action_rows[k, :n] for k, (a, n) in enumerate(zip(agents, act_sizes))})
+        for k, (agent, m) in enumerate(zip(agents, obs_sizes)):
+            assert_bit_identical(observation_rows[k, :m], observations[agent], f"step {t}: row of {agent}")
+            assert not observation_rows[k, m:].any()
+        for what, ours, reference in zip(("reward", "termination", "truncation"), result, expected):
+            assert_same_agent_values(ours, reference, f"step {t}: {what}")
+        assert_same_infos(result[3], expected[3])
+        assert_bit_identical(by_rows.state(), by_dicts.state(), f"step {t}: state()")
+        if not by_dicts.agents:
+            assert not by_rows.agents
+            ends += 1
+            by_rows.reset()
+            by_dicts.reset()
+    if env_class is MaMuJoCoEnv and scenario != "Ant":  # (Ant rarely falls in 80 steps, a halved Hopper neither)
+        assert ends >= 1
+
+
+_ROBOT_IDS = [
+    "MaMuJoCo-Hopper-3x1", "MaMuJoCo-Walker2d-2x3", "MaMuJoCo-HalfCheetah-2x3", "MaMuJoCo-Ant-4x2",
+    "MaMuJoCo-Humanoid-9_8", "MaMuJoCo-HumanoidStandup-9_8",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("env_id", _ROBOT_IDS)
+def test_make_ma_vec_env_is_the_stock_env_in_float32_rows(env_id):
+    """make_ma_vec_env against Gymnasium-Robotics' own env, bit for bit: each row is the stock agent's observation
+    cast to float32 and zero-padded, its reward the stock reward in float32, its info the stock info (plus ours),
+    the states the stock state() in float32, also at and after episode ends."""
+    scenario, agent_conf = parse_mamujoco_id(env_id)
+    limit = {"max_episode_steps": 50}  # the robots that fall (Hopper, Walker2d, Humanoid) mostly terminate before
+    n_envs, seed = 2, 5
+    vec_env = make_ma_vec_env(env_id, n_envs=n_envs, seed=seed, **limit)
+    refs = [mamujoco_v1.parallel_env(scenario, agent_conf, **limit) for _ in range(n_envs)]
+    for ref, env in zip(refs, vec_env._vec.envs):
+        pin_tie_order(ref, env)
+    names, n, obs_dim = vec_env.agent_names, vec_env.n_agents, vec_env.padding.obs_dim
+    act_dims = vec_env.padding.act_dims
+
+    def rows_of(observations):
+        rows = np.zeros((n, obs_dim), dtype=np.float32)
+        for k, agent in enumerate(names):
+            rows[k, : observations[agent].shape[0]] = observations[agent]
+        return rows
+
+    obs = vec_env.reset()
+    ref_obs = [ref.reset(seed=seed + c)[0] for c, ref in enumerate(refs)]
+    rng = np.random.default_rng(0)
+    kinds: collections.Counter = collections.Counter()  # episode ends by truncation (True) and termination (False)
+    for t in range(120):
+        for c, ref in enumerate(refs):
+            assert_bit_identical(obs[c * n : (c + 1) * n], rows_of(ref_obs[c]), f"step {t}: rows of copy {c}")
+            assert_bit_identical(vec_env.states[c], ref.state().astype(np.float32), f"step {t}: state of copy {c}")
+        actions = rng.uniform(-1.0, 1.0, (vec_env.num_envs, vec_env.action_space.shape[0])).astype(np.float32)
+        obs, rewards, dones, infos = vec_env.step(actions)
+        for c, ref in enumerate(refs):
+            ref_obs[c], ref_rewards, ref_terms, ref_truncs, ref_infos = ref.step(
+                {a: actions[c * n + k, : act_dims[k]] for k, a in enumerate(names)}
+            )
+            for k, agent in enumerate(names):
+                row = c * n + k
+                assert_bit_identical(rewards[row], np.float32(ref_rewards[agent]), f"step {t}: reward of row {row}")
+                assert dones[row] == (not ref.agents)
+                for key, value in ref_infos[agent].items():
+                    assert_same_value(infos[row][key], value, f"step {t}: info[{key!r}] of row {row}")
+            if not ref.agents:
+                terminal = rows_of(ref_obs[c])
+                for k, agent in enumerate(names):
+                    info = infos[c * n + k]
+                    assert_bit_identical(info["terminal_observation"], terminal[k], f"step {t}: terminal row {k}")
+                    assert_bit_identical(info["terminal_state"], ref.state().astype(np.float32), "terminal state")
+                    assert info["TimeLimit.truncated"] == (ref_truncs[agent] and not ref_terms[agent])
+                ref_obs[c] = ref.reset()[0]
+                kinds[ref_truncs[names[0]] and not ref_terms[names[0]]] += 1
+    assert sum(kinds.values()) >= 2 and kinds[scenario not in _FALLING] >= 1, kinds  # terminations where robots fall
 
 
 _CUSTOM_CATEGORIES = [

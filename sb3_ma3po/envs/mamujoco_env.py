@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium
@@ -12,6 +12,10 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
 
 from sb3_ma3po.envs.mamujoco_obs import Inexpressible, ObservationBuilder
+from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
+
+# What step_padded does without calling step: a subclass or instance overriding one of these goes through step.
+_STEP_METHODS = frozenset({"step", "map_local_actions_to_global_action", "_get_obs", "_step_single_agent_env"})
 
 # Wrappers that hand the MuJoCo env's own observation through unchanged (what gymnasium.make adds).
 _PASS_THROUGH_WRAPPERS = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
@@ -80,6 +84,11 @@ def _check_arguments(
 class MaMuJoCoEnv(MultiAgentMujocoEnv):
     """Gymnasium-Robotics' ``MultiAgentMujocoEnv``, same observations, rewards and dynamics, with:
 
+    - the single-agent robot's step (Hopper, Walker2d, HalfCheetah, Ant, Humanoid, HumanoidStandup) by
+      :mod:`sb3_ma3po.envs.mamujoco_single_agent`: the same observation, reward, ends and info (every key,
+      value and type) as gymnasium's ``step`` under its wrappers, with each quantity computed once; other
+      robots, subclasses, other wrappers and ``render_mode="human"`` keep gymnasium's step
+      (``single_agent_step`` is then ``None`` and ``single_agent_step_fallback_reason`` says why);
     - every agent's observation by one gather per step (:mod:`sb3_ma3po.envs.mamujoco_obs`), bit-identical
       to Gymnasium-Robotics' ``build_obs``, which the original runs in Python for every agent and body
       part; envs whose observations the gather cannot express keep the original path
@@ -89,6 +98,9 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
       ``agent_conf=None`` / ``agent_obsk=None``; where the single-agent env has wrappers that may change
       its observation, or renders to a window (``render_mode="human"``, whose viewer may move the body),
       both are computed afresh as in the original;
+    - :meth:`step_padded`, the same step for ``make_ma_vec_env``'s per-copy pass: the global action taken from
+      the copy's padded action rows and the observations gathered into its padded observation rows, one take
+      each way, instead of dicts of per-agent arrays;
     - the local→global action map by precomputed index arrays (the original loops over body parts in
       Python with a NaN check per part; the partition is checked once here instead);
     - ``render_mode`` and ``metadata["render_fps"]`` defined (the original has no ``render_mode``, which
@@ -108,6 +120,8 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
 
     observation_builder: ObservationBuilder | None = None
     observation_fallback_reason: str | None = None
+    single_agent_step: Callable[[np.ndarray], tuple] | None = None
+    single_agent_step_fallback_reason: str | None = None
 
     def __init__(
         self,
@@ -133,10 +147,15 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
         self.metadata = {**self.metadata, "render_fps": self.single_agent_env.metadata.get("render_fps", 30)}
         self._mujoco_env = self.single_agent_env.unwrapped
         self._state_from_step = _returns_its_own_observation(self.single_agent_env) and render_mode != "human"
+        self.single_agent_step, self.single_agent_step_fallback_reason = fast_single_agent_step(self.single_agent_env)
         self.single_agent_env = _RememberObservation(self.single_agent_env)
         self.single_agent_env.last_observation = self._mujoco_env._get_obs()
         self._n_global_actions = int(self.single_agent_env.action_space.shape[0])
         self._action_ids: list[np.ndarray] | None = None
+        self._padded_step_direct = False  # step_padded through step (single agent, or an override)
+        self._padded_action_indices: dict[int, np.ndarray] = {}
+        self._agent_action_sizes = [(agent, self.action_space(agent).shape[0]) for agent in self.possible_agents]
+        self._agent_observation_sizes = [(agent, self.observation_space(agent).shape[0]) for agent in self.possible_agents]
         if self.agent_obsk is not None:
             self._action_ids = [
                 np.array([node.act_ids for node in part], dtype=np.int64) for part in self.agent_action_partitions
@@ -145,9 +164,12 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
             if not np.array_equal(np.sort(every_id), np.arange(self._n_global_actions)):
                 raise ValueError(f"The {scenario} partition {agent_conf!r} does not assign every action exactly once.")
             # the agents' actions concatenated in agent order, taken in this order, are the global action
-            self._action_order = np.argsort(every_id)
+            self._action_order: np.ndarray | None = np.argsort(every_id)
+            if np.array_equal(self._action_order, np.arange(self._n_global_actions)):
+                self._action_order = None  # the agents' actions concatenated are the global action already
             self._action_lengths = [(agent, len(ids)) for agent, ids in zip(self.possible_agents, self._action_ids)]
             self._action_sizes = [len(ids) for ids in self._action_ids]
+            self._padded_step_direct = all(getattr(type(self), name) is getattr(MaMuJoCoEnv, name) for name in _STEP_METHODS)
             try:
                 self.observation_builder = ObservationBuilder(self)
             except Inexpressible as error:
@@ -175,10 +197,17 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
                 self._fall_back(str(error))
         return super()._get_obs()
 
-    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
-        """Gymnasium-Robotics' ``step``: every agent gets the single-agent env's reward, ends and info dict."""
-        _, reward, terminated, truncated, info = self.single_agent_env.step(self.map_local_actions_to_global_action(actions))
-        observations = self._get_obs()
+    def _step_single_agent_env(self, action: np.ndarray) -> tuple[Any, Any, Any, dict]:
+        """The single-agent env's step (the fast one where there is one); its reward, ends and info."""
+        fast_step = self.single_agent_step
+        if fast_step is None:
+            _, reward, terminated, truncated, info = self.single_agent_env.step(action)
+        else:
+            observation, reward, terminated, truncated, info = fast_step(action)
+            self.single_agent_env.last_observation = observation
+        return reward, terminated, truncated, info
+
+    def _agent_dicts(self, reward: Any, terminated: Any, truncated: Any, info: dict) -> tuple[dict, dict, dict, dict]:
         agents = self.possible_agents
         rewards = dict.fromkeys(agents, reward)
         terminations = dict.fromkeys(agents, terminated)
@@ -186,7 +215,69 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
         infos = dict.fromkeys(agents, info)  # one dict shared by all agents, as in the original
         if terminated or truncated:
             self.agents = []
-        return observations, rewards, terminations, truncations, infos
+        return rewards, terminations, truncations, infos
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        """Gymnasium-Robotics' ``step``: every agent gets the single-agent env's reward, ends and info dict."""
+        reward, terminated, truncated, info = self._step_single_agent_env(self.map_local_actions_to_global_action(actions))
+        return self._get_obs(), *self._agent_dicts(reward, terminated, truncated, info)
+
+    def step_padded(self, action_rows: np.ndarray, observation_rows: np.ndarray) -> tuple[dict, dict, dict, dict]:
+        """:meth:`step` for a vector env that keeps the agents in padded rows (``ParallelEnvCopies``).
+
+        The same step as ``step({agent_k: action_rows[k, :n_k]})`` (``n_k`` the size of agent ``k``'s action),
+        with agent ``k``'s observation written into ``observation_rows[k, :m_k]`` and zeros into the rest of its
+        row (cast to the rows' dtype) instead of returned in a dict: the global action is one take from the
+        rows, the observations one gather into them. A subclass that overrides ``step``,
+        ``map_local_actions_to_global_action`` or ``_get_obs`` gets exactly those, through ``step``.
+
+        :param action_rows: ``(n_agents, width)``, agent ``k``'s action in the first ``n_k`` entries of row ``k``
+        :param observation_rows: ``(n_agents, width)``, written in place (``width`` at least every ``m_k``)
+        :return: the rewards, terminations, truncations and infos of :meth:`step`
+        """
+        if not self._padded_step_is_step():
+            actions = {agent: action_rows[k, :n] for k, (agent, n) in enumerate(self._agent_action_sizes)}
+            observations, *ends = self.step(actions)
+            self._write_rows(observations, observation_rows)
+            return tuple(ends)  # type: ignore[return-value]
+        width = action_rows.shape[1]
+        index = self._padded_action_indices.get(width)
+        if index is None:
+            index = self._padded_action_indices[width] = self._padded_action_index(width)
+        reward, terminated, truncated, info = self._step_single_agent_env(action_rows.take(index).astype(np.float64))
+        builder = self.observation_builder
+        if builder is not None:
+            try:
+                builder.observe_rows(observation_rows)
+            except Inexpressible as error:  # a computed piece changed its length since the env was built
+                self._fall_back(str(error))
+                builder = None
+        if builder is None:
+            self._write_rows(self._get_obs(), observation_rows)
+        return self._agent_dicts(reward, terminated, truncated, info)
+
+    def _padded_step_is_step(self) -> bool:
+        """Whether :meth:`step_padded`'s own path is what ``step`` does (no override, one agent per action part)."""
+        return self._padded_step_direct and not (self.__dict__.keys() & _STEP_METHODS)
+
+    def _padded_action_index(self, width: int) -> np.ndarray:
+        """Where each global action entry is in the flattened action rows of ``width`` entries."""
+        index = np.empty(self._n_global_actions, dtype=np.intp)
+        for k, ids in enumerate(self._action_ids or ()):
+            if len(ids) > width:
+                raise ValueError(f"action rows of width {width} cannot hold agent {k}'s {len(ids)} actions.")
+            index[ids] = k * width + np.arange(len(ids))
+        return index
+
+    def _write_rows(self, observations: dict[str, np.ndarray], rows: np.ndarray) -> None:
+        """``observations`` into ``rows``, zero-padded (as the per-copy pass writes a dict of them)."""
+        for k, (agent, size) in enumerate(self._agent_observation_sizes):
+            observation = observations.get(agent)
+            if observation is None:  # an agent without an observation: a zero row, as the pass gives it
+                rows[k] = 0
+            else:
+                rows[k, :size] = observation
+                rows[k, size:] = 0
 
     def map_local_actions_to_global_action(self, actions: dict[str, np.ndarray]) -> np.ndarray:
         if self._action_ids is None:
@@ -194,7 +285,8 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
         parts = [actions[agent] for agent in self.possible_agents]
         try:
             if list(map(len, parts)) == self._action_sizes:
-                return np.concatenate(parts, dtype=np.float64).take(self._action_order)
+                global_action = np.concatenate(parts, dtype=np.float64)
+                return global_action if self._action_order is None else global_action.take(self._action_order)
         except (TypeError, ValueError):  # scalars, mixed shapes: the general path says what is wrong
             pass
         global_action = np.empty(self._n_global_actions, dtype=np.float64)  # the original's loop, minus its NaN checks

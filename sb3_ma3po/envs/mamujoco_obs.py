@@ -419,7 +419,10 @@ class ObservationBuilder:
             for (field, lo, hi), offset in clipped.items()
         ]
         self._opaque = [(piece, opaque_base + offset) for piece, offset in opaque]
-        self._buffer = np.empty(opaque_base + opaque_size, dtype=np.float64)
+        # one more entry at the end, always 0.0: what observe_rows gathers into padded entries
+        self._buffer = np.zeros(opaque_base + opaque_size + 1, dtype=np.float64)
+        self._zero_slot = opaque_base + opaque_size
+        self._row_indices: dict[int, np.ndarray] = {}
         self._index = np.array(index, dtype=np.intp)
         bounds = np.cumsum([0, *(sum(p.length for p in agent) for agent in self._agent_pieces)])
         self._slices = [(agent, int(a), int(b)) for agent, a, b in zip(self.agents, bounds[:-1], bounds[1:])]
@@ -490,6 +493,33 @@ class ObservationBuilder:
             self._bind(data)
         flat = self._fill(data).take(self._index)
         return {agent: flat[a:b] for agent, a, b in self._slices}
+
+    def observe_rows(self, rows: np.ndarray) -> None:
+        """Write every agent's observation into its row of ``rows``, zero-padded: agent ``k``'s observation (what
+        :meth:`observe` gives it) into ``rows[k, :size]``, zeros into the rest, cast to ``rows``' dtype.
+
+        One take from the source buffer of an index laid out like ``rows`` (padding gathers a zero entry)
+        and one cast copy, instead of a dict of slices written row by row.
+
+        :param rows: ``(n_agents, width)`` with ``width`` at least the largest observation size
+        """
+        data = self._mujoco_env.data
+        if data is not self._data:
+            self._bind(data)
+        width = rows.shape[1]
+        index = self._row_indices.get(width)
+        if index is None:
+            index = self._row_indices[width] = self._row_index(width)
+        rows[...] = self._fill(data).take(index).reshape(len(self.agents), width)
+
+    def _row_index(self, width: int) -> np.ndarray:
+        """The gather index of :meth:`observe_rows` for rows of ``width`` entries."""
+        if width < max(b - a for _, a, b in self._slices):
+            raise ValueError(f"rows of width {width} cannot hold the observations ({[b - a for _, a, b in self._slices]}).")
+        index = np.full(len(self.agents) * width, self._zero_slot, dtype=np.intp)
+        for k, (_, a, b) in enumerate(self._slices):
+            index[k * width : k * width + b - a] = self._index[a:b]
+        return index
 
     def observe_data(self, data: Any) -> dict[str, np.ndarray]:
         """Every agent's observation of ``data`` (anything with the fields of ``MjData``; slow path).
