@@ -17,26 +17,34 @@ the agents instead of three layers:
   row, so SB3's ``rollout/ep_rew_mean`` is the team return, not ``n_agents`` copies of it;
 - agents that leave mid-episode are handled like SuperSuit's ``black_death_v3``: zero observation, zero
   reward, not done, until the whole episode ends;
-- copy ``c`` of ``reset(seed=s)`` is seeded with ``s + c``.
+- copy ``c`` of ``reset(seed=s)`` is seeded with ``s + c``;
+- an env whose class has ``step_padded(action_rows, observation_rows)`` (:class:`~sb3_ma3po.envs.mamujoco_env.MaMuJoCoEnv`)
+  is stepped with its copy's rows of the action array and writes its observations into its rows of the
+  observation array (zero-padded) itself, while every agent is in the episode: no dict of per-agent action
+  views to build, no per-agent observation to copy; ``step_padded`` is looked up on the env's class, so a
+  wrapper that forwards unknown attributes to the env inside is stepped through its own ``step``.
 
 The team reward of a step is the mean of the agents' rewards (agents that left count as zero): the shared
 reward itself in cooperative envs (MaMuJoCo, predator-prey).
 
 It follows the vector-env protocol of SuperSuit's workers (``observation_space`` / ``action_space`` are
-the per-row spaces, ``step`` returns ``obs, rewards, terminations, truncations, infos``), so
-:class:`~supersuit.vector.multiproc_vec.ProcConcatVec` can run one per subprocess. The envs are built
+the per-row spaces, ``step`` returns ``obs, rewards, terminations, truncations, infos``);
+:class:`~sb3_ma3po.common.vec_env.subproc.SubprocessCopies` runs one per worker process. The envs are built
 lazily from a factory and never pickled.
 
 Why not SuperSuit's own layers: measured on MaMuJoCo Hopper 3x1 (``scripts/bench_envs.py``), its
 ``MarkovVectorEnv`` costs ~28 µs and its in-process ``ConcatVecEnv`` ~21 µs per joint step against an env
-step of ~155 µs, which alone caps throughput at ~0.72x of the raw env; this pass costs ~10 µs.
+step of ~155 µs, which alone caps throughput at ~0.72x of the raw env. Per joint step this pass costs a few
+µs on MaMuJoCo (the per-copy loop, the rewards, one shallow info copy per row, the state's float32 copy),
+about half of what it cost with dicts of per-agent arrays (11-15 µs on Hopper, Ant and Humanoid).
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Container, Sequence
+from operator import getitem
 from typing import Any
 
 import numpy as np
@@ -116,10 +124,16 @@ class ParallelEnvCopies:
         self._probe: ParallelEnv | None = env if self.n_envs > 0 else None
         if self._probe is None:
             env.close()
-        self._last_states = np.zeros((self.n_envs, self.state_space.shape[0]), dtype=np.float32)
+        # the last state each copy's env gave (the fallback when its state() raises once agents have left)
+        self._last_states = [np.zeros(self.state_space.shape[0], dtype=np.float32) for _ in range(self.n_envs)]
         self._warned_stale_state = False
-        self._returns = np.zeros(self.n_envs)
-        self._lengths = np.zeros(self.n_envs, dtype=np.int64)
+        self._returns = [0.0] * self.n_envs  # the team return (float64 sums) and length of each copy's episode
+        self._lengths = [0] * self.n_envs
+        # per-agent constants of the step loop (C-level map/zip over them instead of Python loops per agent)
+        self._action_cuts = [slice(0, dim) for dim in self.padding.act_dims]
+        self._observation_cuts = [slice(0, dim) for dim in self.padding.obs_dims]
+        self._zero_rewards = [0.0] * self.n_agents
+        self._no_infos = [()] * self.n_agents
         self._t_start = time.time()
 
     # --- lazily built envs, never pickled -----------------------------------------------------------
@@ -139,6 +153,9 @@ class ParallelEnvCopies:
             for env in self._envs:
                 if list(env.possible_agents) != self.possible_agents:
                     raise RuntimeError(f"The env factory built agents {env.possible_agents}, expected {self.possible_agents}.")
+            # envs whose class steps from and observes into padded rows (MaMuJoCoEnv.step_padded); looked up on the
+            # class, so that a wrapper forwarding unknown attributes to the env it wraps is stepped as itself
+            self._steps_padded = [callable(getattr(type(env), "step_padded", None)) for env in self._envs]
             self._t_start = time.time()
         return self._envs
 
@@ -156,7 +173,9 @@ class ParallelEnvCopies:
         if not self._use_env_state:
             return rows[self._observation_mask]
         try:
-            state = np.asarray(env.state(), dtype=np.float32).ravel()
+            state = np.array(env.state(), dtype=np.float32)  # a copy: never the env's own buffer
+            if state.ndim != 1:
+                state = state.ravel()
         except Exception as error:
             if len(env.agents) == self.n_agents:  # every agent is in the episode: a real failure of the env
                 raise
@@ -169,7 +188,7 @@ class ParallelEnvCopies:
                     stacklevel=2,
                 )
             return self._last_states[c].copy()
-        self._last_states[c] = state
+        self._last_states[c] = state  # the fallback above hands out copies of it
         return state
 
     # --- reset and step -----------------------------------------------------------------------------
@@ -192,46 +211,78 @@ class ParallelEnvCopies:
             copy_infos = [dict(env_infos.get(a, ())) for a in self.possible_agents]
             copy_infos[0]["state"] = self._state(c, env, rows)
             infos.extend(copy_infos)
-        self._returns[:] = 0.0
-        self._lengths[:] = 0
+        self._returns = [0.0] * self.n_envs
+        self._lengths = [0] * self.n_envs
         self.reset_infos = infos
         return obs, infos
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Step every copy with its agents' rows of ``actions``; auto-reset the copies whose episode ended.
+
+        One pass over the copies. A copy with ``step_padded`` and every agent in the episode gets its rows of
+        ``actions`` and writes its rows of the observations; any other gets a dict of per-agent action views
+        and its observations are copied into its rows. The rewards and the per-row info copies go through
+        ``map`` over precomputed per-agent lists, the rewards become float32 in one conversion at the end.
+        """
         actions = np.asarray(actions)
-        n = self.n_agents
+        n, n_envs = self.n_agents, self.n_envs
         names = self.possible_agents
-        padding = self.padding
         obs = np.zeros((self.num_envs, self.padding.obs_dim), dtype=np.float32)
-        rewards = np.zeros(self.num_envs, dtype=np.float32)
         terminations = np.zeros(self.num_envs, dtype=bool)
         truncations = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = []
-        for c, env in enumerate(self.envs):
-            first = c * n
-            env_actions = padding.agent_actions(actions[first : first + n], env.agents)  # padding cut off
-            observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
-            rows = obs[first : first + n]
-            padding.write_observations(observations, rows)  # an agent that left keeps a zero row (black death)
-            copy_rewards = rewards[first : first + n]
-            for k, name in enumerate(names):
-                copy_rewards[k] = env_rewards.get(name, 0.0)
-            copy_infos = [dict(env_infos.get(a, ())) for a in names]  # one dict per row
-            self._returns[c] += sum(env_rewards.get(name, 0.0) for name in names) / n
-            self._lengths[c] += 1
+        all_rewards: list[Any] = []
+        returns, lengths = self._returns, self._lengths
+        action_cuts, observation_cuts = self._action_cuts, self._observation_cuts
+        zero_rewards, no_infos = self._zero_rewards, self._no_infos
+        envs = self.envs
+        copies = zip(envs, self._steps_padded, actions.reshape(n_envs, n, -1), obs.reshape(n_envs, n, -1))
+        for c, (env, steps_padded, copy_actions, rows) in enumerate(copies):
+            agents = env.agents
+            if agents == names and steps_padded:  # the env reads its actions from and writes its observations into rows
+                env_rewards, env_terms, env_truncs, env_infos = env.step_padded(copy_actions, rows)
+                observations: Container[str] = names
+            else:
+                if agents == names:  # every agent acts: its row, padding cut off
+                    env_actions = dict(zip(names, map(getitem, copy_actions, action_cuts)))
+                else:
+                    env_actions = self.padding.agent_actions(copy_actions, agents)
+                observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
+                for row, name, cut in zip(rows, names, observation_cuts):
+                    observation = observations.get(name)
+                    if observation is not None:  # an agent that left keeps a zero row (black death)
+                        row[cut] = observation
+            copy_rewards = list(map(env_rewards.get, names, zero_rewards))
+            all_rewards += copy_rewards
+            returns[c] += float(sum(copy_rewards) / n)  # as a float64 accumulator adds it
+            lengths[c] += 1
+            copy_infos = list(map(dict, map(env_infos.get, names, no_infos)))  # one dict per row
             if env.agents:  # black death: an agent that is done while its team plays on stays "not done"
                 copy_infos[0]["state"] = self._state(c, env, rows)
             else:
                 self._end_episode(c, env, rows, observations, env_terms, env_truncs, copy_infos, terminations, truncations)
-            infos.extend(copy_infos)
-        return obs, rewards, terminations, truncations, infos
+            infos += copy_infos
+        return obs, self._reward_array(all_rewards), terminations, truncations, infos
+
+    def _reward_array(self, rewards: list[Any]) -> np.ndarray:
+        """The rows' rewards as float32, each converted as assigning it to a float32 array entry does."""
+        try:
+            array = np.array(rewards, dtype=np.float32)
+            if array.shape == (self.num_envs,):
+                return array
+        except (TypeError, ValueError):
+            pass
+        array = np.zeros(self.num_envs, dtype=np.float32)  # rewards that are not plain scalars (e.g. 1-element arrays)
+        for row, reward in enumerate(rewards):
+            array[row] = reward
+        return array
 
     def _end_episode(
         self,
         c: int,
         env: ParallelEnv,
         rows: np.ndarray,
-        observations: dict,
+        observations: Container[str],
         env_terms: dict,
         env_truncs: dict,
         copy_infos: list[dict],
@@ -253,7 +304,7 @@ class ParallelEnvCopies:
             info["terminal_state"] = terminal_state
         copy_infos[0]["episode"] = {
             "r": float(self._returns[c]),
-            "l": int(self._lengths[c]),
+            "l": self._lengths[c],
             "t": round(time.time() - self._t_start, 6),
         }
         self._returns[c] = 0.0
