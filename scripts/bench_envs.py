@@ -1,39 +1,47 @@
 """Throughput of ``make_ma_vec_env`` against the raw PettingZoo parallel env, in one invocation.
 
-All step with pre-sampled random actions; the raw loop resets when the episode ends, the vector envs
+All step ``n_envs`` copies (8 by default) in this process with pre-sampled random actions; the raw loops
+step their copies one after the other and reset a copy when its episode ends, the vector envs
 auto-reset. Figures are joint env steps per second (one step of one env copy = one joint step, whatever
 the number of agents). Each round runs every variant once, in an order that alternates between rounds,
 and a ratio is the median of the per-round ratios, so machine noise hits both sides alike.
 
 - raw: the stock env, stepped directly (MaMuJoCo: Gymnasium-Robotics' ``mamujoco_v1.parallel_env``;
-  predator-prey: :class:`~sb3_ma3po.envs.PredatorPreyEnv`, which has no stock version);
+  predator-prey: :class:`~sb3_ma3po.envs.PredatorPreyEnv`, which has no stock version), ``n_envs`` copies
+  (``--raw-copies 1``: one env stepped ``n_envs`` times as often, what this script measured before);
 - SuperSuit: what SuperSuit users run today, ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``
   on the stock env (with ``pad_observations_v0`` / ``pad_action_space_v0`` where agent spaces differ,
   and ``render_mode`` set on MaMuJoCo, without which the conversion fails) — none of the fixes;
 - build_obs: ``make_ma_vec_env`` with our MaMuJoCo env's observation builder switched off, i.e. with
   Gymnasium-Robotics' ``build_obs`` (what the gather replaces; MaMuJoCo only, ``--no-build-obs`` skips it);
+- gymnasium step: ``make_ma_vec_env`` with the single-agent robot's fast step switched off, i.e. with
+  gymnasium's own ``step`` under its wrappers (what :mod:`sb3_ma3po.envs.mamujoco_single_agent` replaces;
+  MaMuJoCo only, ``--no-gymnasium-step`` skips it);
 - make_ma_vec_env: ours;
 - single-agent env: MaMuJoCo only, the gymnasium single-agent env the stock MaMuJoCo env wraps, stepped
   alone with the same actions mapped to its action space: the ceiling of any multi-agent layer on top of
-  it (``--no-ceiling`` skips it); ``ceiling / raw`` is the best ratio ``make_ma_vec_env / raw`` could reach.
+  it; ``ceiling / raw`` is the best ratio ``make_ma_vec_env / raw`` could reach with gymnasium's step;
+- fast single-agent step: the same with our exact fast step of that env (where the robot has one; the
+  ceiling of ``make_ma_vec_env``); ``--no-ceiling`` skips both.
 
     python scripts/bench_envs.py                       # every thesis env, n_envs=8
-    python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 MaMuJoCo-Ant-4x2 MaMuJoCo-Humanoid-9_8 --rounds 5
+    python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 MaMuJoCo-Ant-4x2 MaMuJoCo-Humanoid-9_8 --rounds 7 --clock cpu
     python scripts/bench_envs.py --num-cpus 2          # also time the subprocess mode
     python scripts/bench_envs.py --envs MaMuJoCo-Hopper-3x1 --profile   # where the time goes (cProfile)
-    python scripts/bench_envs.py --clock cpu --rounds 7              # CPU time: steadier on a busy machine
 
 On a machine shared with other work, wall-clock rounds swing by 2x; ``--clock cpu`` times this process'
 CPU time instead (``time.process_time``: waiting for a core does not count), which is what the stepping
 costs, and gives steadier ratios.
 
 ``--profile`` runs ``make_ma_vec_env`` under cProfile and prints, per joint step, the time spent inside
-each group of files (MuJoCo's ``mj_step``, the single-agent gymnasium env, gymnasium's wrappers, our env
-layer, our per-copy pass, numpy) and the top functions. cProfile's own overhead inflates Python-heavy
-groups (roughly 1.5-2x here), so read the groups as shares; the unprofiled µs per joint step is printed too.
+each group of files (MuJoCo's ``mj_step``, the single-agent gymnasium env, our fast step of it, gymnasium's
+wrappers, our env layer, our per-copy pass, numpy) and the top functions. cProfile's own overhead inflates
+Python-heavy groups (roughly 1.5-2x here), so read the groups as shares; the unprofiled µs per joint step is
+printed too.
 
 Targets: issue 2, wrapped >= 0.8x raw at n_envs=8 on Hopper 3x1 and Humanoid 9|8; issue 3 (the vectorised
-observation builder), >= 1.5x raw on Hopper 3x1, Ant 4x2 and Humanoid 9|8.
+observation builder, then the fast single-agent step and the lean per-copy pass), >= 1.5x raw on Hopper 3x1,
+Ant 4x2 and Humanoid 9|8.
 """
 
 from __future__ import annotations
@@ -41,8 +49,10 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
+import sys
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -61,41 +71,64 @@ def stock_env(env_id: str):
     return make_parallel_env(env_id)
 
 
-def raw_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
-    env = stock_env(env_id)
-    env.reset(seed=seed)
-    for agent in env.possible_agents:
-        env.action_space(agent).seed(seed)
-    actions = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(n_steps)]
-    start = _clock()
-    for action in actions:
-        env.step(action)
-        if not env.agents:
-            env.reset()
-    elapsed = _clock() - start
-    env.close()
-    return n_steps / elapsed
+def _stock_copies(env_id: str, n_copies: int, seed: int) -> list:
+    """``n_copies`` stock envs, copy ``c`` reset with ``seed + c`` (as ``make_ma_vec_env`` seeds its copies)."""
+    envs = [stock_env(env_id) for _ in range(n_copies)]
+    for c, env in enumerate(envs):
+        env.reset(seed=seed + c)
+        for agent in env.possible_agents:
+            env.action_space(agent).seed(seed + c)
+    return envs
 
 
-def single_agent_steps_per_second(env_id: str, n_steps: int, seed: int) -> float:
-    """The single-agent gymnasium env under the stock MaMuJoCo env, stepped alone (resets at episode ends)."""
-    env = stock_env(env_id)
-    for agent in env.possible_agents:
-        env.action_space(agent).seed(seed)
-    actions = [
-        env.map_local_actions_to_global_action({a: env.action_space(a).sample() for a in env.possible_agents})
-        for _ in range(n_steps)
+def raw_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int) -> float:
+    """The stock parallel env, ``n_envs`` copies stepped one after the other (a copy resets when it ends)."""
+    envs = _stock_copies(env_id, n_envs, seed)
+    rounds = [
+        [{a: env.action_space(a).sample() for a in env.possible_agents} for env in envs] for _ in range(n_steps // n_envs)
     ]
-    single = env.single_agent_env
-    single.reset(seed=seed)
     start = _clock()
-    for action in actions:
-        _, _, terminated, truncated, _ = single.step(action)
-        if terminated or truncated:
-            single.reset()
+    for actions in rounds:
+        for env, action in zip(envs, actions):
+            env.step(action)
+            if not env.agents:
+                env.reset()
     elapsed = _clock() - start
-    env.close()
-    return n_steps / elapsed
+    for env in envs:
+        env.close()
+    return len(rounds) * n_envs / elapsed
+
+
+def single_agent_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, fast: bool = False) -> float:
+    """The single-agent gymnasium env under the stock MaMuJoCo env, ``n_envs`` copies stepped alone (each resets
+    when it ends); with ``fast``, through our exact fast step of it (:mod:`sb3_ma3po.envs.mamujoco_single_agent`)."""
+    from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
+
+    envs = _stock_copies(env_id, n_envs, seed)
+    steps = []
+    for env in envs:
+        step = env.single_agent_env.step
+        if fast:
+            step = fast_single_agent_step(env.single_agent_env)[0] or step
+        steps.append(step)
+    rounds = [
+        [
+            env.map_local_actions_to_global_action({a: env.action_space(a).sample() for a in env.possible_agents})
+            for env in envs
+        ]
+        for _ in range(n_steps // n_envs)
+    ]
+    singles = [env.single_agent_env for env in envs]
+    start = _clock()
+    for actions in rounds:
+        for single, step, action in zip(singles, steps, actions):
+            _, _, terminated, truncated, _ = step(action)
+            if terminated or truncated:
+                single.reset()
+    elapsed = _clock() - start
+    for env in envs:
+        env.close()
+    return len(rounds) * n_envs / elapsed
 
 
 def presampled_actions(vec_env, n_envs: int, n_steps: int, seed: int) -> np.ndarray:
@@ -116,19 +149,22 @@ def vec_steps_per_second(vec_env, n_envs: int, n_steps: int, seed: int) -> float
     return len(actions) * n_envs / elapsed
 
 
-def without_builder(env_id: str) -> Callable:
-    """A factory of our MaMuJoCo env with the observation builder off (Gymnasium-Robotics' build_obs)."""
+def without(env_id: str, attribute: str) -> Callable:
+    """A factory of our MaMuJoCo env with ``attribute`` set to ``None``: ``observation_builder`` (Gymnasium-Robotics'
+    build_obs) or ``single_agent_step`` (gymnasium's own step)."""
 
     def make():
         env = make_parallel_env(env_id)
-        env.observation_builder = None
+        setattr(env, attribute, None)
         return env
 
     return make
 
 
-def wrapped_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int, builder: bool = True) -> float:
-    env = env_id if builder else without_builder(env_id)
+def wrapped_steps_per_second(
+    env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int, switched_off: str | None = None
+) -> float:
+    env = env_id if switched_off is None else without(env_id, switched_off)
     return vec_steps_per_second(make_ma_vec_env(env, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
 
 
@@ -153,6 +189,7 @@ _GROUPS = (  # (group, substring of the profiled function's file or name), first
     ("mujoco mj_step", "mj_step"),
     ("mujoco other", "mujoco._"),
     ("single-agent env (gymnasium/envs/mujoco)", "gymnasium/envs/mujoco/"),
+    ("our fast single-agent step (sb3_ma3po/envs/mamujoco_single_agent.py)", "sb3_ma3po/envs/mamujoco_single_agent"),
     ("gymnasium wrappers", "gymnasium/wrappers/"),
     ("Gymnasium-Robotics MaMuJoCo", "multiagent_mujoco/"),
     ("our MaMuJoCo env (sb3_ma3po/envs)", "sb3_ma3po/envs/"),
@@ -234,7 +271,13 @@ def main() -> None:
         default="wall",
         help="wall: elapsed time; cpu: this process' CPU time (steadier on a shared machine; in process only)",
     )
-    parser.add_argument("--no-ceiling", action="store_true", help="skip the single-agent env column")
+    parser.add_argument(
+        "--no-gymnasium-step", action="store_true", help="skip the column of ours with gymnasium's single-agent step"
+    )
+    parser.add_argument("--no-ceiling", action="store_true", help="skip the single-agent env columns")
+    parser.add_argument(
+        "--raw-copies", type=int, default=None, help="stock env copies of the raw loop (default: n_envs; 1: one env)"
+    )
     parser.add_argument("--profile", action="store_true", help="instead of timing, profile make_ma_vec_env (cProfile)")
     parser.add_argument("--top", type=int, default=15, help="functions listed by --profile")
     args = parser.parse_args()
@@ -250,40 +293,52 @@ def main() -> None:
                 profile(env_id, n_envs, args.steps, args.seed, args.top)
         return
 
-    print(
-        "| env | n_envs | num_cpus | raw steps/s | SuperSuit steps/s | ours with build_obs steps/s | make_ma_vec_env steps/s "
-        "| single-agent env steps/s | SuperSuit / raw | build_obs / raw "
-        f"| **make_ma_vec_env / raw** (median of {args.rounds}) | ceiling / raw |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    columns = [  # (variant, steps/s header, ratio header); variants that did not run print "-"
+        ("supersuit", "SuperSuit", "SuperSuit / raw"),
+        ("build_obs", "ours with build_obs", "build_obs / raw"),
+        ("gymnasium_step", "ours with gymnasium's step", "gymnasium step / raw"),
+        ("ours", "make_ma_vec_env", f"**make_ma_vec_env / raw** (median of {args.rounds})"),
+        ("single", "single-agent env", "ceiling / raw"),
+        ("fast_single", "fast single-agent step", "fast ceiling / raw"),
+    ]
+    header = ["env", "n_envs", "num_cpus", "raw steps/s", *(f"{c[1]} steps/s" for c in columns), *(c[2] for c in columns)]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
     for env_id in args.envs:
         mamujoco = env_id.startswith("MaMuJoCo-")
         for n_envs in args.n_envs:
+            raw_copies = n_envs if args.raw_copies is None else args.raw_copies
+            steps, cpus = args.steps, args.num_cpus
+            # each variant: seed -> joint steps per second
             variants: dict[str, Callable[[int], float]] = {
-                "raw": lambda seed, e=env_id: raw_steps_per_second(e, args.steps, seed),
-                "ours": lambda seed, e=env_id, n=n_envs: wrapped_steps_per_second(e, n, args.steps, seed, args.num_cpus),
+                "raw": partial(raw_steps_per_second, env_id, raw_copies, steps),
+                "ours": partial(wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus),
             }
             if not args.no_supersuit:
-                variants["supersuit"] = lambda seed, e=env_id, n=n_envs: supersuit_steps_per_second(e, n, args.steps, seed)
+                variants["supersuit"] = partial(supersuit_steps_per_second, env_id, n_envs, steps)
             if mamujoco and not args.no_build_obs:
-                variants["build_obs"] = lambda seed, e=env_id, n=n_envs: wrapped_steps_per_second(
-                    e, n, args.steps, seed, args.num_cpus, builder=False
+                variants["build_obs"] = partial(
+                    wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus, switched_off="observation_builder"
+                )
+            if mamujoco and not args.no_gymnasium_step:
+                variants["gymnasium_step"] = partial(
+                    wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus, switched_off="single_agent_step"
                 )
             if mamujoco and not args.no_ceiling:
-                variants["single"] = lambda seed, e=env_id: single_agent_steps_per_second(e, args.steps, seed)
+                variants["single"] = partial(single_agent_steps_per_second, env_id, n_envs, steps)
+                variants["fast_single"] = partial(single_agent_steps_per_second, env_id, n_envs, steps, fast=True)
             results: dict[str, list[float]] = {name: [] for name in variants}
             names = list(variants)
             for round_ in range(args.rounds):
                 seed = args.seed + round_
                 for name in names if round_ % 2 == 0 else names[::-1]:
                     results[name].append(variants[name](seed))
-            (plain, plain_ratio), (stock_obs, stock_obs_ratio) = _cell(results, "supersuit"), _cell(results, "build_obs")
-            (ours, ours_ratio), (single, single_ratio) = _cell(results, "ours"), _cell(results, "single")
-            print(
-                f"| {env_id} | {n_envs} | {args.num_cpus} | {np.median(results['raw']):.0f} | {plain} | {stock_obs} | {ours} "
-                f"| {single} | {plain_ratio} | {stock_obs_ratio} | **{ours_ratio}** | {single_ratio} |",
-                flush=True,
-            )
+            cells = [_cell(results, name) for name, _, _ in columns]
+            row = [env_id, str(n_envs), str(args.num_cpus), f"{np.median(results['raw']):.0f}", *(c[0] for c in cells)]
+            row += [f"**{ratio}**" if name == "ours" else ratio for (name, _, _), (_, ratio) in zip(columns, cells)]
+            print("| " + " | ".join(row) + " |", flush=True)
+    raw_note = "" if args.raw_copies is None else f"; raw: {args.raw_copies} copies"
+    print(f"\n`python {' '.join(sys.argv)}` ({args.clock} clock, {args.steps} joint steps per run{raw_note})")
 
 
 if __name__ == "__main__":
