@@ -3,8 +3,9 @@
 All step ``n_envs`` copies (8 by default) in this process with pre-sampled random actions; the raw loops
 step their copies one after the other and reset a copy when its episode ends, the vector envs
 auto-reset. Figures are joint env steps per second (one step of one env copy = one joint step, whatever
-the number of agents). Each round runs every variant once, in an order that alternates between rounds,
-and a ratio is the median of the per-round ratios, so machine noise hits both sides alike.
+the number of agents). Each round builds every variant, then steps them in turns of ``--chunk`` joint
+steps (400) until each has done ``--steps`` (4000), the order reversed every other round, so that a change
+of the machine's load hits every variant alike; a ratio is the median over rounds of the round's ratio.
 
 - raw: the stock env, stepped directly (MaMuJoCo: Gymnasium-Robotics' ``mamujoco_v1.parallel_env``;
   predator-prey: :class:`~sb3_ma3po.envs.PredatorPreyEnv`, which has no stock version), ``n_envs`` copies
@@ -52,6 +53,7 @@ import pstats
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
@@ -81,36 +83,53 @@ def _stock_copies(env_id: str, n_copies: int, seed: int) -> list:
     return envs
 
 
-def raw_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int) -> float:
+@dataclass
+class Runner:
+    """One variant, built, reset and with its actions pre-sampled: ``step(i)`` does item ``i``, one joint step of
+    each of its ``n_envs`` copies; :meth:`run` times items ``start .. stop - 1`` on the module's clock."""
+
+    step: Callable[[int], object]
+    n_items: int
+    n_envs: int
+    close: Callable[[], object]
+
+    def run(self, start: int, stop: int) -> float:
+        step = self.step
+        begin = _clock()
+        for i in range(start, stop):
+            step(i)
+        return _clock() - begin
+
+
+def _close_all(envs: list) -> None:
+    for env in envs:
+        env.close()
+
+
+def raw_runner(env_id: str, n_envs: int, n_steps: int, seed: int) -> Runner:
     """The stock parallel env, ``n_envs`` copies stepped one after the other (a copy resets when it ends)."""
     envs = _stock_copies(env_id, n_envs, seed)
     rounds = [
         [{a: env.action_space(a).sample() for a in env.possible_agents} for env in envs] for _ in range(n_steps // n_envs)
     ]
-    start = _clock()
-    for actions in rounds:
-        for env, action in zip(envs, actions):
+
+    def step(i: int) -> None:
+        for env, action in zip(envs, rounds[i]):
             env.step(action)
             if not env.agents:
                 env.reset()
-    elapsed = _clock() - start
-    for env in envs:
-        env.close()
-    return len(rounds) * n_envs / elapsed
+
+    return Runner(step, len(rounds), n_envs, lambda: _close_all(envs))
 
 
-def single_agent_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int, fast: bool = False) -> float:
+def single_agent_runner(env_id: str, n_envs: int, n_steps: int, seed: int, fast: bool = False) -> Runner:
     """The single-agent gymnasium env under the stock MaMuJoCo env, ``n_envs`` copies stepped alone (each resets
     when it ends); with ``fast``, through our exact fast step of it (:mod:`sb3_ma3po.envs.mamujoco_single_agent`)."""
     from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
 
     envs = _stock_copies(env_id, n_envs, seed)
-    steps = []
-    for env in envs:
-        step = env.single_agent_env.step
-        if fast:
-            step = fast_single_agent_step(env.single_agent_env)[0] or step
-        steps.append(step)
+    singles = [env.single_agent_env for env in envs]
+    steps = [(fast_single_agent_step(single)[0] if fast else None) or single.step for single in singles]
     rounds = [
         [
             env.map_local_actions_to_global_action({a: env.action_space(a).sample() for a in env.possible_agents})
@@ -118,17 +137,14 @@ def single_agent_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: 
         ]
         for _ in range(n_steps // n_envs)
     ]
-    singles = [env.single_agent_env for env in envs]
-    start = _clock()
-    for actions in rounds:
-        for single, step, action in zip(singles, steps, actions):
-            _, _, terminated, truncated, _ = step(action)
+
+    def step(i: int) -> None:
+        for single, single_step, action in zip(singles, steps, rounds[i]):
+            _, _, terminated, truncated, _ = single_step(action)
             if terminated or truncated:
                 single.reset()
-    elapsed = _clock() - start
-    for env in envs:
-        env.close()
-    return len(rounds) * n_envs / elapsed
+
+    return Runner(step, len(rounds), n_envs, lambda: _close_all(envs))
 
 
 def presampled_actions(vec_env, n_envs: int, n_steps: int, seed: int) -> np.ndarray:
@@ -137,16 +153,11 @@ def presampled_actions(vec_env, n_envs: int, n_steps: int, seed: int) -> np.ndar
     return np.stack([np.stack([vec_env.action_space.sample() for _ in range(vec_env.num_envs)]) for _ in range(n_vec_steps)])
 
 
-def vec_steps_per_second(vec_env, n_envs: int, n_steps: int, seed: int) -> float:
-    """Joint steps per second of a row-per-agent VecEnv of ``n_envs`` copies, pre-sampled actions."""
+def vec_runner(vec_env, n_envs: int, n_steps: int, seed: int) -> Runner:
+    """A row-per-agent VecEnv of ``n_envs`` copies (it auto-resets), pre-sampled actions."""
     vec_env.reset()
     actions = presampled_actions(vec_env, n_envs, n_steps, seed)
-    start = _clock()
-    for action in actions:
-        vec_env.step(action)
-    elapsed = _clock() - start
-    vec_env.close()
-    return len(actions) * n_envs / elapsed
+    return Runner(lambda i: vec_env.step(actions[i]), len(actions), n_envs, vec_env.close)
 
 
 def without(env_id: str, attribute: str) -> Callable:
@@ -161,14 +172,14 @@ def without(env_id: str, attribute: str) -> Callable:
     return make
 
 
-def wrapped_steps_per_second(
+def wrapped_runner(
     env_id: str, n_envs: int, n_steps: int, seed: int, num_cpus: int, switched_off: str | None = None
-) -> float:
+) -> Runner:
     env = env_id if switched_off is None else without(env_id, switched_off)
-    return vec_steps_per_second(make_ma_vec_env(env, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
+    return vec_runner(make_ma_vec_env(env, n_envs=n_envs, seed=seed, num_cpus=num_cpus), n_envs, n_steps, seed)
 
 
-def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int) -> float:
+def supersuit_runner(env_id: str, n_envs: int, n_steps: int, seed: int) -> Runner:
     import supersuit as ss
 
     env = stock_env(env_id)
@@ -181,7 +192,26 @@ def supersuit_steps_per_second(env_id: str, n_envs: int, n_steps: int, seed: int
     ):
         env = ss.pad_action_space_v0(ss.pad_observations_v0(env))
     vec_env = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), n_envs, base_class="stable_baselines3")
-    return vec_steps_per_second(vec_env, n_envs, n_steps, seed)
+    return vec_runner(vec_env, n_envs, n_steps, seed)
+
+
+def interleaved_round(makers: dict[str, Callable[[int], Runner]], seed: int, chunk: int, reverse: bool) -> dict[str, float]:
+    """One round: build every variant, then step them in turns of about ``chunk`` joint steps each until all are
+    done (so a change of the machine's load hits every variant alike); joint steps per second of each."""
+    runners = {name: make(seed) for name, make in makers.items()}
+    order = list(runners)[::-1] if reverse else list(runners)
+    elapsed = dict.fromkeys(order, 0.0)
+    done = dict.fromkeys(order, 0)
+    while any(done[name] < runners[name].n_items for name in order):
+        for name in order:
+            runner = runners[name]
+            stop = min(done[name] + max(1, chunk // runner.n_envs), runner.n_items)
+            if done[name] < stop:
+                elapsed[name] += runner.run(done[name], stop)
+                done[name] = stop
+    for runner in runners.values():
+        runner.close()
+    return {name: runners[name].n_items * runners[name].n_envs / elapsed[name] for name in order}
 
 
 # --- profile ----------------------------------------------------------------------------------------
@@ -258,7 +288,8 @@ def main() -> None:
     parser.add_argument("--envs", nargs="+", default=list(THESIS_ENV_IDS))
     parser.add_argument("--n-envs", nargs="+", type=int, default=[8])
     parser.add_argument("--num-cpus", type=int, default=0, help="subprocesses for the wrapped env (0 = in process)")
-    parser.add_argument("--steps", type=int, default=4000, help="joint steps per timed run")
+    parser.add_argument("--steps", type=int, default=4000, help="joint steps per variant per round")
+    parser.add_argument("--chunk", type=int, default=400, help="joint steps a variant runs before the next one takes its turn")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-supersuit", action="store_true", help="skip the plain SuperSuit column")
@@ -309,36 +340,39 @@ def main() -> None:
         for n_envs in args.n_envs:
             raw_copies = n_envs if args.raw_copies is None else args.raw_copies
             steps, cpus = args.steps, args.num_cpus
-            # each variant: seed -> joint steps per second
-            variants: dict[str, Callable[[int], float]] = {
-                "raw": partial(raw_steps_per_second, env_id, raw_copies, steps),
-                "ours": partial(wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus),
+            # each variant: seed -> its Runner
+            variants: dict[str, Callable[[int], Runner]] = {
+                "raw": partial(raw_runner, env_id, raw_copies, steps),
+                "ours": partial(wrapped_runner, env_id, n_envs, steps, num_cpus=cpus),
             }
             if not args.no_supersuit:
-                variants["supersuit"] = partial(supersuit_steps_per_second, env_id, n_envs, steps)
+                variants["supersuit"] = partial(supersuit_runner, env_id, n_envs, steps)
             if mamujoco and not args.no_build_obs:
                 variants["build_obs"] = partial(
-                    wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus, switched_off="observation_builder"
+                    wrapped_runner, env_id, n_envs, steps, num_cpus=cpus, switched_off="observation_builder"
                 )
             if mamujoco and not args.no_gymnasium_step:
                 variants["gymnasium_step"] = partial(
-                    wrapped_steps_per_second, env_id, n_envs, steps, num_cpus=cpus, switched_off="single_agent_step"
+                    wrapped_runner, env_id, n_envs, steps, num_cpus=cpus, switched_off="single_agent_step"
                 )
             if mamujoco and not args.no_ceiling:
-                variants["single"] = partial(single_agent_steps_per_second, env_id, n_envs, steps)
-                variants["fast_single"] = partial(single_agent_steps_per_second, env_id, n_envs, steps, fast=True)
+                variants["single"] = partial(single_agent_runner, env_id, n_envs, steps)
+                variants["fast_single"] = partial(single_agent_runner, env_id, n_envs, steps, fast=True)
             results: dict[str, list[float]] = {name: [] for name in variants}
-            names = list(variants)
             for round_ in range(args.rounds):
-                seed = args.seed + round_
-                for name in names if round_ % 2 == 0 else names[::-1]:
-                    results[name].append(variants[name](seed))
+                for name, steps_per_second in interleaved_round(
+                    variants, args.seed + round_, args.chunk, round_ % 2 == 1
+                ).items():
+                    results[name].append(steps_per_second)
             cells = [_cell(results, name) for name, _, _ in columns]
             row = [env_id, str(n_envs), str(args.num_cpus), f"{np.median(results['raw']):.0f}", *(c[0] for c in cells)]
             row += [f"**{ratio}**" if name == "ours" else ratio for (name, _, _), (_, ratio) in zip(columns, cells)]
             print("| " + " | ".join(row) + " |", flush=True)
     raw_note = "" if args.raw_copies is None else f"; raw: {args.raw_copies} copies"
-    print(f"\n`python {' '.join(sys.argv)}` ({args.clock} clock, {args.steps} joint steps per run{raw_note})")
+    print(
+        f"\n`python {' '.join(sys.argv)}` ({args.clock} clock, {args.steps} joint steps per variant per round in turns of "
+        f"{args.chunk}{raw_note})"
+    )
 
 
 if __name__ == "__main__":
