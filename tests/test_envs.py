@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import copy
 import functools
+import warnings
 
 import gymnasium
 import mujoco
@@ -28,7 +29,7 @@ from sb3_ma3po.envs import (
     registered_env_ids,
 )
 from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
-from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
+from sb3_ma3po.envs.mamujoco_single_agent import _bool_times, _clip_scalar, fast_single_agent_step
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
 
@@ -411,6 +412,34 @@ def test_fast_step_of_a_copied_env_steps_the_copy():
         assert_same_step(ours_copy, reference_copy, random_actions(reference, rng), f"copy's step {t}")
     for t in range(3):  # the originals did not move meanwhile, and go on alike
         assert_same_step(ours, reference, random_actions(reference, rng), f"original's step {t}")
+
+
+def _result_and_warnings(compute):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = compute()
+    return result, [w.category for w in caught]
+
+
+@pytest.mark.parametrize("flag", [np.True_, np.False_, True, False])
+@pytest.mark.parametrize("weight", [5.0, -2.0, 0.0, -0.0, np.inf, -np.inf, np.nan, 3, np.float32(1.5), np.float64(2.0)])
+def test_fast_steps_healthy_reward_product_is_numpys(flag, weight):
+    """``numpy.bool_ * float`` as a Python product: numpy's result, type and warnings, for any flag and weight."""
+    ours, our_warnings = _result_and_warnings(lambda: _bool_times(flag, weight))
+    expected, expected_warnings = _result_and_warnings(lambda: flag * weight)
+    assert_same_value(ours, expected, f"{flag!r} * {weight!r}")
+    assert our_warnings == expected_warnings
+
+
+@pytest.mark.parametrize("value", [-1.0, 0.0, -0.0, 0.05, 10.0, 11.0, np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("low, high", [(-np.inf, 10.0), (0.0, 10.0), (-1, 10), (None, 10.0), (0.0, None)])
+def test_fast_steps_scalar_clip_is_numpys(value, low, high):
+    """The clip of the contact / impact cost: ``np.clip``'s result and type (a float32 cost too)."""
+    for scalar in (np.float64(value), np.float32(value)):
+        ours, our_warnings = _result_and_warnings(lambda s=scalar: _clip_scalar(s, low, high))
+        expected, expected_warnings = _result_and_warnings(lambda s=scalar: np.clip(s, low, high))
+        assert_same_value(ours, expected, f"clip({scalar!r}, {low!r}, {high!r})")
+        assert our_warnings == expected_warnings
 
 
 # --- step_padded: what make_ma_vec_env's copies call ---------------------------------------------------------

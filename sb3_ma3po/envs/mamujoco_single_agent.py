@@ -16,6 +16,11 @@ same result, bit for bit and type for type:
   ``sqrt(v.dot(v))``), with the same operand types (a Python ``bool`` where gymnasium has one, a
   ``numpy.bool_`` where it has that), so rewards, terminations and every info value keep their values and
   their types;
+- three shortcuts that give the same bits and types: Humanoid's mass centre after a step is the next step's
+  mass centre before as long as ``body_mass`` and ``xipos`` hold the same bytes (``c_einsum`` of the same
+  inputs); ``np.clip`` of a scalar strictly inside float bounds is the scalar; ``numpy.bool_ * float`` (the
+  healthy reward) is the Python product of 1.0 or 0.0 and the weight as ``np.float64`` (numpy's own
+  multiplication after its cast) — each falls back to numpy outside those cases;
 - the env's parameters (``_ctrl_cost_weight``, ``_healthy_z_range``, ``frame_skip``, ``init_qpos``, the
   ``include_*`` / ``exclude_*`` flags, ...) are read from the env on every step, so any value of any of
   the v5 constructor's arguments is supported, also one changed after construction, and ``model.opt.timestep``
@@ -65,6 +70,7 @@ _sqrt = np.sqrt
 _isfinite = np.isfinite
 _logical_and = np.logical_and
 _concatenate = np.concatenate
+_bool, _float64, _INF = np.bool_, np.float64, float("inf")
 try:  # what np.einsum calls when optimize=False (its default)
     from numpy._core.multiarray import c_einsum as _c_einsum
 except ImportError:  # pragma: no cover - numpy < 2
@@ -84,6 +90,18 @@ def _clip_scalar(value: Any, low: Any, high: Any) -> Any:
     if low.__class__ is float and high.__class__ is float and low < value < high:
         return value
     return _np_clip(value, low, high)
+
+
+def _bool_times(flag: Any, weight: Any) -> Any:
+    """``flag * weight`` where gymnasium multiplies a ``numpy.bool_`` by a weight (``is_healthy * healthy_reward``).
+
+    For a finite float weight it is ``np.float64`` of the Python product of 1.0 or 0.0 and the weight: the same
+    IEEE multiplication numpy does after casting the flag to float64, without numpy's ~1 µs of mixed-type scalar
+    dispatch. Any other flag or weight (an int, a numpy scalar, an infinity, whose product warns) goes to numpy.
+    """
+    if flag.__class__ is _bool and weight.__class__ is float and -_INF < weight < _INF:
+        return _float64((1.0 if flag else 0.0) * weight)
+    return flag * weight
 
 
 def _flat_view(array: np.ndarray) -> np.ndarray:
@@ -245,7 +263,7 @@ class Walker2dStep(_ForwardRobotStep):
         healthy_angle = min_angle < qpos[2] < max_angle
         is_healthy = healthy_z and healthy_angle
         forward_reward = env._forward_reward_weight * x_velocity
-        healthy_reward = is_healthy * env._healthy_reward
+        healthy_reward = _bool_times(is_healthy, env._healthy_reward)
         ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
         reward = forward_reward + healthy_reward - ctrl_cost
         terminated = not is_healthy and env._terminate_when_unhealthy
@@ -332,7 +350,7 @@ class AntStep(RobotStep):
         min_z, max_z = env._healthy_z_range
         is_healthy = _logical_and_reduce(_isfinite(state), None, bool) and min_z <= state[2] <= max_z
         forward_reward = x_velocity * env._forward_reward_weight
-        healthy_reward = is_healthy * env._healthy_reward
+        healthy_reward = _bool_times(is_healthy, env._healthy_reward)
         ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
         contact_cost = env._contact_cost_weight * _add_reduce(_square(contact_forces), None)
         reward = forward_reward + healthy_reward - (ctrl_cost + contact_cost)
@@ -430,7 +448,7 @@ class HumanoidStep(_HumanoidLikeStep):
         min_z, max_z = env._healthy_z_range
         is_healthy = min_z < qpos[2] < max_z
         forward_reward = env._forward_reward_weight * x_velocity
-        healthy_reward = is_healthy * env._healthy_reward
+        healthy_reward = _bool_times(is_healthy, env._healthy_reward)
         ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(self._ctrl), None)
         min_cost, max_cost = env._contact_cost_range
         contact_cost = _clip_scalar(env._contact_cost_weight * _add_reduce(_square(self._cfrc_ext), None), min_cost, max_cost)
