@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--n-timesteps", type=positive, default=None, help="joint env steps per run (default: the YAML's)")
     parser.add_argument("--checkpoint-freq", type=positive, default=50_000, help="joint env steps between checkpoints")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="deterministic evaluation episodes at the end (0: none)")
     parser.add_argument("--results", default="results", help="the results folder")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")
@@ -49,6 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
         n_timesteps=args.n_timesteps,
         checkpoint_freq=args.checkpoint_freq,
         overrides=args.hyperparams,
+        eval_episodes=args.eval_episodes,
     )
     try:
         outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)

@@ -86,6 +86,8 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         np.isfinite(float(r["intrinsic_reward_share"])) and abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations
     )
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
+    done = json.loads((ma3po / "done.json").read_text())  # the final deterministic evaluation (10 team episodes)
+    assert done["eval_episodes"] == 10 and np.isfinite(done["eval_return_mean"]) and done["eval_return_std"] >= 0
     samples = np.load(ma3po / "intrinsic_samples.npz")  # what eta learned: the last rollout and the final r_in
     assert samples["intrinsic_rewards"].shape == (50 * 2, 3) and samples["states"].shape == (50 * 2, 48)
     summary = rows(tmp_path / "out" / "summary.csv")

@@ -13,6 +13,7 @@ import csv
 import json
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -52,6 +53,9 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
                 "iterations": iterations,
                 "done": (folder / "done.json").is_file(),
                 "intrinsic_samples": intrinsic_samples,
+                "eval_return_mean": (
+                    json.loads((folder / "done.json").read_text()) if (folder / "done.json").is_file() else {}
+                ).get("eval_return_mean"),
             }
         )
     return dict(runs)
@@ -258,6 +262,7 @@ def make_report(results: str, out: str) -> dict[str, list]:
                     "iqm": iqm,
                     "iqm_ci95_low": low,
                     "iqm_ci95_high": high,
+                    **eval_summary(algo_runs),
                 }
             )
     with open(out_path / "summary.csv", "w", newline="") as file:
@@ -268,16 +273,31 @@ def make_report(results: str, out: str) -> dict[str, list]:
     return {"figures": figures, "rows": rows}
 
 
+def eval_summary(runs: list[dict]) -> dict[str, Any]:
+    """Mean and 95% CI over seeds of the final deterministic evaluation (runs that have one)."""
+    scores = np.array([run["eval_return_mean"] for run in runs if run.get("eval_return_mean") is not None])
+    if len(scores) == 0:
+        return {"eval_seeds": 0, "eval_return_mean": float("nan"), "eval_return_ci95": float("nan")}
+    mean, half = mean_and_ci(scores)
+    return {"eval_seeds": len(scores), "eval_return_mean": float(mean), "eval_return_ci95": float(half)}
+
+
 def markdown_table(rows: list[dict]) -> str:
     lines = [
-        "| env | algorithm | seeds | joint steps | wall time (s) | final return per seed | mean ± 95% CI | IQM [95% CI] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| env | algorithm | seeds | joint steps | wall time (s) | final return per seed | mean ± 95% CI | IQM [95% CI] "
+        "| deterministic eval, mean ± 95% CI |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
+        evaluation = (
+            f"{row['eval_return_mean']:.2f} ± {row['eval_return_ci95']:.2f} ({row['eval_seeds']} seeds)"
+            if row.get("eval_seeds")
+            else "-"
+        )
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
             f"| {row['wall_time_s']:.0f} | {row['per_seed']} "
             f"| {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
-            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] |"
+            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] | {evaluation} |"
         )
     return "\n".join(lines)

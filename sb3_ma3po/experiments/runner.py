@@ -90,6 +90,7 @@ class RunSpec:
     :param n_timesteps: joint env steps (``None``: the YAML's budget)
     :param checkpoint_freq: joint env steps between checkpoints
     :param overrides: hyperparameters that replace the YAML's for this run
+    :param eval_episodes: deterministic evaluation episodes at the end (0: none)
     """
 
     algo: str
@@ -98,6 +99,7 @@ class RunSpec:
     n_timesteps: int | None = None
     checkpoint_freq: int = 50_000
     overrides: dict[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 10
 
     @property
     def name(self) -> str:
@@ -392,12 +394,14 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
                 recorder.iteration(model)
                 recorder.checkpoint(model)
                 recorder.intrinsic_samples(model)
+                evaluation = final_evaluation(model, manager, spec.eval_episodes)
                 env.close()
                 done = {
                     "joint_steps": recorder.joint_steps(model),
                     "wall_time": recorder.wall_time(),
                     "n_episodes": recorder.n_episodes,
                     "final_return_mean_100": float(np.mean(recorder.recent)) if recorder.recent else None,
+                    **evaluation,
                     "resumed_from": state["joint_steps"] if state else None,
                     "host": _host(),
                 }
@@ -415,6 +419,27 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         finally:
             interrupts.reset_holds(depth)
     return {**done, "status": "resumed" if state else "trained"}
+
+
+def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any]:
+    """The trained team's deterministic team return on ``n_episodes`` episodes of fresh env copies (seeded away
+    from training), with the training's observation normalisation frozen: what rl-baselines3-zoo's benchmark
+    reports, next to the training episodes' return (the thesis' measure)."""
+    if n_episodes <= 0:
+        return {}
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    from sb3_ma3po.common.evaluation import evaluate_policy
+
+    eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
+    sync_envs_normalization(model.get_env(), eval_env)
+    returns, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_episodes, deterministic=True, return_episode_rewards=True)
+    eval_env.close()
+    return {
+        "eval_return_mean": float(np.mean(returns)),
+        "eval_return_std": float(np.std(returns)),
+        "eval_episodes": len(returns),
+    }
 
 
 def _host() -> dict[str, Any]:
