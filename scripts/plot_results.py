@@ -1,25 +1,51 @@
 """Figures and the summary table of a results folder (see scripts/run_experiments.py).
 
-    python scripts/plot_results.py --results results/ --out docs/results/
+    python scripts/plot_results.py --results results/ --out docs/results/hopper --keep-data
 
-Writes per env: <env>_curves.png (cumulative reward vs sampled steps and vs wall time, MA3PO / MAPPO / IPPO;
-thesis Figures 5.1, 5.2), <env>_parameter_sharing.png (5.3), <env>_ma3po_vs_mappo.png (5.4/5.5),
-<env>_intrinsic_reward.png (5.6), and summary.csv; prints the summary as a markdown table.
+Writes per env: <env>_curves.png (cumulative reward of every algorithm vs sampled steps and vs wall time; thesis
+Figures 5.1, 5.2), <env>_<variant>_vs_<base>.png for variants (e.g. parameter sharing, 5.3),
+<env>_ma3po_vs_mappo.png (5.4/5.5), <env>_intrinsic_reward.png (what the intrinsic reward did over training, 5.6)
+and <env>_eta.png (what eta learned), and summary.csv; prints the summary as a markdown table. ``--keep-data``
+also copies every run's small files (config, done, episodes, iterations, the intrinsic-reward sample; no
+checkpoints) to <out>/data/, so the figures can be made again from the repository:
+``python scripts/plot_results.py --results docs/results/hopper/data --out docs/results/hopper``.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+from pathlib import Path
 
 from sb3_ma3po.experiments.plots import make_report, markdown_table
+
+KEPT = ("config.json", "done.json", "episodes.csv", "iterations.csv", "intrinsic_samples.npz")
+
+
+def keep_data(results: Path, out: Path) -> int:
+    """Copy each run's small files from ``results`` to ``out/data/<run>/``; the number of runs copied."""
+    copied = 0
+    for run in sorted(p for p in results.iterdir() if (p / "config.json").is_file()):
+        target = out / "data" / run.name
+        if target.resolve() == run.resolve():
+            continue
+        target.mkdir(parents=True, exist_ok=True)
+        for name in KEPT:
+            if (run / name).is_file():
+                shutil.copy2(run / name, target / name)
+        copied += 1
+    return copied
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", default="results")
     parser.add_argument("--out", default="docs/results")
+    parser.add_argument("--keep-data", action="store_true", help="copy the runs' small files to <out>/data/")
     args = parser.parse_args(argv)
     report = make_report(args.results, args.out)
+    if args.keep_data:
+        print(f"kept the data of {keep_data(Path(args.results), Path(args.out))} runs in {args.out}/data")
     print("\n".join(report["figures"]))
     print(markdown_table(report["rows"]))
     return report

@@ -72,7 +72,13 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert len(episodes) == 300 // 25 and "999" not in {e["return"] for e in episodes} and steps == sorted(steps)
     assert steps[-1] == 300 and float(episodes[-1]["wall_time"]) > float(episodes[7]["wall_time"])
 
-    report = plot_results.main(["--results", str(results), "--out", str(tmp_path / "out")])
+    report = plot_results.main(["--results", str(results), "--out", str(tmp_path / "out"), "--keep-data"])
+    kept = tmp_path / "out" / "data" / ma3po.name  # the small files only: the figures can be made again from them
+    assert sorted(p.name for p in kept.iterdir()) == sorted(
+        ["config.json", "done.json", "episodes.csv", "iterations.csv", "intrinsic_samples.npz"]
+    )
+    again = plot_results.main(["--results", str(tmp_path / "out" / "data"), "--out", str(tmp_path / "again")])
+    assert [r["final_return_mean"] for r in again["rows"]] == [r["final_return_mean"] for r in report["rows"]]
     names = {Path(f).name for f in report["figures"]}
     assert names == {
         "PredatorPrey-3a_curves.png",
