@@ -368,7 +368,7 @@ def main() -> None:
             row = [env_id, str(n_envs), str(args.num_cpus), f"{np.median(results['raw']):.0f}", *(c[0] for c in cells)]
             row += [f"**{ratio}**" if name == "ours" else ratio for (name, _, _), (_, ratio) in zip(columns, cells)]
             print("| " + " | ".join(row) + " |", flush=True)
-    raw_note = "" if args.raw_copies is None else f"; raw: {args.raw_copies} copies"
+    raw_note = "" if args.raw_copies is None else f"; raw: {args.raw_copies} cop{'y' if args.raw_copies == 1 else 'ies'}"
     print(
         f"\n`python {' '.join(sys.argv)}` ({args.clock} clock, {args.steps} joint steps per variant per round in turns of "
         f"{args.chunk}{raw_note})"
