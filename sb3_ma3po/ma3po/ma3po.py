@@ -83,6 +83,7 @@ class MA3PO(MAPPO):
     # MAPPO's defaults, with MA3PO's policy and buffer
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
     default_rollout_buffer_class: ClassVar[type[MA3PORolloutBuffer]] = MA3PORolloutBuffer
+    value_keys: ClassVar[tuple[str, ...]] = ("value", "proxy_value")
 
     def __init__(
         self,
@@ -98,24 +99,21 @@ class MA3PO(MAPPO):
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
-        for name, value, allowed in (
+        choices = (  # the arguments with a fixed set of values, checked before anything is built
             ("meta_samples", meta_samples, ("importance", "fresh")),
             ("meta_gradient", meta_gradient, META_GRADIENTS),
             ("intrinsic_scale", intrinsic_scale, INTRINSIC_SCALES),
             ("proxy_critic", proxy_critic, PROXY_CRITICS),
-        ):
+        )
+        for name, value, allowed in choices:
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {value!r}.")
         if isinstance(meta_unroll_steps, bool) or not isinstance(meta_unroll_steps, int) or meta_unroll_steps < 1:
             raise ValueError(f"meta_unroll_steps must be a positive integer, got {meta_unroll_steps!r}.")
         super().__init__(policy, env, _init_setup_model=False, **kwargs)
-        self.intrinsic_coef = intrinsic_coef
-        self.intrinsic_lr = intrinsic_lr
-        self.intrinsic_scale = intrinsic_scale
-        self.proxy_critic = proxy_critic
-        self.meta_gradient = meta_gradient
-        self.meta_unroll_steps = meta_unroll_steps
-        self.meta_samples = meta_samples
+        self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
+        for name, value, _ in choices:
+            setattr(self, name, value)
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -145,21 +143,9 @@ class MA3PO(MAPPO):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_recorder"]
 
-    # --- rollouts: the proxy critic's values too ----------------------------------------------------
+    # --- rollouts: the proxy critic's values too (and its time-limit bootstrap, by MAPPO's mechanism) ----------
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
         return {**super()._rollout_values(obs, states), "proxy_value": self.policy.predict_proxy_values(states, obs)}
-
-    def _time_limit_bootstrap(self, truncated: np.ndarray, infos: list[dict]) -> dict[str, np.ndarray]:
-        """MAPPO's, plus ``γ`` times the proxy critic's value of every agent whose episode hit its time limit."""
-        bootstrap = super()._time_limit_bootstrap(truncated, infos)
-        proxy_bootstrap = np.zeros(truncated.shape, dtype=np.float32)
-        copies = np.flatnonzero(truncated.any(axis=1))
-        if copies.size:
-            obs, states = self._terminal_tensors(copies, infos)
-            with th.inference_mode():
-                values = self.policy.predict_proxy_values(states, obs)
-            proxy_bootstrap[copies] = np.where(truncated[copies], self.gamma * values.cpu().numpy(), 0.0)
-        return {**bootstrap, "proxy_bootstrap": proxy_bootstrap}
 
     # --- training: the hooks of MAPPO's train() -----------------------------------------------------
     def intrinsic_weight(self) -> float:

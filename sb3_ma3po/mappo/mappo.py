@@ -87,6 +87,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
     default_rollout_buffer_class: ClassVar[type[MAPPORolloutBuffer]] = MAPPORolloutBuffer
+    # the critics' values a rollout step stores: the keys of _rollout_values (MAPPORolloutBuffer.add's arguments)
+    value_keys: ClassVar[tuple[str, ...]] = ("value",)
     policy: MAPPOPolicy
     rollout_buffer: MAPPORolloutBuffer
 
@@ -229,18 +231,23 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         return th.as_tensor(obs, dtype=th.float32, device=self.device), th.as_tensor(states, device=self.device)
 
     def _time_limit_bootstrap(self, truncated: np.ndarray, infos: list[dict]) -> dict[str, np.ndarray]:
-        """``γ V(terminal state)`` of every agent of a copy whose episode hit its time limit (else 0).
+        """``γ`` times each critic's value of the terminal data where an episode hit its time limit, else 0, by buffer
+        argument (``value`` → ``bootstrap``, ``proxy_value`` → ``proxy_bootstrap``). The centralised critic's counts
+        for every agent of the copy (the team's return goes on); another critic's only for the agents whose own
+        episode was cut (an agent that left earlier had ended).
 
         :param truncated: ``(n_envs, n_agents)`` whether the agent's row reports a time-limit truncation
         """
-        bootstrap = np.zeros(truncated.shape, dtype=np.float32)
+        bootstrap = {key.replace("value", "bootstrap"): np.zeros(truncated.shape, dtype=np.float32) for key in self.value_keys}
         copies = np.flatnonzero(truncated.any(axis=1))
         if copies.size:
             obs, states = self._terminal_tensors(copies, infos)
             with th.inference_mode():
-                values = self.policy.predict_values(states, obs)
-            bootstrap[copies] = self.gamma * values.cpu().numpy()
-        return {"bootstrap": bootstrap}
+                values = self._rollout_values(obs, states)
+            for key, value in values.items():
+                cut = True if key == "value" else truncated[copies]
+                bootstrap[key.replace("value", "bootstrap")][copies] = np.where(cut, self.gamma * value.cpu().numpy(), 0.0)
+        return bootstrap
 
     def collect_rollouts(
         self,
