@@ -14,7 +14,7 @@ import pytest
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from gymnasium.envs.registration import parse_env_id
 from gymnasium.error import ResetNeeded
-from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker
 from gymnasium_robotics import mamujoco_v1
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
 from gymnasium_robotics.envs.multiagent_mujoco.obsk import Node, get_parts_and_edges
@@ -29,6 +29,7 @@ from sb3_ma3po.envs import (
     registered_env_ids,
 )
 from sb3_ma3po.envs.mamujoco_env import MaMuJoCoEnv
+from sb3_ma3po.envs.mamujoco_single_agent import TimeLimit as _STOCK_TIME_LIMIT
 from sb3_ma3po.envs.mamujoco_single_agent import _bool_times, _clip_scalar, fast_single_agent_step
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 
@@ -222,6 +223,46 @@ def test_mamujoco_lockstep_with_gymnasium_robotics(scenario, agent_conf, agent_o
 
 
 # --- the single-agent robots' exact fast step (sb3_ma3po/envs/mamujoco_single_agent.py) ---------------------
+@pytest.fixture(autouse=True)
+def _gymnasiums_own_time_limit(monkeypatch):
+    """Every test here makes its envs under gymnasium's own ``TimeLimit``, also when a test that imported rl_zoo3
+    (which puts its ``PatchedTimeLimit`` in its place for good) ran first in this process."""
+    monkeypatch.setattr(gymnasium.wrappers, "TimeLimit", _STOCK_TIME_LIMIT)  # what gymnasium.make wraps envs in
+
+
+@pytest.mark.parametrize("scenario, agent_conf", [("Hopper", "3x1"), ("Walker2d", "2x3"), ("HalfCheetah", "2x3")])
+def test_fast_step_under_rl_zoos_patched_time_limit(monkeypatch, scenario, agent_conf):
+    """Importing rl_zoo3 (every zoo run does) makes gymnasium.make wrap envs in its PatchedTimeLimit: the fast step
+    keeps working and replays its rule, also for an episode that terminates on its last allowed step (then
+    truncated is False and info["TimeLimit.truncated"] False, where gymnasium's TimeLimit says truncated)."""
+    from rl_zoo3.gym_patches import PatchedTimeLimit
+
+    monkeypatch.setattr(gymnasium.wrappers, "TimeLimit", PatchedTimeLimit)
+    if scenario in _FALLING:  # the first episode's termination step with run_lockstep's seed and actions
+        probe = mamujoco_v1.parallel_env(scenario, agent_conf)
+        probe.reset(seed=3)
+        rng = np.random.default_rng(3)
+        for limit in range(1, 1001):
+            _, _, terminations, _, _ = probe.step(random_actions(probe, rng))
+            if any(terminations.values()):
+                break
+    else:
+        limit = 20
+    reference = mamujoco_v1.parallel_env(scenario, agent_conf, max_episode_steps=limit)
+    ours = MaMuJoCoEnv(scenario, agent_conf, max_episode_steps=limit)
+    assert type(ours.single_agent_env.env) is PatchedTimeLimit and ours._state_from_step
+    assert ours.single_agent_step is not None, ours.single_agent_step_fallback_reason
+    assert_same_reset(ours, reference, 3, "reset")
+    rng = np.random.default_rng(3)
+    for t in range(limit - 1):
+        assert assert_same_step(ours, reference, random_actions(reference, rng), f"step {t}") is None
+    _, _, terminations, truncations, infos = assert_same_step_returning(ours, reference, random_actions(reference, rng))
+    assert not ours.agents
+    assert all(terminations.values()) == (scenario in _FALLING)
+    assert not any(truncations.values()) if scenario in _FALLING else all(truncations.values())
+    assert all(info["TimeLimit.truncated"] == (scenario not in _FALLING) for info in infos.values())
+
+
 # Gymnasium-Robotics maps the single-agent observation onto the agents' categories when it builds the env; that
 # mapping fails for the default categories once cinert / cvel / qfrc_actuator / cfrc_ext are left out of the
 # single-agent observation, so those cases observe qpos and qvel only.
@@ -341,7 +382,7 @@ class _OwnHopper(HopperEnv):
 
 
 def _own_hopper():
-    return TimeLimit(OrderEnforcing(PassiveEnvChecker(_OwnHopper())), max_episode_steps=1000)
+    return _STOCK_TIME_LIMIT(OrderEnforcing(PassiveEnvChecker(_OwnHopper())), max_episode_steps=1000)
 
 
 def _hopper_without_control_cost():

@@ -8,17 +8,13 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from gymnasium_robotics.envs.multiagent_mujoco.mujoco_multi import MultiAgentMujocoEnv
 
 from sb3_ma3po.envs.mamujoco_obs import Inexpressible, ObservationBuilder
-from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step
+from sb3_ma3po.envs.mamujoco_single_agent import fast_single_agent_step, is_pass_through_wrapper
 
 # What step_padded does without calling step: a subclass or instance overriding one of these goes through step.
 _STEP_METHODS = frozenset({"step", "map_local_actions_to_global_action", "_get_obs", "_step_single_agent_env"})
-
-# Wrappers that hand the MuJoCo env's own observation through unchanged (what gymnasium.make adds).
-_PASS_THROUGH_WRAPPERS = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
 
 
 class _RememberObservation(gymnasium.Wrapper):
@@ -38,7 +34,7 @@ class _RememberObservation(gymnasium.Wrapper):
 def _returns_its_own_observation(env: gymnasium.Env) -> bool:
     """Whether ``env.step``/``reset`` return the MuJoCo env's ``_get_obs()`` (only pass-through wrappers)."""
     while isinstance(env, gymnasium.Wrapper):
-        if type(env) not in _PASS_THROUGH_WRAPPERS:
+        if not is_pass_through_wrapper(type(env)):  # what gymnasium.make (and rl_zoo3's patch) add
             return False
         env = env.env
     return True

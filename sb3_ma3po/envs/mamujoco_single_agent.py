@@ -29,7 +29,10 @@ same result, bit for bit and type for type:
   another object (a copied or unpickled env);
 - the wrappers are replayed: the step runs the stock chain until every ``OrderEnforcing`` has seen a reset
   and every ``PassiveEnvChecker`` has done its checks (the first two steps), then only what they still do,
-  ``TimeLimit``'s step count and ``truncated``.
+  ``TimeLimit``'s step count and ``truncated``; rl_zoo3's ``PatchedTimeLimit`` (importing ``rl_zoo3``
+  puts it in place of gymnasium's ``TimeLimit`` for every env made afterwards, so every zoo run has it)
+  is replayed with its own rule (an episode that terminates on its last step is not truncated, and
+  ``info["TimeLimit.truncated"]`` says whether the limit ended it).
 
 Anything else keeps gymnasium's own step (:func:`fast_single_agent_step` returns ``None`` and the reason): a
 robot without a fast step here (Reacher, Swimmer, Pusher, the pendulums, CoupledHalfCheetah), a subclass of
@@ -55,7 +58,8 @@ from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
 from gymnasium.envs.mujoco.humanoidstandup_v5 import HumanoidStandupEnv
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
-from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker
+from gymnasium.wrappers import common as _gymnasium_wrappers
 
 from sb3_ma3po.envs.mamujoco_obs import _clip
 
@@ -504,14 +508,35 @@ class HumanoidStandupStep(_HumanoidLikeStep):
 ROBOT_STEPS: dict[type, type[RobotStep]] = {
     step.robot: step for step in (HopperStep, Walker2dStep, HalfCheetahStep, AntStep, HumanoidStep, HumanoidStandupStep)
 }
-_PASS_THROUGH = (TimeLimit, OrderEnforcing, PassiveEnvChecker)
+
+def _stock_time_limit() -> type:
+    """Gymnasium's own ``TimeLimit`` class, also after rl_zoo3 has put its subclass in its place."""
+    for cls in _gymnasium_wrappers.TimeLimit.__mro__:
+        if cls.__name__ == "TimeLimit" and cls.__module__.startswith("gymnasium."):
+            return cls
+    raise ImportError("gymnasium.wrappers.common.TimeLimit is neither gymnasium's TimeLimit nor a subclass of it")
+
+
+TimeLimit = _stock_time_limit()
+
+
+def _is_zoo_time_limit(cls: type) -> bool:
+    """Whether ``cls`` is rl_zoo3's ``PatchedTimeLimit`` (``rl_zoo3/gym_patches.py``), replayed by its rule."""
+    return cls.__name__ == "PatchedTimeLimit" and cls.__module__ == "rl_zoo3.gym_patches" and cls.__bases__ == (TimeLimit,)
+
+
+def is_pass_through_wrapper(cls: type) -> bool:
+    """Whether a wrapper of this class hands the robot env's step through with only what ``gymnasium.make``'s
+    wrappers add (``TimeLimit``, rl_zoo3's ``PatchedTimeLimit``, ``OrderEnforcing``, ``PassiveEnvChecker``)."""
+    return cls is TimeLimit or cls is OrderEnforcing or cls is PassiveEnvChecker or _is_zoo_time_limit(cls)
 
 
 class SingleAgentStep:
     """``env.step`` of a robot under ``gymnasium.make``'s wrappers, by :class:`RobotStep` once the wrappers
     have done their one-off checks; build it with :func:`fast_single_agent_step`.
 
-    :param env: the robot env with its wrappers (only ``TimeLimit``, ``OrderEnforcing``, ``PassiveEnvChecker``)
+    :param env: the robot env with its wrappers (only ``TimeLimit`` (gymnasium's or rl_zoo3's),
+        ``OrderEnforcing``, ``PassiveEnvChecker``)
     :param robot: the fast step of ``env.unwrapped``
     """
 
@@ -522,7 +547,10 @@ class SingleAgentStep:
         while isinstance(env, gymnasium.Wrapper):
             wrappers.append(env)
             env = env.env
-        self._time_limits = [w for w in reversed(wrappers) if type(w) is TimeLimit]  # innermost first
+        # innermost first, each with whether it is rl_zoo3's PatchedTimeLimit:
+        self._time_limits = [
+            (w, _is_zoo_time_limit(type(w))) for w in reversed(wrappers) if isinstance(w, TimeLimit)
+        ]
         self._order_enforcers = [w for w in wrappers if type(w) is OrderEnforcing]
         self._checkers = [w for w in wrappers if type(w) is PassiveEnvChecker]
         self._checked = False
@@ -540,10 +568,15 @@ class SingleAgentStep:
         if not self._checked and not self._wrappers_checked():
             return self.env.step(action)  # the stock chain: ResetNeeded, or the checker's first two steps
         observation, reward, terminated, truncated, info = self.robot.step(action)
-        for limit in self._time_limits:
+        for limit, zoo_rule in self._time_limits:
             limit._elapsed_steps += 1
             if limit._elapsed_steps >= limit._max_episode_steps:
-                truncated = True
+                if zoo_rule:  # rl_zoo3's PatchedTimeLimit.step
+                    episode_truncated = not (truncated or terminated) or info.get("TimeLimit.truncated", False)
+                    info["TimeLimit.truncated"] = episode_truncated
+                    truncated = truncated or episode_truncated
+                else:
+                    truncated = True
         return observation, reward, terminated, truncated, info
 
 
@@ -556,7 +589,7 @@ def fast_single_agent_step(env: gymnasium.Env) -> tuple[Callable[[Any], StepResu
     """
     inner = env
     while isinstance(inner, gymnasium.Wrapper):
-        if type(inner) not in _PASS_THROUGH:
+        if not is_pass_through_wrapper(type(inner)):
             return None, f"the single-agent env has the wrapper {type(inner).__name__}"
         inner = inner.env
     robot_step = ROBOT_STEPS.get(type(inner))
