@@ -25,9 +25,14 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha)
-  intrinsic_coef: !!float 1e-2    # thesis (lambda)
+  intrinsic_coef: 0.1             # ours (lambda, relative: the intrinsic reward's weight is 0.1 x the running
+                                  # std of the team reward; the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, critic_input='agent_specific')"
+                                  # size: thesis; critic_input: ours (Yu et al.'s agent-specific state: the
+                                  # critic reads state + the agent's observation + its id). Measured, MAPPO on
+                                  # Hopper 3x1, 300k, seed 0: 1295 vs 993 with the state alone; the 1M, 3-seed
+                                  # comparison is in docs/results/README.md (learning-quality section)
   n_envs: 8                       # ours
   n_steps: 512                    # ours: 4096 joint transitions per rollout
   batch_size: 256                 # ours: joint transitions per minibatch

@@ -21,7 +21,11 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, critic_input='agent_specific')"
+                                  # size: thesis; critic_input: ours (Yu et al.'s agent-specific state: the
+                                  # critic reads state + the agent's observation + its id). Measured, MAPPO on
+                                  # Hopper 3x1, 300k, seed 0: 1295 vs 993 with the state alone; the 1M, 3-seed
+                                  # comparison is in docs/results/README.md (learning-quality section)
   n_envs: 8                       # ours
   n_steps: 512                    # ours
   batch_size: 256                 # ours: joint transitions per minibatch
