@@ -242,10 +242,9 @@ def test_fast_step_under_rl_zoos_patched_time_limit(monkeypatch, scenario, agent
         probe = mamujoco_v1.parallel_env(scenario, agent_conf)
         probe.reset(seed=3)
         rng = np.random.default_rng(3)
-        for limit in range(1, 1001):
-            _, _, terminations, _, _ = probe.step(random_actions(probe, rng))
-            if any(terminations.values()):
-                break
+        limit = 1
+        while not any(probe.step(random_actions(probe, rng))[2].values()):
+            limit += 1
     else:
         limit = 20
     reference = mamujoco_v1.parallel_env(scenario, agent_conf, max_episode_steps=limit)

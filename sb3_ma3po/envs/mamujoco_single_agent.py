@@ -509,6 +509,7 @@ ROBOT_STEPS: dict[type, type[RobotStep]] = {
     step.robot: step for step in (HopperStep, Walker2dStep, HalfCheetahStep, AntStep, HumanoidStep, HumanoidStandupStep)
 }
 
+
 def _stock_time_limit() -> type:
     """Gymnasium's own ``TimeLimit`` class, also after rl_zoo3 has put its subclass in its place."""
     for cls in _gymnasium_wrappers.TimeLimit.__mro__:
@@ -548,9 +549,7 @@ class SingleAgentStep:
             wrappers.append(env)
             env = env.env
         # innermost first, each with whether it is rl_zoo3's PatchedTimeLimit:
-        self._time_limits = [
-            (w, _is_zoo_time_limit(type(w))) for w in reversed(wrappers) if isinstance(w, TimeLimit)
-        ]
+        self._time_limits = [(w, _is_zoo_time_limit(type(w))) for w in reversed(wrappers) if isinstance(w, TimeLimit)]
         self._order_enforcers = [w for w in wrappers if type(w) is OrderEnforcing]
         self._checkers = [w for w in wrappers if type(w) is PassiveEnvChecker]
         self._checked = False
