@@ -191,8 +191,53 @@ class _ForwardRobotStep(RobotStep):
     def _bind_robot(self, data: Any, model: Any) -> None:
         self._qpos_observed = self._qpos[self.skipped_positions :]
 
+    def _move(self, action: np.ndarray) -> tuple[Any, Any, np.ndarray]:
+        """The simulation: ``(x_position_after, x_velocity, the observed qpos)``."""
+        qpos = self._qpos
+        x_position_before = qpos[0]
+        frame_skip = self._simulate(action)
+        x_position_after = qpos[0]
+        x_velocity = (x_position_after - x_position_before) / (self._opt.timestep * frame_skip)
+        position = self._qpos_observed if self.env._exclude_current_positions_from_observation else qpos
+        return x_position_after, x_velocity, position
 
-class HopperStep(_ForwardRobotStep):
+
+class _HoppingRobotStep(_ForwardRobotStep):
+    """Hopper and Walker2d: the same step, reward and info around their own ``is_healthy``."""
+
+    def _bind_robot(self, data: Any, model: Any) -> None:
+        super()._bind_robot(data, model)
+        if model.nq < 3:
+            raise _Unsupported(f"{self.robot.__name__[:-3]} with nq={model.nq} (is_healthy unpacks qpos[1:3])")
+
+    def _health(self, env: Any, qpos: np.ndarray) -> tuple[Any, Any]:
+        """``(is_healthy, healthy_reward)`` after the simulation, each of gymnasium's type (subclasses)."""
+        raise NotImplementedError
+
+    def step(self, action: Any) -> StepResult:
+        if not self._ready(action):
+            return self.env.step(action)
+        env, qpos = self.env, self._qpos
+        x_position_after, x_velocity, position = self._move(action)
+        observation = _concatenate((position, _clip(self._qvel, -10, 10)))
+        is_healthy, healthy_reward = self._health(env, qpos)
+        # _get_rew
+        forward_reward = env._forward_reward_weight * x_velocity
+        ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
+        reward = forward_reward + healthy_reward - ctrl_cost
+        terminated = not is_healthy and env._terminate_when_unhealthy
+        info = {
+            "x_position": x_position_after,
+            "z_distance_from_origin": qpos[1] - env.init_qpos[1],
+            "x_velocity": x_velocity,
+            "reward_forward": forward_reward,
+            "reward_ctrl": -ctrl_cost,
+            "reward_survive": healthy_reward,
+        }
+        return observation, reward, terminated, False, info
+
+
+class HopperStep(_HoppingRobotStep):
     """``HopperEnv.step`` with ``is_healthy`` (and its ``state_vector``) once instead of twice."""
 
     robot = HopperEnv
@@ -200,21 +245,9 @@ class HopperStep(_ForwardRobotStep):
 
     def _bind_robot(self, data: Any, model: Any) -> None:
         super()._bind_robot(data, model)
-        if model.nq < 3:
-            raise _Unsupported(f"Hopper with nq={model.nq} (is_healthy unpacks qpos[1:3])")
         self._state_tail = (self._qpos[2:], self._qvel)  # state_vector()[2:]
 
-    def step(self, action: Any) -> StepResult:
-        if not self._ready(action):
-            return self.env.step(action)
-        env, qpos = self.env, self._qpos
-        x_position_before = qpos[0]
-        frame_skip = self._simulate(action)
-        x_position_after = qpos[0]
-        x_velocity = (x_position_after - x_position_before) / (self._opt.timestep * frame_skip)
-        position = self._qpos_observed if env._exclude_current_positions_from_observation else qpos
-        observation = _concatenate((position, _clip(self._qvel, -10, 10)))
-        # is_healthy, once
+    def _health(self, env: Any, qpos: np.ndarray) -> tuple[bool, float]:
         state = _concatenate(self._state_tail)
         min_state, max_state = env._healthy_state_range
         min_z, max_z = env._healthy_z_range
@@ -222,64 +255,21 @@ class HopperStep(_ForwardRobotStep):
         healthy_state = _logical_and_reduce(_logical_and(min_state < state, state < max_state), None, bool)
         healthy_z = min_z < qpos[1] < max_z
         healthy_angle = min_angle < qpos[2] < max_angle
-        is_healthy = all((healthy_state, healthy_z, healthy_angle))
-        # _get_rew
-        forward_reward = env._forward_reward_weight * x_velocity
-        healthy_reward = is_healthy * env._healthy_reward
-        ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
-        reward = forward_reward + healthy_reward - ctrl_cost
-        terminated = not is_healthy and env._terminate_when_unhealthy
-        info = {
-            "x_position": x_position_after,
-            "z_distance_from_origin": qpos[1] - env.init_qpos[1],
-            "x_velocity": x_velocity,
-            "reward_forward": forward_reward,
-            "reward_ctrl": -ctrl_cost,
-            "reward_survive": healthy_reward,
-        }
-        return observation, reward, terminated, False, info
+        is_healthy = all((healthy_state, healthy_z, healthy_angle))  # a Python bool, as in gymnasium
+        return is_healthy, is_healthy * env._healthy_reward
 
 
-class Walker2dStep(_ForwardRobotStep):
+class Walker2dStep(_HoppingRobotStep):
     """``Walker2dEnv.step`` with ``is_healthy`` once instead of twice."""
 
     robot = Walker2dEnv
     replaces = (*RobotStep.replaces, "control_cost")
 
-    def _bind_robot(self, data: Any, model: Any) -> None:
-        super()._bind_robot(data, model)
-        if model.nq < 3:
-            raise _Unsupported(f"Walker2d with nq={model.nq} (is_healthy unpacks qpos[1:3])")
-
-    def step(self, action: Any) -> StepResult:
-        if not self._ready(action):
-            return self.env.step(action)
-        env, qpos = self.env, self._qpos
-        x_position_before = qpos[0]
-        frame_skip = self._simulate(action)
-        x_position_after = qpos[0]
-        x_velocity = (x_position_after - x_position_before) / (self._opt.timestep * frame_skip)
-        position = self._qpos_observed if env._exclude_current_positions_from_observation else qpos
-        observation = _concatenate((position, _clip(self._qvel, -10, 10)))
+    def _health(self, env: Any, qpos: np.ndarray) -> tuple[Any, Any]:
         min_z, max_z = env._healthy_z_range
         min_angle, max_angle = env._healthy_angle_range
-        healthy_z = min_z < qpos[1] < max_z
-        healthy_angle = min_angle < qpos[2] < max_angle
-        is_healthy = healthy_z and healthy_angle
-        forward_reward = env._forward_reward_weight * x_velocity
-        healthy_reward = _bool_times(is_healthy, env._healthy_reward)
-        ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
-        reward = forward_reward + healthy_reward - ctrl_cost
-        terminated = not is_healthy and env._terminate_when_unhealthy
-        info = {
-            "x_position": x_position_after,
-            "z_distance_from_origin": qpos[1] - env.init_qpos[1],
-            "x_velocity": x_velocity,
-            "reward_forward": forward_reward,
-            "reward_ctrl": -ctrl_cost,
-            "reward_survive": healthy_reward,
-        }
-        return observation, reward, terminated, False, info
+        is_healthy = (min_z < qpos[1] < max_z) and (min_angle < qpos[2] < max_angle)  # numpy.bool_, as in gymnasium
+        return is_healthy, _bool_times(is_healthy, env._healthy_reward)
 
 
 class HalfCheetahStep(_ForwardRobotStep):
@@ -291,12 +281,8 @@ class HalfCheetahStep(_ForwardRobotStep):
     def step(self, action: Any) -> StepResult:
         if not self._ready(action):
             return self.env.step(action)
-        env, qpos = self.env, self._qpos
-        x_position_before = qpos[0]
-        frame_skip = self._simulate(action)
-        x_position_after = qpos[0]
-        x_velocity = (x_position_after - x_position_before) / (self._opt.timestep * frame_skip)
-        position = self._qpos_observed if env._exclude_current_positions_from_observation else qpos
+        env = self.env
+        x_position_after, x_velocity, position = self._move(action)
         observation = _concatenate((position, self._qvel))
         forward_reward = env._forward_reward_weight * x_velocity
         ctrl_cost = env._ctrl_cost_weight * _add_reduce(_square(action), None)
