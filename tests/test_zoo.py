@@ -50,7 +50,11 @@ def test_train_writes_model_monitor_curve_tensorboard_and_joint_step_checkpoints
     assert len(episodes["r"]) == 512 // 25 and set(episodes["l"]) == {25.0}  # team episodes, once each
     assert any((trained / "tensorboard" / "PredatorPrey-3a").iterdir())
     with open(run / "PredatorPrey-3a" / "config.yml") as file:
-        assert dict(yaml.load(file, Loader=yaml.UnsafeLoader))["intrinsic_coef"] == 0.01  # from zoo_hyperparams/ma3po.yml
+        saved = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
+    with open(hyperparams_folder() / "ma3po.yml") as file:
+        shipped = yaml.safe_load(file)["PredatorPrey-3a"]
+    assert saved["learning_rate"] == shipped["learning_rate"] == 0.01  # from the YAML (the constructor's is 3e-4)
+    assert saved["intrinsic_coef"] == shipped["intrinsic_coef"]
 
 
 def test_enjoy_evaluates_the_team_and_records_a_video(trained):

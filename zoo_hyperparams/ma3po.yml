@@ -1,5 +1,5 @@
 # MA3PO, keyed by env id: `python -m sb3_ma3po.zoo train --algo ma3po --env <id>`.
-# From the thesis (Section 5.0.2): intrinsic_coef (lambda) 1e-2, intrinsic_lr (beta) 1e-3, learning_rate
+# From the thesis (Section 5.0.2): intrinsic_lr (beta) 1e-3, learning_rate
 # (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden layer of 64 ReLU units for every network,
 # and the budgets (n_timesteps, in joint env steps). Every value marked "ours" the thesis does not state.
 # Schedules work as in rl_zoo3, for intrinsic_lr too (`intrinsic_lr: lin_1e-3`).
@@ -9,7 +9,8 @@ PredatorPrey-3a: &predator-prey
   n_timesteps: !!float 2e6        # thesis
   learning_rate: !!float 1e-2     # thesis (alpha). We measured 1e-3 to learn faster with Adam: after 150k steps,
                                   # seed 0, team return 3.15 (1e-3) vs 1.90 (1e-2); the random policy gets ~0.9
-  intrinsic_coef: !!float 1e-2    # thesis (lambda)
+  intrinsic_coef: 0.1             # ours (lambda, relative to the team reward's running std, the class default;
+                                  # the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
   n_envs: 8                       # ours: 8 env copies on 2 cores
