@@ -19,6 +19,11 @@ same number of gradient steps on the same agent samples.
 The off-policy baselines run one gradient step of 100 joint transitions per env step of every copy (FACMAC's
 MaMuJoCo rate per copy) with two hidden layers of 64.
 
+``--clock cpu`` times this process' CPU time instead of the wall clock (everything runs in this process on one
+torch thread, so that is the work itself): steadier on a machine whose other cores are busy.
+
+    python scripts/bench_algos.py --algos ma3po mappo ppo --rounds 5 --clock cpu
+
 Targets (throughput issue): MA3PO >= 1.0x and MAPPO >= 1.15x ``sb3-ppo``; MA3PO >= 0.9x MAPPO.
 """
 
@@ -43,19 +48,23 @@ from sb3_ma3po.envs import parse_mamujoco_id
 BASELINE = "sb3-ppo"
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+now = time.perf_counter
+
+
 def timed(model: Any) -> dict[str, float]:
-    """Wrap the model's ``collect_rollouts`` and ``train`` to add up their wall time."""
+    """Wrap the model's ``collect_rollouts`` and ``train`` to add up their time (``--clock``)."""
     clock = {"rollout": 0.0, "train": 0.0}
 
     def wrap(name: str, key: str) -> None:
         method: Callable = getattr(model, name)
 
         def timed_method(*args: Any, **kwargs: Any) -> Any:
-            start = time.perf_counter()
+            start = now()
             try:
                 return method(*args, **kwargs)
             finally:
-                clock[key] += time.perf_counter() - start
+                clock[key] += now() - start
 
         setattr(model, name, timed_method)
 
@@ -105,9 +114,9 @@ def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[
 def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str, float]:
     model, budget, joint_steps = build(algo, env_id, args, seed)
     clock = timed(model)
-    start = time.perf_counter()
+    start = now()
     model.learn(budget)
-    elapsed = time.perf_counter() - start
+    elapsed = now() - start
     model.env.close()
     return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"]}
 
@@ -123,12 +132,15 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3, help="rollout + train iterations per timed run")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--clock", choices=list(CLOCKS), default="wall", help="wall or this process' CPU time")
     args = parser.parse_args()
     th.set_num_threads(1)
+    global now
+    now = CLOCKS[args.clock]
 
     print(
         f"n_envs={args.n_envs} n_steps={args.n_steps} batch_size={args.batch_size} n_epochs={args.n_epochs} "
-        f"iterations={args.iterations} rounds={args.rounds}, one torch thread\n"
+        f"iterations={args.iterations} rounds={args.rounds}, one torch thread, {args.clock} clock\n"
     )
     print(f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO |")
     print("|---|---|---|---|---|---|---|---|")
