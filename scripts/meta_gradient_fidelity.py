@@ -18,6 +18,8 @@ Prints one table row per (configuration, seed, iteration, estimator) and, per co
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import time
 from typing import Any
 
@@ -42,7 +44,8 @@ def build(config: str, env_id: str, seed: int, overrides: dict[str, Any]) -> MA3
         _argparse.Namespace(env_kwargs=None), "ma3po", env_id, "/tmp/meta_gradient_fidelity", hyperparams=overrides,
         eval_freq=-1, seed=seed, verbose=0, config=str(hyperparams_folder() / CONFIGS[config]),
     )  # fmt: skip
-    raw, _ = manager.read_hyperparameters()
+    with contextlib.redirect_stdout(io.StringIO()):  # rl_zoo3 prints the hyperparameters whatever the verbosity
+        raw, _ = manager.read_hyperparameters()
     hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw)
     env = manager.create_envs(manager.n_envs, no_log=True)
     model = MA3PO(env=env, seed=seed, device="cpu", verbose=0, **hyperparams)
