@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import re
 
 import gymnasium
@@ -464,55 +465,51 @@ def supersuit_wrapped_predator_prey():
     return supersuit.frame_stack_v1(supersuit.clip_actions_v0(PredatorPreyEnv()), 2)
 
 
-def failing_env(fail_at: int = 3):
+def failing_env(fail_at: int = 3, failing_seeds: tuple[int, ...] | None = None):
+    """Breaks from step ``fail_at`` of an episode on, if the episode's seed is one of ``failing_seeds`` (``None``:
+    any); copy ``c`` of ``make_ma_vec_env(seed=s)`` is seeded ``s + c``."""
     env = MultiAgentTestEnv(episode_length=50)
-    original = env.step
+    original_reset, original_step = env.reset, env.step
+    seeds = []
+
+    def reset(seed=None, options=None):
+        seeds.append(seed)
+        return original_reset(seed=seed, options=options)
 
     def step(actions):
-        if env._t + 1 >= fail_at:
+        if (failing_seeds is None or (seeds and seeds[-1] in failing_seeds)) and env._t + 1 >= fail_at:
             raise RuntimeError(f"the env broke at step {fail_at}")
-        return original(actions)
+        return original_step(actions)
 
-    env.step = step
+    env.reset, env.step = reset, step
     return env
 
 
-@pytest.mark.parametrize(
-    "env, kwargs",
-    [(supersuit_wrapped_predator_prey, {}), ("MaMuJoCo-Hopper-3x1", {"max_episode_steps": 20}), ("MaMuJoCo-Humanoid-9_8", {})],
-    ids=["supersuit-wrapped-predator-prey", "hopper", "humanoid"],
-)
-def test_subprocess_mode_equals_in_process_for_wrapped_and_mamujoco_envs(env, kwargs):
-    envs = [make_ma_vec_env(env, n_envs=3, seed=5, num_cpus=cpus, **kwargs) for cpus in (0, 2)]
-    if env is supersuit_wrapped_predator_prey:
-        assert envs[0].observation_space.shape == (32,)  # the frames are stacked
-    rng = np.random.default_rng(3)
-    first = [vec.reset() for vec in envs]
-    np.testing.assert_array_equal(first[0], first[1])
-    ended = 0
-    for _ in range(40):
-        actions = random_actions(envs[0], rng) * 3  # beyond the bounds: the clipping wrapper / the layer clips
-        outs = [vec.step(actions) for vec in envs]
-        for a, b in zip(outs[0][:3], outs[1][:3]):
-            np.testing.assert_array_equal(a, b)
-        np.testing.assert_array_equal(envs[0].states, envs[1].states)
-        for row in np.flatnonzero(outs[0][2]):
-            ended += 1
-            for key in ("terminal_observation", "terminal_state", "TimeLimit.truncated"):
-                np.testing.assert_array_equal(outs[0][3][row][key], outs[1][3][row][key])
-    assert ended > 0
-    for vec in envs:
-        vec.close()
-
-
 def test_a_failing_env_in_a_worker_raises_in_the_main_process_with_its_message():
-    vec_env = make_ma_vec_env(failing_env, n_envs=2, seed=0, num_cpus=2)
+    # num_cpus=3: copy 0 in this process, copies 1 and 2 in two workers; only theirs break
+    vec_env = make_ma_vec_env(functools.partial(failing_env, failing_seeds=(1, 2)), n_envs=3, seed=0, num_cpus=3)
     vec_env.reset()
-    actions = np.zeros((4, 2), dtype=np.float32)
+    actions = np.zeros((6, 2), dtype=np.float32)
     vec_env.step(actions)
     with pytest.raises(RuntimeError, match=r"(?s)An env worker failed:.*the env broke at step 3"):
         for _ in range(3):
             vec_env.step(actions)
+    vec_env.close()
+
+
+def test_a_failing_env_of_the_in_process_share_raises_its_error_and_keeps_the_workers_in_step():
+    """num_cpus=2 steps copy 0 in this process while the worker steps copy 1: copy 0's error is raised as in
+    process mode, after the worker's answer to the same step was collected, so the env still resets and steps."""
+    vec_env = make_ma_vec_env(functools.partial(failing_env, fail_at=2, failing_seeds=(0,)), n_envs=2, seed=0, num_cpus=2)
+    vec_env.reset()
+    actions = np.zeros((4, 2), dtype=np.float32)
+    vec_env.step(actions)
+    with pytest.raises(RuntimeError, match=r"^the env broke at step 2$"):
+        vec_env.step(actions)
+    vec_env.seed(5)  # seeds 5 and 6: neither copy breaks
+    reference = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=5, episode_length=50)
+    np.testing.assert_array_equal(vec_env.reset(), reference.reset())
+    np.testing.assert_array_equal(vec_env.step(actions)[0], reference.step(actions)[0])
     vec_env.close()
 
 

@@ -250,8 +250,8 @@ def make_ma_vec_env(
     :param n_envs: number of env copies (``num_envs`` of the result is ``n_envs * n_agents``)
     :param seed: seed of the first reset (copy ``c`` gets ``seed + c``); ``None`` for random
     :param num_cpus: 0 or 1 steps every copy in this process; more spreads the copies over that many
-        worker processes (:class:`~sb3_ma3po.common.vec_env.subproc.SubprocessCopies`: the step's arrays in shared
-        memory, infos only at episode ends)
+        processes, this one and ``num_cpus - 1`` workers (:class:`~sb3_ma3po.common.vec_env.subproc.SubprocessCopies`:
+        the step's arrays in shared memory, infos only at episode ends)
     :param global_state: where :attr:`~MultiAgentVecEnv.states` come from: ``"auto"`` (the env's ``state()`` if
         it has one, else the agents' observations concatenated), ``"env"`` (``state()``, required) or
         ``"observations"`` (always the agents' observations, zeros for agents that left — for envs whose

@@ -8,6 +8,11 @@ episode statistics, ``TimeLimit.truncated``, the reset infos) — per-step infos
 not sent. SuperSuit's ``ProcConcatVec``, which this replaces, deep-copies every row's info every step; on
 2 cores it ran slower than stepping in process.
 
+With ``num_cpus=k`` the main process steps the first share itself and ``k - 1`` workers step the others, all
+at once: the main process would otherwise only wait, and waking it up after the workers' step (hundreds of µs
+on a virtual machine) would sit on every step's critical path. On 2 cores this took Humanoid 9|8 from 1.22x
+to 1.47x of in-process stepping (``scripts/bench_subproc.py``).
+
 Workers are started with ``forkserver`` (no copy of the parent's threads); the env factory must be picklable
 (a registered id, or a module-level callable / ``functools.partial`` of one).
 """
@@ -47,6 +52,44 @@ def _end_of_episode_infos(
     return [(row_start + int(row), infos[row], reset_infos[row]) for row in ended]
 
 
+class _Share:
+    """One share of the copies (a worker's, or the main process' own): steps its :class:`ParallelEnvCopies` from
+    and into its rows of the step arrays.
+
+    :param copies: the share's copies
+    :param arrays: the step arrays of the whole VecEnv (shared memory in a worker)
+    :param row_start: the share's first row
+    :param copy_start: the share's first copy
+    """
+
+    def __init__(self, copies: ParallelEnvCopies, arrays: dict[str, np.ndarray], row_start: int, copy_start: int):
+        self.copies, self.arrays, self.row_start, self.copy_start = copies, arrays, row_start, copy_start
+        self.rows = slice(row_start, row_start + copies.num_envs)
+
+    def _write_states(self, infos: list[dict]) -> None:
+        states, n_agents = self.arrays["states"], self.copies.n_agents
+        for c in range(self.copies.n_envs):
+            states[self.copy_start + c] = infos[c * n_agents].pop("state")
+
+    def step(self) -> list:
+        """Step with the share's rows of the actions; returns the rows that ended, with their infos."""
+        arrays, rows = self.arrays, self.rows
+        obs, rewards, terminations, truncations, infos = self.copies.step(arrays["actions"][rows])
+        arrays["obs"][rows], arrays["rewards"][rows] = obs, rewards
+        arrays["terminations"][rows], arrays["truncations"][rows] = terminations, truncations
+        self._write_states(infos)
+        return _end_of_episode_infos(infos, terminations, truncations, self.copies.reset_infos, self.row_start)
+
+    def reset(self, seeds: list[int | None], options: dict | None) -> list[dict]:
+        obs, infos = self.copies.reset(seed=seeds, options=options)
+        self.arrays["obs"][self.rows] = obs
+        self._write_states(infos)
+        return infos
+
+    def render_all(self) -> list[Any]:
+        return [self.copies.render(c) for c in range(self.copies.n_envs)]
+
+
 def _worker(
     factory: Callable[[], ParallelEnv],
     n_envs: int,
@@ -58,33 +101,18 @@ def _worker(
     pipe: Any,
 ) -> None:
     blocks, arrays = _shared_arrays(shapes, names)
-    copies = ParallelEnvCopies(factory, n_envs, global_state=global_state)
-    n_agents = copies.n_agents
-    rows = slice(row_start, row_start + n_envs * n_agents)
-
-    def write_states(infos: list[dict]) -> None:
-        for c in range(n_envs):
-            arrays["states"][copy_start + c] = infos[c * n_agents].pop("state")
-
+    share = _Share(ParallelEnvCopies(factory, n_envs, global_state=global_state), arrays, row_start, copy_start)
     try:
         while True:
             command, payload = pipe.recv()
             if command == "step":
-                obs, rewards, terminations, truncations, infos = copies.step(arrays["actions"][rows])
-                arrays["obs"][rows], arrays["rewards"][rows] = obs, rewards
-                arrays["terminations"][rows], arrays["truncations"][rows] = terminations, truncations
-                write_states(infos)
-                pipe.send(_end_of_episode_infos(infos, terminations, truncations, copies.reset_infos, row_start))
+                pipe.send(share.step())
             elif command == "reset":
-                seeds, options = payload
-                obs, infos = copies.reset(seed=seeds, options=options)
-                arrays["obs"][rows] = obs
-                write_states(infos)
-                pipe.send(infos)
+                pipe.send(share.reset(*payload))
             elif command == "render":
-                pipe.send([copies.render(c) for c in range(n_envs)])
+                pipe.send(share.render_all())
             elif command == "close":
-                copies.close()
+                share.copies.close()
                 pipe.send(None)
                 break
             else:
@@ -106,6 +134,9 @@ class SubprocessCopies:
     :param template: a :class:`ParallelEnvCopies` of the same env (for the spaces)
     :param global_state: passed to every worker's :class:`ParallelEnvCopies`
     :param start_method: the multiprocessing start method
+    :param in_process: the first share (``sizes[0]`` copies) is stepped by this process, while the workers
+        step theirs: ``num_cpus`` CPUs are used by ``num_cpus - 1`` workers and this process, which would
+        otherwise only wait, and no wake-up of this process sits on the step's critical path
     """
 
     def __init__(
@@ -115,6 +146,7 @@ class SubprocessCopies:
         template: ParallelEnvCopies,
         global_state: str = "auto",
         start_method: str = "forkserver",
+        in_process: bool = True,
     ):
         n_agents, n_envs = template.n_agents, int(sum(sizes))
         self.n_agents, self.n_envs, self.num_envs = n_agents, n_envs, n_envs * n_agents
@@ -131,8 +163,14 @@ class SubprocessCopies:
         names = {field: block.name for field, block in self._blocks.items()}
         context = mp.get_context(start_method)
         self._pipes, self._processes, self._copy_starts = [], [], []
+        self._local: _Share | None = None
+        if in_process:
+            self._local = _Share(ParallelEnvCopies(factory, sizes[0], global_state=global_state), self._arrays, 0, 0)
         row_start = copy_start = 0
-        for size in sizes:
+        for index, size in enumerate(sizes):
+            if index == 0 and self._local is not None:
+                row_start, copy_start = size * n_agents, size
+                continue
             parent, child = context.Pipe()
             process = context.Process(
                 target=_worker,
@@ -147,6 +185,7 @@ class SubprocessCopies:
             row_start += size * n_agents
             copy_start += size
         self.sizes = list(sizes)
+        self._worker_sizes = self.sizes[1:] if self._local is not None else self.sizes
         self.reset_infos: list[dict] = [{} for _ in range(rows)]
         self._closed = False
 
@@ -156,6 +195,18 @@ class SubprocessCopies:
             if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
                 raise RuntimeError(f"An env worker failed:\n{answer[1]}")
         return answers
+
+    def _locally(self, work: Callable[[_Share], Any]) -> list[Any]:
+        """``[work(the in-process share)]`` (``[]`` without one), run while the workers work; if it raises, the
+        workers' answers to the command just sent are still collected, so the pipes stay in step."""
+        if self._local is None:
+            return []
+        try:
+            return [work(self._local)]
+        except BaseException:
+            with contextlib.suppress(Exception):
+                self._receive()
+            raise
 
     def _with_states(self, infos: list[dict]) -> list[dict]:
         """The global states in the first row's info of every copy, as :class:`ParallelEnvCopies` gives them."""
@@ -167,9 +218,10 @@ class SubprocessCopies:
     def reset(self, seed: Sequence[int | None] | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:
         """Reset every copy; copy ``c`` gets ``seed[c]``."""
         seeds = list(seed) if seed is not None else [None] * self.n_envs
-        for pipe, start, size in zip(self._pipes, self._copy_starts, self.sizes):
+        for pipe, start, size in zip(self._pipes, self._copy_starts, self._worker_sizes):
             pipe.send(("reset", (seeds[start : start + size], options)))
-        infos = [info for answer in self._receive() for info in answer]
+        local = self._locally(lambda share: share.reset(seeds[: self.sizes[0]], options))
+        infos = [info for answer in [*local, *self._receive()] for info in answer]
         self.reset_infos = [dict(info) for info in infos]
         return self._arrays["obs"].copy(), self._with_states(infos)
 
@@ -177,7 +229,8 @@ class SubprocessCopies:
         self._arrays["actions"][:] = actions
         for pipe in self._pipes:
             pipe.send(("step", None))
-        ended = [item for answer in self._receive() for item in answer]
+        local = self._locally(_Share.step)
+        ended = [item for answer in [*local, *self._receive()] for item in answer]
         infos: list[dict] = [{} for _ in range(self.num_envs)]  # per-step infos of the envs are not sent
         for row, info, reset_info in ended:
             infos[row] = info
@@ -195,7 +248,8 @@ class SubprocessCopies:
         """One frame per env copy."""
         for pipe in self._pipes:
             pipe.send(("render", None))
-        return [frame for answer in self._receive() for frame in answer]
+        local = self._locally(_Share.render_all)
+        return [frame for answer in [*local, *self._receive()] for frame in answer]
 
     def render(self, copy: int = 0) -> Any:
         return self.render_all()[copy]
@@ -204,6 +258,9 @@ class SubprocessCopies:
         if self._closed:
             return
         self._closed = True
+        if self._local is not None:
+            with contextlib.suppress(Exception):
+                self._local.copies.close()
         for pipe in self._pipes:
             try:
                 pipe.send(("close", None))
