@@ -513,6 +513,23 @@ def test_a_failing_env_of_the_in_process_share_raises_its_error_and_keeps_the_wo
     vec_env.close()
 
 
+def exiting_in_workers_env():
+    """Builds in the main process, exits at once in a worker (as a crash or a kill would)."""
+    import multiprocessing
+    import os
+
+    if multiprocessing.parent_process() is not None:
+        os._exit(3)
+    return MultiAgentTestEnv()
+
+
+def test_a_worker_that_dies_without_a_word_raises_naming_its_exit_code():
+    vec_env = make_ma_vec_env(exiting_in_workers_env, n_envs=2, seed=0, num_cpus=2)
+    with pytest.raises(RuntimeError, match=r"An env worker \(pid \d+\) exited with code 3 before answering"):
+        vec_env.reset()
+    vec_env.close()
+
+
 def test_closing_stops_the_workers():
     vec_env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0, num_cpus=2)
     vec_env.reset()

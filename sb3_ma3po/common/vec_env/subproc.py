@@ -190,7 +190,17 @@ class SubprocessCopies:
         self._closed = False
 
     def _receive(self) -> list[Any]:
-        answers = [pipe.recv() for pipe in self._pipes]
+        answers = []
+        for pipe, process in zip(self._pipes, self._processes):
+            try:
+                answers.append(pipe.recv())
+            except (EOFError, OSError) as error:  # the worker died without a word (killed, os._exit, a crash)
+                process.join(timeout=1)
+                raise RuntimeError(
+                    f"An env worker (pid {process.pid}) exited with code {process.exitcode} before answering. "
+                    "Its env factory must be importable in a fresh process (a module-level function or a "
+                    "registered id; not one defined in a script run from stdin or in a notebook cell)."
+                ) from error
         for answer in answers:
             if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
                 raise RuntimeError(f"An env worker failed:\n{answer[1]}")
