@@ -294,8 +294,8 @@ LEARNING = {
     # algorithm: (extra arguments, measured deterministic team return after 30k joint steps, seeds 0 and 1)
     MADDPG: ({}, (3.25, 3.88)),
     FacMADDPG: ({}, (4.03, 4.17)),
-    COVDN: ({"train_freq": 4}, (2.55, 2.77)),
-    COMIX: ({"train_freq": 4}, (2.15, 3.30)),
+    COVDN: ({"train_freq": 4}, (4.33, 3.27)),  # with the batched CEM (before it: 2.55, 2.77)
+    COMIX: ({"train_freq": 4}, (3.92, 3.15)),  # with the batched CEM (before it: 2.15, 3.30)
 }
 
 
@@ -305,8 +305,8 @@ LEARNING = {
 def test_learns_predator_prey_beyond_random(cls):
     """30k joint steps on PredatorPrey-3a (1.5-3 min each on this machine, hence slow). Measured with these
     settings, 400 deterministic evaluation episodes: see LEARNING; the random policy scores 0.70 on the same
-    evaluation env (0.68-1.08 over evaluation seeds 1000-1004). The smallest measured gap to 0.70 is 1.45
-    (COMIX); the test asks for 0.75."""
+    evaluation env (0.68-1.08 over evaluation seeds 1000-1004). The smallest measured gap to 0.70 is 2.45
+    (COMIX, seed 1); the test asks for 1.2."""
     extra, _ = LEARNING[cls]
     env = make_ma_vec_env("PredatorPrey-3a", n_envs=4, seed=0)
     model = cls(
@@ -317,4 +317,4 @@ def test_learns_predator_prey_beyond_random(cls):
     eval_env = make_ma_vec_env("PredatorPrey-3a", n_envs=8, seed=1000)
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
     random, _ = evaluate_policy(RandomMultiAgentPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
-    assert trained > random + 0.75, (trained, random)
+    assert trained > random + 1.2, (trained, random)
