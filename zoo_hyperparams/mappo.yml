@@ -24,8 +24,9 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, critic_input='agent_specific')"
                                   # size: thesis; critic_input: ours (Yu et al.'s agent-specific state: the
                                   # critic reads state + the agent's observation + its id). Measured, MAPPO on
-                                  # Hopper 3x1, 300k, seed 0: 1295 vs 993 with the state alone; the 1M, 3-seed
-                                  # comparison is in docs/results/README.md (learning-quality section)
+                                  # Hopper 3x1, 300k, seed 0: 1295 vs 993 with the state alone, and Optuna's 3
+                                  # best trials use it; over 3 seeds at 1M no difference is established
+                                  # (docs/results/README.md, "What was tried for MAPPO's defaults")
   n_envs: 8                       # ours
   n_steps: 512                    # ours
   batch_size: 256                 # ours: joint transitions per minibatch
