@@ -29,12 +29,9 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   intrinsic_coef: 0.1             # ours (lambda, relative: the intrinsic reward's weight is 0.1 x the running
                                   # std of the team reward; the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, critic_input='agent_specific')"
-                                  # size: thesis; critic_input: ours (Yu et al.'s agent-specific state: the
-                                  # critic reads state + the agent's observation + its id). Measured, MAPPO on
-                                  # Hopper 3x1, 300k, seed 0: 1295 vs 993 with the state alone, and Optuna's 3
-                                  # best trials use it; over 3 seeds at 1M no difference is established
-                                  # (docs/results/README.md, "What was tried for MAPPO's defaults")
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the critic reads the global state:
+                                  # against the agent-specific state (critic_input='agent_specific'), MAPPO on
+                                  # Hopper 3x1, 3 seeds, 1M: 1943 vs 1602 (overlapping CIs; docs/results/README.md)
   n_envs: 8                       # ours
   n_steps: 512                    # ours: 4096 joint transitions per rollout
   batch_size: 256                 # ours: joint transitions per minibatch
