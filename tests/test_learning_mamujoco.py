@@ -17,7 +17,7 @@ BUDGET = 150_000
 # the last 100 training episodes at 150k joint steps; the test trains seed 0. The random policy's team return on
 # Hopper 3x1 is 17.5, 19.1 and 18.6 (200 episodes each, evaluation seeds 1000-1002). The smallest gap to random
 # is 329 (IPPO, seed 1); the test asks for 150.
-MEASURED = {"mappo": (442, 541, 635), "ma3po": (650, 415, 632), "ppo": (364, 348, 419)}
+MEASURED = {"mappo": (764, 678, 450), "ma3po": (517, 564, 484), "ppo": (364, 348, 419)}
 MARGIN = 150.0
 
 
