@@ -23,11 +23,17 @@ from sb3_ma3po.experiments.runner import ALGOS, grid, run_grid
 from sb3_ma3po.zoo import interrupts
 
 
-def positive(value: str) -> int:
-    number = int(value)
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {number}")
-    return number
+def at_least(minimum: int):
+    def parse(value: str) -> int:
+        number = int(value)
+        if number < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {number}")
+        return number
+
+    return parse
+
+
+positive = at_least(1)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -37,7 +43,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--n-timesteps", type=positive, default=None, help="joint env steps per run (default: the YAML's)")
     parser.add_argument("--checkpoint-freq", type=positive, default=50_000, help="joint env steps between checkpoints")
-    parser.add_argument("--eval-episodes", type=int, default=10, help="deterministic evaluation episodes at the end (0: none)")
+    parser.add_argument(
+        "--eval-episodes",
+        type=at_least(0),
+        default=10,
+        help="deterministic evaluation episodes at the end (0: none)",
+    )
     parser.add_argument("--results", default="results", help="the results folder")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")

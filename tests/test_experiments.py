@@ -138,3 +138,18 @@ def test_env_specs_give_env_variants_their_own_runs(tmp_path):
     config = json.loads((tmp_path / "mappo__PredatorPrey-3a:reward_delay=5__seed0" / "config.json").read_text())
     assert config["env_id"] == "PredatorPrey-3a:reward_delay=5"
     assert config["env_kwargs"] == {"view_radius": 1.5, "reward_delay": 5}
+
+
+@pytest.mark.parametrize(
+    "flag, value, message",
+    [
+        ("--n-timesteps", "0", "must be >= 1, got 0"),
+        ("--checkpoint-freq", "0", "must be >= 1, got 0"),
+        ("--num-cpus", "0", "must be >= 1, got 0"),
+        ("--eval-episodes", "-1", "must be >= 0, got -1"),
+    ],
+)
+def test_runner_flags_out_of_range_fail_naming_the_flag(flag, value, message, capsys):
+    with pytest.raises(SystemExit):
+        script("run_experiments").main([flag, value])
+    assert f"argument {flag}: {message}" in capsys.readouterr().err

@@ -394,6 +394,7 @@ def test_logged_keys_and_joint_timestep_counting():
         "train/intrinsic_weight",
         "train/intrinsic_reward_share",
         "train/proxy_extrinsic_adv_corr",
+        "train/proxy_value_loss",
         "train/value_loss",
         "train/entropy_loss",
         "train/clip_fraction",

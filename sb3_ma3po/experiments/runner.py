@@ -53,11 +53,8 @@ ITERATION_FIELDS = (
     "joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100",
     "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm",
 )  # fmt: skip
-# MA3PO's logged diagnostics the iteration lines carry (NaN for the other algorithms)
-LOGGED = {
-    name: f"train/{name}"
-    for name in ("intrinsic_reward_mean", "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm")
-}
+# MA3PO's logged diagnostics the iteration lines carry (NaN for the other algorithms): the other fields
+LOGGED = {name: f"train/{name}" for name in ITERATION_FIELDS if name not in ("joint_steps", "wall_time", "return_mean_100")}
 INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"

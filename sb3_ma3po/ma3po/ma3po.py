@@ -141,7 +141,7 @@ class MA3PO(MAPPO):
         return [*state_dicts, "policy.intrinsic_optimizer"], variables
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_recorder"]
+        return [*super()._excluded_save_params(), "_recorder", "_proxy_value_losses"]
 
     # --- rollouts: the proxy critic's values too (and its time-limit bootstrap, by MAPPO's mechanism) ----------
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
@@ -197,6 +197,8 @@ class MA3PO(MAPPO):
         """The proxy critic's regression (onto the intrinsic returns, or the proxy returns for the local one)."""
         proxy_values = policy.predict_proxy_values(batch.states, batch.observations)
         loss = value_loss(proxy_values, batch.old_proxy_values, batch.proxy_returns, clip_range_vf)
+        if self._recorder is not None:  # the policy phase itself, not a replay of it: logged, without a sync
+            self._proxy_value_losses.append(loss.detach())
         return self.vf_coef * loss
 
     def _before_optimizer_step(self, indices: th.Tensor, grad_norms: list[th.Tensor]) -> None:
@@ -232,6 +234,8 @@ class MA3PO(MAPPO):
             data=data if (recorder.keep or self.record_full_phase) else {},
         )
         self._recorder = None
+        if self._proxy_value_losses:
+            self.logger.record("train/proxy_value_loss", th.stack(self._proxy_value_losses).mean().item())
         if self.meta_samples == "importance":
             self._meta_step()
         self.logger.record(

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from operator import getitem
 
 import numpy as np
 from gymnasium import spaces
@@ -113,10 +114,10 @@ class AgentPadding:
 
         An agent missing from ``observations`` (one that left the episode) keeps its row as it is.
         """
-        for k, (name, dim) in enumerate(zip(self.agent_names, self.obs_dims)):
+        for row, name, cut in zip(rows, self.agent_names, self._observation_cuts):
             observation = observations.get(name)
             if observation is not None:
-                rows[k, :dim] = observation
+                row[cut] = observation
 
     def observation_rows(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         """One env copy's ``{agent: observation}`` (every agent) as ``(n_agents, obs_dim)`` padded rows."""
@@ -132,8 +133,18 @@ class AgentPadding:
 
         :param agents: the agents to include (those still in the episode); default every agent
         """
+        if agents is None:  # every agent: its row, cut (the per-step case, by C-level map over precomputed cuts)
+            return dict(zip(self.agent_names, map(getitem, rows, self._action_cuts)))
         index = self._agent_index
-        return {name: rows[index[name], : self._act_dim_of[name]] for name in (self.agent_names if agents is None else agents)}
+        return {name: rows[index[name], : self._act_dim_of[name]] for name in agents}
+
+    @functools.cached_property
+    def _action_cuts(self) -> list[slice]:
+        return [slice(0, dim) for dim in self.act_dims]
+
+    @functools.cached_property
+    def _observation_cuts(self) -> list[slice]:
+        return [slice(0, dim) for dim in self.obs_dims]
 
     @functools.cached_property
     def _agent_index(self) -> dict[str, int]:

@@ -44,7 +44,6 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable, Container, Sequence
-from operator import getitem
 from typing import Any
 
 import numpy as np
@@ -129,9 +128,7 @@ class ParallelEnvCopies:
         self._warned_stale_state = False
         self._returns = [0.0] * self.n_envs  # the team return (float64 sums) and length of each copy's episode
         self._lengths = [0] * self.n_envs
-        # per-agent constants of the step loop (C-level map/zip over them instead of Python loops per agent)
-        self._action_cuts = [slice(0, dim) for dim in self.padding.act_dims]
-        self._observation_cuts = [slice(0, dim) for dim in self.padding.obs_dims]
+        # per-agent constants of the step loop (C-level map over them instead of Python loops per agent)
         self._zero_rewards = [0.0] * self.n_agents
         self._no_infos = [()] * self.n_agents
         self._t_start = time.time()
@@ -233,7 +230,7 @@ class ParallelEnvCopies:
         infos: list[dict] = []
         all_rewards: list[Any] = []
         returns, lengths = self._returns, self._lengths
-        action_cuts, observation_cuts = self._action_cuts, self._observation_cuts
+        padding = self.padding
         zero_rewards, no_infos = self._zero_rewards, self._no_infos
         envs = self.envs
         copies = zip(envs, self._steps_padded, actions.reshape(n_envs, n, -1), obs.reshape(n_envs, n, -1))
@@ -242,16 +239,10 @@ class ParallelEnvCopies:
             if agents == names and steps_padded:  # the env reads its actions from and writes its observations into rows
                 env_rewards, env_terms, env_truncs, env_infos = env.step_padded(copy_actions, rows)
                 observations: Container[str] = names
-            else:
-                if agents == names:  # every agent acts: its row, padding cut off
-                    env_actions = dict(zip(names, map(getitem, copy_actions, action_cuts)))
-                else:
-                    env_actions = self.padding.agent_actions(copy_actions, agents)
+            else:  # a dict of per-agent action views, padding cut off; observations written into the rows
+                env_actions = padding.agent_actions(copy_actions, None if agents == names else agents)
                 observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
-                for row, name, cut in zip(rows, names, observation_cuts):
-                    observation = observations.get(name)
-                    if observation is not None:  # an agent that left keeps a zero row (black death)
-                        row[cut] = observation
+                padding.write_observations(observations, rows)  # an agent that left keeps a zero row (black death)
             copy_rewards = list(map(env_rewards.get, names, zero_rewards))
             all_rewards += copy_rewards
             returns[c] += float(sum(copy_rewards) / n)  # as a float64 accumulator adds it
