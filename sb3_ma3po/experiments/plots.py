@@ -46,16 +46,16 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
         iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
         samples_path = folder / "intrinsic_samples.npz"
         intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
+        done_path = folder / "done.json"
+        done = json.loads(done_path.read_text()) if done_path.is_file() else None
         runs[(config["env_id"], config["algo"])].append(
             {
                 "seed": config["seed"],
                 "episodes": episodes,
                 "iterations": iterations,
-                "done": (folder / "done.json").is_file(),
+                "done": done is not None,
                 "intrinsic_samples": intrinsic_samples,
-                "eval_return_mean": (
-                    json.loads((folder / "done.json").read_text()) if (folder / "done.json").is_file() else {}
-                ).get("eval_return_mean"),
+                "eval_return_mean": (done or {}).get("eval_return_mean"),
             }
         )
     return dict(runs)

@@ -271,15 +271,14 @@ class MA3PO(MAPPO):
             self._extrinsic_advantages(flat),
             clip_range,
         )
-        direction = {f"actor.{name}": value for name, value in direction.items()}
         if estimator == "linear":
             old_actor = {name.removeprefix("actor."): record.old_params[name] for name in record.actor_names}
             c = linear_coefficients(
-                self.policy.actor, old_actor, {n.removeprefix("actor."): v for n, v in direction.items()},
-                record.observations, record.actions, record.step_size, record.intrinsic_weight,
+                self.policy.actor, old_actor, direction, record.observations, record.actions, record.step_size,
+                record.intrinsic_weight,
             )  # fmt: skip
             return c / c.numel()
-        return preconditioned_coefficients(self.policy.actor, record, direction)
+        return preconditioned_coefficients(self.policy.actor, record, {f"actor.{n}": v for n, v in direction.items()})
 
     def _unrolled_sensitivity(
         self,
