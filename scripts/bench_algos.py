@@ -19,6 +19,10 @@ same number of gradient steps on the same agent samples.
 The off-policy baselines run one gradient step of 100 joint transitions per env step of every copy (FACMAC's
 MaMuJoCo rate per copy) with two hidden layers of 64.
 
+Each timed run starts after ``--warmup`` untimed iterations (default 1) of the same model: what is measured is the
+steady state a long run spends its time in, not one-time costs (MA3PO's first ``torch.func`` transform alone takes
+~0.5 s, a tenth of a three-iteration run and nothing of a 1M-step one). ``--warmup 0`` times from a fresh model.
+
 ``--clock cpu`` times this process' CPU time instead of the wall clock (everything runs in this process on one
 torch thread, so that is the work itself): steadier on a machine whose other cores are busy.
 
@@ -113,9 +117,11 @@ def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[
 
 def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str, float]:
     model, budget, joint_steps = build(algo, env_id, args, seed)
+    if args.warmup:  # untimed: one-time costs (first torch.func transform, allocator) a long run pays once
+        model.learn(args.warmup * args.n_steps * args.n_envs)
     clock = timed(model)
     start = now()
-    model.learn(budget)
+    model.learn(budget, reset_num_timesteps=not args.warmup)
     elapsed = now() - start
     model.env.close()
     return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"]}
@@ -131,6 +137,7 @@ def main() -> None:
     parser.add_argument("--n-epochs", type=int, default=10)
     parser.add_argument("--iterations", type=int, default=3, help="rollout + train iterations per timed run")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=1, help="untimed iterations before the timed ones (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--clock", choices=list(CLOCKS), default="wall", help="wall or this process' CPU time")
     args = parser.parse_args()
@@ -140,7 +147,8 @@ def main() -> None:
 
     print(
         f"n_envs={args.n_envs} n_steps={args.n_steps} batch_size={args.batch_size} n_epochs={args.n_epochs} "
-        f"iterations={args.iterations} rounds={args.rounds}, one torch thread, {args.clock} clock\n"
+        f"iterations={args.iterations} (after {args.warmup} untimed) rounds={args.rounds}, one torch thread, "
+        f"{args.clock} clock\n"
     )
     print(f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO |")
     print("|---|---|---|---|---|---|---|---|")

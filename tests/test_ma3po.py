@@ -118,6 +118,8 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination(proxy_criti
             rewards[t, c] += gamma * terminal_value[0]
             proxy_rewards[t, c] += gamma * terminal_proxy[0]
 
+    # the proxy values, computed after the rollout in one forward, are the per-step ones
+    np.testing.assert_allclose(buffer.proxy_values, proxy_values, rtol=1e-5, atol=1e-6)
     expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)[..., None].repeat(A, axis=-1)
     np.testing.assert_allclose(buffer.advantages, expected, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(buffer.returns, expected + values[..., None], rtol=1e-4, atol=1e-5)
@@ -125,6 +127,58 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination(proxy_criti
     np.testing.assert_allclose(buffer.proxy_returns, expected_proxy + proxy_values, rtol=1e-4, atol=1e-5)
     actor_advantage = expected + w * expected_proxy if proxy_critic == "centralized" else expected_proxy
     np.testing.assert_allclose(buffer.proxy_advantages, actor_advantage, rtol=1e-4, atol=1e-5)
+
+
+def test_proxy_values_of_a_rollout_use_its_final_state_statistics(hopper):
+    """With ``normalize_state`` the proxy values the buffer holds are ``U`` under the statistics the whole rollout
+    gave (those ``U`` is trained with), not the ones of each step; the critic's stay per step, as SB3's."""
+    model = MA3PO(
+        "MlpPolicy", hopper, n_steps=32, batch_size=32, policy_kwargs=dict(normalize_state=True), seed=0, device="cpu"
+    )
+    model._setup_learn(32, None)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, model.n_steps)
+    buffer, policy = model.rollout_buffer, model.policy
+    states, obs = th.as_tensor(buffer.states), th.as_tensor(buffer.observations)
+    with th.no_grad():
+        expected = policy.predict_proxy_values(states, obs).numpy()
+        values = policy.predict_values(states, obs).numpy()
+    np.testing.assert_allclose(buffer.proxy_values, expected, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(buffer.values, values, rtol=1e-3, atol=1e-4)  # the statistics moved during the rollout
+
+
+def test_clipping_all_groups_at_once_is_clip_grad_norm_per_group():
+    from sb3_ma3po.common.utils import clip_grad_norms_
+
+    generator = th.Generator().manual_seed(0)
+    shapes = ([(64, 20), (64,), (1, 64)], [(7,)], [(3, 3)])
+    groups = [[th.nn.Parameter(th.zeros(shape)) for shape in group] for group in shapes]
+    for scale in (10.0, 1e-3):  # clipped and not
+        grads = [[th.randn(p.shape, generator=generator) * scale for p in group] for group in groups]
+        for group, values in zip(groups, grads):
+            for p, g in zip(group, values):
+                p.grad = g.clone()
+        groups[2][0].grad = None  # a group without gradients
+        norms = clip_grad_norms_(groups, 0.5)
+        for group, values, norm in zip(groups[:2], grads, norms):
+            reference = [th.nn.Parameter(th.zeros_like(g)) for g in values]
+            for p, g in zip(reference, values):
+                p.grad = g.clone()
+            assert th.equal(norm, th.nn.utils.clip_grad_norm_(reference, 0.5))
+            assert all(th.equal(p.grad, r.grad) for p, r in zip(group, reference))
+        assert float(norms[2]) == 0.0
+
+
+def test_gae_operator_transpose_is_its_adjoint():
+    """⟨L(x), y⟩ = ⟨x, Lᵀ(y)⟩ for every x, y: the preconditioned estimator spreads sensitivities back exactly."""
+    from sb3_ma3po.ma3po.meta_gradient import gae_operator, gae_operator_transpose
+
+    generator = th.Generator().manual_seed(3)
+    x, y = (th.randn(40, 3, 2, generator=generator, dtype=th.float64) for _ in range(2))
+    next_non_terminal = (th.rand(40, 3, 1, generator=generator) > 0.2).double()
+    assert (next_non_terminal == 0).any()
+    forward, adjoint = gae_operator(x, next_non_terminal, 0.9), gae_operator_transpose(y, next_non_terminal, 0.9)
+    assert float((forward * y).sum()) == pytest.approx(float((x * adjoint).sum()), rel=1e-12)
+    assert adjoint.dtype == th.float64 and adjoint.shape == y.shape
 
 
 # --- the meta-gradient ------------------------------------------------------------------------------

@@ -30,10 +30,12 @@ from sb3_ma3po.ma3po.meta_gradient import (
 )
 from sb3_ma3po.ma3po.policies import PROXY_CRITICS, MA3POPolicy, MlpPolicy
 from sb3_ma3po.ma3po.type_aliases import MA3PORolloutBufferSamples
+from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma3po.mappo.mappo import MAPPO, clipped_surrogate, value_loss
 
 SelfMA3PO = TypeVar("SelfMA3PO", bound="MA3PO")
 INTRINSIC_SCALES = ("reward_std", "none")
+PROXY_VALUE_ROWS = 1 << 16  # agent samples per forward when the proxy values of a rollout are computed
 
 
 class MA3PO(MAPPO):
@@ -146,6 +148,24 @@ class MA3PO(MAPPO):
     # --- rollouts: the proxy critic's values too (and its time-limit bootstrap, by MAPPO's mechanism) ----------
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
         return {**super()._rollout_values(obs, states), "proxy_value": self.policy.predict_proxy_values(states, obs)}
+
+    def _step_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
+        """Only the centralised critic's: the proxy critic's come after the rollout, for all its steps at once."""
+        return super()._rollout_values(obs, states)
+
+    def _after_rollout(self, rollout_buffer: MAPPORolloutBuffer) -> None:
+        """The proxy critic's values of every stored step, in a few large forwards instead of one per step (the
+        network does not change during the rollout; with ``normalize_state`` they see the statistics of the whole
+        rollout, as ``U`` does when it is trained on them)."""
+        assert isinstance(rollout_buffer, MA3PORolloutBuffer)
+        buffer = rollout_buffer
+        chunk = max(1, PROXY_VALUE_ROWS // (buffer.n_envs * buffer.n_agents))  # steps per forward
+        with th.inference_mode():
+            for start in range(0, buffer.buffer_size, chunk):
+                steps = slice(start, start + chunk)
+                states = th.as_tensor(buffer.states[steps], device=self.device)
+                obs = th.as_tensor(buffer.observations[steps], device=self.device)
+                buffer.proxy_values[steps] = self.policy.predict_proxy_values(states, obs).cpu().numpy()
 
     # --- training: the hooks of MAPPO's train() -----------------------------------------------------
     def intrinsic_weight(self) -> float:

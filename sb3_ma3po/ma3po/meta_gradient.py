@@ -33,10 +33,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch as th
 from torch import nn
 from torch.func import functional_call, jvp
 
+from sb3_ma3po.mappo.buffers import discounted_cumsum
 from sb3_ma3po.mappo.mappo import clipped_surrogate
 
 Parameters = dict[str, th.Tensor]
@@ -61,13 +63,13 @@ def gae_operator(x: th.Tensor, next_non_terminal: th.Tensor, decay: float) -> th
 
 def gae_operator_transpose(y: th.Tensor, next_non_terminal: th.Tensor, decay: float) -> th.Tensor:
     """``Lᵀ(y)_s = y_s + decay · nnt_{s-1} · Lᵀ(y)_{s-1}``: how a sensitivity to the advantages spreads back onto
-    the per-step terms that made them (the adjoint of :func:`gae_operator`)."""
-    out = th.empty_like(y)
-    running = th.zeros_like(y[0])
-    for s in range(y.shape[0]):
-        running = y[s] + (decay * next_non_terminal[s - 1] * running if s > 0 else 0.0)
-        out[s] = running
-    return out
+    the per-step terms that made them (the adjoint of :func:`gae_operator`). Not differentiable (no estimator
+    differentiates it): the recursion runs forwards in time as :func:`discounted_cumsum` on the reversed steps."""
+    y_np = y.detach().cpu().numpy()
+    nnt = next_non_terminal.detach().cpu().numpy().astype(y_np.dtype)
+    coef = decay * np.concatenate([np.zeros_like(nnt[:1]), nnt[:-1]], axis=0)  # decay · nnt_{s-1}, 0 at s = 0
+    out = discounted_cumsum(y_np[::-1], coef[::-1])[::-1]
+    return th.as_tensor(np.ascontiguousarray(out), device=y.device)
 
 
 # --- J^PPO and d -----------------------------------------------------------------------------------

@@ -14,6 +14,23 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_ma3po.mappo.type_aliases import MAPPORolloutBufferSamples
 
 
+def discounted_cumsum(x: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """``y_t = x_t + coef_t · y_{t+1}`` over the first axis (time), from ``y_T = 0`` backwards.
+
+    The one sequential part of GAE (and of its adjoint): everything else is computed for all steps at once, so the
+    loop over time holds one multiply-add.
+
+    :param x: ``(T, ...)`` per-step terms
+    :param coef: ``(T, ...)`` the factors (broadcastable to ``x``)
+    """
+    out = np.empty_like(x)
+    running = np.zeros_like(x[0])
+    for t in range(len(x) - 1, -1, -1):
+        running = x[t] + coef[t] * running
+        out[t] = running
+    return out
+
+
 def generalized_advantages(
     rewards: np.ndarray,
     values: np.ndarray,
@@ -30,15 +47,9 @@ def generalized_advantages(
     :param last_values: ``(...)`` value of the observation after the last step
     :return: ``(T, ...)`` advantages; the returns are ``advantages + values``
     """
-    advantages = np.zeros_like(values)
-    last_gae_lam = np.zeros_like(last_values)
-    next_values = last_values
-    for step in reversed(range(len(rewards))):
-        delta = rewards[step] + gamma * next_values * next_non_terminal[step] - values[step]
-        last_gae_lam = delta + gamma * gae_lambda * next_non_terminal[step] * last_gae_lam
-        advantages[step] = last_gae_lam
-        next_values = values[step]
-    return advantages
+    next_values = np.concatenate([values[1:], np.broadcast_to(last_values, values.shape[1:])[None]], axis=0)
+    deltas = rewards + gamma * next_values * next_non_terminal - values  # the TD errors of every step
+    return discounted_cumsum(deltas, gamma * gae_lambda * next_non_terminal)
 
 
 class MAPPORolloutBuffer(RolloutBuffer):

@@ -18,6 +18,7 @@ from torch.nn import functional as F
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.save_util import SaveLoadMixin
+from sb3_ma3po.common.utils import clip_grad_norms_
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
@@ -87,7 +88,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
     default_rollout_buffer_class: ClassVar[type[MAPPORolloutBuffer]] = MAPPORolloutBuffer
-    # the critics' values a rollout step stores: the keys of _rollout_values (MAPPORolloutBuffer.add's arguments)
+    # the critics whose values the buffer keeps: the keys of _rollout_values (value -> bootstrap at time limits)
     value_keys: ClassVar[tuple[str, ...]] = ("value",)
     policy: MAPPOPolicy
     rollout_buffer: MAPPORolloutBuffer
@@ -213,8 +214,17 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         return rows_to_copies(th.as_tensor(obs, dtype=th.float32, device=self.device), self.n_agents)  # type: ignore[arg-type]
 
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
-        """The critics' values the buffer stores for a step, by :meth:`MAPPORolloutBuffer.add` argument."""
+        """Every critic's values of observations and states, by :attr:`value_keys`: what the buffer gets for the
+        observations after the last step and, as bootstraps, for the terminal data at time limits."""
         return {"value": self.policy.predict_values(states, obs)}
+
+    def _step_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
+        """The values stored with each step (:meth:`MAPPORolloutBuffer.add`'s value arguments): every critic's,
+        unless a subclass fills some after the rollout in one forward (:meth:`_after_rollout`)."""
+        return self._rollout_values(obs, states)
+
+    def _after_rollout(self, rollout_buffer: MAPPORolloutBuffer) -> None:
+        """Hook: after the rollout's last step, before its GAE (MA3PO: the proxy critic's values of every step)."""
 
     def _time_limit_truncations(self, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
         """``(n_envs, n_agents)``: whether each row's episode ended at a time limit in this step."""
@@ -279,7 +289,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             with th.inference_mode():  # one forward of the actors and the critic(s), no autograd bookkeeping
                 obs_tensor = self._obs_tensor(self._last_obs)  # type: ignore[arg-type]
                 actions_tensor, log_probs = policy.actor.sample(obs_tensor)
-                values = self._rollout_values(obs_tensor, states_tensor)
+                values = self._step_values(obs_tensor, states_tensor)
             actions = actions_tensor.cpu().numpy()
             new_obs, rewards, dones, infos = env.step(np.clip(copies_to_rows(actions), low, high))
             self.num_timesteps += ma_env.n_envs  # joint env steps
@@ -304,6 +314,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
 
+        self._after_rollout(rollout_buffer)
         with th.inference_mode():
             last_values = self._rollout_values(self._obs_tensor(new_obs), th.as_tensor(ma_env.states, device=self.device))
         rollout_buffer.compute_returns_and_advantage(last_values, first_rows(dones, self.n_agents))
@@ -402,7 +413,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
                 # One gradient step, each optimizer group clipped on its own (MAPPO has one: actors and critic)
                 policy.optimizer.zero_grad()
                 loss.backward()
-                grad_norms = [th.nn.utils.clip_grad_norm_(params, self.max_grad_norm) for params in policy.clip_groups]
+                grad_norms = clip_grad_norms_(policy.clip_groups, self.max_grad_norm)
                 self._before_optimizer_step(indices, grad_norms)
                 policy.optimizer.step()
             self._n_updates += 1
