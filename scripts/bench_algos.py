@@ -21,7 +21,7 @@ MaMuJoCo rate per copy) with two hidden layers of 64.
 
 Each timed run starts after ``--warmup`` untimed iterations (default 1) of the same model: what is measured is the
 steady state a long run spends its time in, not one-time costs (MA3PO's first ``torch.func`` transform alone takes
-~0.5 s, a tenth of a three-iteration run and nothing of a 1M-step one). ``--warmup 0`` times from a fresh model.
+~0.3-0.5 s, a tenth of a three-iteration run and nothing of a 1M-step one). ``--warmup 0`` times from a fresh model.
 
 ``--clock cpu`` times this process' CPU time instead of the wall clock (everything runs in this process on one
 torch thread, so that is the work itself): steadier on a machine whose other cores are busy.

@@ -53,17 +53,15 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
         self,
         *args: np.ndarray | th.Tensor,
         proxy_bootstrap: np.ndarray,
-        proxy_value: th.Tensor | None = None,
         **kwargs: np.ndarray | th.Tensor,
     ) -> None:
         """MAPPO's :meth:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer.add`, plus
 
         :param proxy_bootstrap: ``(n_envs, n_agents)`` ``γ V^proxy(terminal obs)`` at time limits, else 0
-        :param proxy_value: ``(n_envs, n_agents)`` proxy values of the observations; ``None``: filled in later
-            (MA3PO computes them after the rollout, for all its steps at once)
+
+        The proxy values of the steps are not added step by step: MA3PO writes :attr:`proxy_values` after the
+        rollout, for all its steps at once (``MA3PO._after_rollout``).
         """
-        if proxy_value is not None:
-            self.proxy_values[self.pos] = proxy_value.cpu().numpy()
         self.proxy_bootstrap[self.pos] = proxy_bootstrap
         super().add(*args, **kwargs)  # type: ignore[arg-type]
 

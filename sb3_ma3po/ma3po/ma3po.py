@@ -158,14 +158,13 @@ class MA3PO(MAPPO):
         network does not change during the rollout; with ``normalize_state`` they see the statistics of the whole
         rollout, as ``U`` does when it is trained on them)."""
         assert isinstance(rollout_buffer, MA3PORolloutBuffer)
-        buffer = rollout_buffer
-        chunk = max(1, PROXY_VALUE_ROWS // (buffer.n_envs * buffer.n_agents))  # steps per forward
+        chunk = max(1, PROXY_VALUE_ROWS // (rollout_buffer.n_envs * rollout_buffer.n_agents))  # steps per forward
         with th.inference_mode():
-            for start in range(0, buffer.buffer_size, chunk):
+            for start in range(0, rollout_buffer.buffer_size, chunk):
                 steps = slice(start, start + chunk)
-                states = th.as_tensor(buffer.states[steps], device=self.device)
-                obs = th.as_tensor(buffer.observations[steps], device=self.device)
-                buffer.proxy_values[steps] = self.policy.predict_proxy_values(states, obs).cpu().numpy()
+                states = th.as_tensor(rollout_buffer.states[steps], device=self.device)
+                obs = th.as_tensor(rollout_buffer.observations[steps], device=self.device)
+                rollout_buffer.proxy_values[steps] = self.policy.predict_proxy_values(states, obs).cpu().numpy()
 
     # --- training: the hooks of MAPPO's train() -----------------------------------------------------
     def intrinsic_weight(self) -> float:
