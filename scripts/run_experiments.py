@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--eval-episodes",
         type=at_least(0),
         default=10,
-        help="deterministic evaluation episodes at the end (0: none)",
+        help="evaluation episodes at the end, deterministic and stochastic (0: none)",
     )
     parser.add_argument("--results", default="results", help="the results folder")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")

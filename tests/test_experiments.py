@@ -92,14 +92,17 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         np.isfinite(float(r["intrinsic_reward_share"])) and abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations
     )
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
-    done = json.loads((ma3po / "done.json").read_text())  # the final deterministic evaluation (10 team episodes)
+    done = json.loads((ma3po / "done.json").read_text())  # the final evaluations (10 team episodes each)
     assert done["eval_episodes"] == 10 and np.isfinite(done["eval_return_mean"]) and done["eval_return_std"] >= 0
+    assert np.isfinite(done["eval_stochastic_return_mean"]) and done["eval_stochastic_return_std"] >= 0
     samples = np.load(ma3po / "intrinsic_samples.npz")  # what eta learned: the last rollout and the final r_in
     assert samples["intrinsic_rewards"].shape == (50 * 2, 3) and samples["states"].shape == (50 * 2, 48)
     summary = rows(tmp_path / "out" / "summary.csv")
     assert [(r["algo"], r["seeds"], r["joint_steps"]) for r in summary] == [("ma3po", "1", "300"), ("mappo", "1", "300")]
     expected = np.mean([float(e["return"]) for e in episodes][-100:])
     assert float(summary[0]["final_return_mean"]) == pytest.approx(expected, rel=1e-3)
+    for prefix in ("eval", "eval_stochastic"):
+        assert float(summary[0][f"{prefix}_return_mean"]) == pytest.approx(done[f"{prefix}_return_mean"], rel=1e-3)
 
 
 def test_mean_and_ci_and_iqm():
@@ -153,3 +156,33 @@ def test_runner_flags_out_of_range_fail_naming_the_flag(flag, value, message, ca
     with pytest.raises(SystemExit):
         script("run_experiments").main([flag, value])
     assert f"argument {flag}: {message}" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
+def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_path):
+    """``evaluate_run`` (and ``scripts/evaluate_runs.py``) rebuild a finished run's model, its VecNormalize
+    statistics and its eval envs from the run folder: the deterministic evaluation comes out as the one the
+    runner made when training ended, to the bit (it would not with other statistics, envs or seeds)."""
+    from sb3_ma3po.experiments.runner import RunSpec, evaluate_run, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}  # the YAML has normalize: true
+    done = train_run(RunSpec("mappo", "MaMuJoCo-Hopper-3x1", 0, n_timesteps=200, overrides=small), str(tmp_path))
+    folder = tmp_path / "mappo__MaMuJoCo-Hopper-3x1__seed0"
+    assert done["status"] == "trained" and np.isfinite(done["eval_stochastic_return_mean"])
+    recorded = json.loads((folder / "done.json").read_text())
+    older = {k: v for k, v in recorded.items() if not k.startswith("eval_stochastic")}  # as an older version wrote it
+    (folder / "done.json").write_text(json.dumps(older))
+
+    evaluated = script("evaluate_runs").main(["--results", str(tmp_path), "--eval-episodes", "10"])
+    again = json.loads((folder / "done.json").read_text())
+    assert list(evaluated) == [folder.name] and again == evaluated[folder.name]
+    assert again["eval_return_mean"] == recorded["eval_return_mean"]
+    assert again["eval_return_std"] == recorded["eval_return_std"]
+    assert np.isfinite(again["eval_stochastic_return_mean"]) and again["joint_steps"] == 200  # the rest kept
+    assert script("evaluate_runs").main(["--results", str(tmp_path)]) == {}  # evaluated already: skipped
+
+    with pytest.raises(ValueError, match="n_episodes must be >= 1, got 0"):
+        evaluate_run(folder, 0)
+    (folder / "done.json").unlink()
+    with pytest.raises(ValueError, match="expected a finished run's folder"):
+        evaluate_run(folder)

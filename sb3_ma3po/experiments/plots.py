@@ -56,6 +56,7 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
                 "done": done is not None,
                 "intrinsic_samples": intrinsic_samples,
                 "eval_return_mean": (done or {}).get("eval_return_mean"),
+                "eval_stochastic_return_mean": (done or {}).get("eval_stochastic_return_mean"),
             }
         )
     return dict(runs)
@@ -263,6 +264,7 @@ def make_report(results: str, out: str) -> dict[str, list]:
                     "iqm_ci95_low": low,
                     "iqm_ci95_high": high,
                     **eval_summary(algo_runs),
+                    **eval_summary(algo_runs, "eval_stochastic"),
                 }
             )
     with open(out_path / "summary.csv", "w", newline="") as file:
@@ -273,31 +275,34 @@ def make_report(results: str, out: str) -> dict[str, list]:
     return {"figures": figures, "rows": rows}
 
 
-def eval_summary(runs: list[dict]) -> dict[str, Any]:
-    """Mean and 95% CI over seeds of the final deterministic evaluation (runs that have one)."""
-    scores = np.array([run["eval_return_mean"] for run in runs if run.get("eval_return_mean") is not None])
+def eval_summary(runs: list[dict], prefix: str = "eval") -> dict[str, Any]:
+    """Mean and 95% CI over seeds of the final evaluation (runs that have one): ``prefix`` ``"eval"`` for the
+    deterministic one, ``"eval_stochastic"`` for the one with sampled actions."""
+    scores = np.array([run[f"{prefix}_return_mean"] for run in runs if run.get(f"{prefix}_return_mean") is not None])
     if len(scores) == 0:
-        return {"eval_seeds": 0, "eval_return_mean": float("nan"), "eval_return_ci95": float("nan")}
+        return {f"{prefix}_seeds": 0, f"{prefix}_return_mean": float("nan"), f"{prefix}_return_ci95": float("nan")}
     mean, half = mean_and_ci(scores)
-    return {"eval_seeds": len(scores), "eval_return_mean": float(mean), "eval_return_ci95": float(half)}
+    return {f"{prefix}_seeds": len(scores), f"{prefix}_return_mean": float(mean), f"{prefix}_return_ci95": float(half)}
+
+
+def _evaluation_cell(row: dict, prefix: str) -> str:
+    if not row.get(f"{prefix}_seeds"):
+        return "-"
+    return f"{row[f'{prefix}_return_mean']:.2f} ± {row[f'{prefix}_return_ci95']:.2f} ({row[f'{prefix}_seeds']} seeds)"
 
 
 def markdown_table(rows: list[dict]) -> str:
     lines = [
         "| env | algorithm | seeds | joint steps | wall time (s) | final return per seed | mean ± 95% CI | IQM [95% CI] "
-        "| deterministic eval, mean ± 95% CI |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| deterministic eval, mean ± 95% CI | stochastic eval, mean ± 95% CI |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
-        evaluation = (
-            f"{row['eval_return_mean']:.2f} ± {row['eval_return_ci95']:.2f} ({row['eval_seeds']} seeds)"
-            if row.get("eval_seeds")
-            else "-"
-        )
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
             f"| {row['wall_time_s']:.0f} | {row['per_seed']} "
             f"| {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
-            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] | {evaluation} |"
+            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] "
+            f"| {_evaluation_cell(row, 'eval')} | {_evaluation_cell(row, 'eval_stochastic')} |"
         )
     return "\n".join(lines)

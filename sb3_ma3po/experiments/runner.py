@@ -13,7 +13,8 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
   ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
   logged so far). The folder is complete before ``checkpoint.json`` is replaced (one atomic rename): a
   kill at any point leaves the previous checkpoint as it was, or the new one whole;
-- ``config.json`` at the start and ``done.json`` at the end (with the host, pid and Ray node of the task).
+- ``config.json`` at the start and ``done.json`` at the end (with the final evaluations, deterministic and
+  stochastic, and the host, pid and Ray node of the task); :func:`evaluate_run` evaluates a finished run again.
 
 A run with ``done.json`` for at least the requested budget is skipped; a run with a checkpoint resumes
 from it (the CSV lines written after the checkpoint are dropped and redone), so an interrupted grid
@@ -30,7 +31,9 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import csv
+import io
 import json
 import os
 import shutil
@@ -87,7 +90,7 @@ class RunSpec:
     :param n_timesteps: joint env steps (``None``: the YAML's budget)
     :param checkpoint_freq: joint env steps between checkpoints
     :param overrides: hyperparameters that replace the YAML's for this run
-    :param eval_episodes: deterministic evaluation episodes at the end (0: none)
+    :param eval_episodes: evaluation episodes at the end, deterministic and stochastic (0: none)
     """
 
     algo: str
@@ -319,20 +322,10 @@ def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
     return RecorderCallback()
 
 
-def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
-    """Train (or resume, or skip) one run; returns its ``done.json`` content and how it went."""
-    import torch as th
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from sb3_ma3po.common.vec_env import find_ma_vec_env
-    from sb3_ma3po.ippo import IPPO
+def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """The zoo's experiment manager of ``spec`` (its YAML, the spec's overrides and env kwargs on top), the
+    preprocessed hyperparameters the model is made with, and the raw ones ``config.json`` records."""
     from sb3_ma3po.zoo import MultiAgentExperimentManager, hyperparams_folder, register
-
-    th.set_num_threads(1)  # one CPU per run
-    folder = Path(results) / spec.name
-    folder.mkdir(parents=True, exist_ok=True)
-    if is_finished(folder, spec):
-        return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
 
     register()
     env_id, env_kwargs = parse_env_spec(spec.env_id)
@@ -353,6 +346,24 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
     hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw_hyperparams)
     hyperparams.update(get_algorithm(spec.algo).overrides)  # what a variant fixes
+    return manager, hyperparams, saved_hyperparams
+
+
+def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
+    """Train (or resume, or skip) one run; returns its ``done.json`` content and how it went."""
+    import torch as th
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_ma3po.common.vec_env import find_ma_vec_env
+    from sb3_ma3po.ippo import IPPO
+
+    th.set_num_threads(1)  # one CPU per run
+    folder = Path(results) / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    if is_finished(folder, spec):
+        return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
+
+    manager, hyperparams, saved_hyperparams = _manager(spec, folder)
     n_timesteps = manager.n_timesteps
     cls = get_algorithm(spec.algo).cls
 
@@ -419,24 +430,65 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
 
 
 def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any]:
-    """The trained team's deterministic team return on ``n_episodes`` episodes of fresh env copies (seeded away
-    from training), with the training's observation normalisation frozen: what rl-baselines3-zoo's benchmark
-    reports, next to the training episodes' return (the thesis' measure)."""
+    """The trained team's return on ``n_episodes`` episodes of fresh env copies (seeded away from training),
+    with the training's observation normalisation frozen, once with the deterministic (mean) actions — what
+    rl-baselines3-zoo's benchmark reports, ``eval_return_*`` — and once with actions sampled from the policy,
+    as in training (``eval_stochastic_return_*``; on predator-prey the mean actions of a policy that catches
+    the prey when it samples often never reach it). Both next to the training episodes' return (the thesis'
+    measure). Both evaluations run on env copies seeded alike."""
     if n_episodes <= 0:
         return {}
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     from sb3_ma3po.common.evaluation import evaluate_policy
 
-    eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
-    sync_envs_normalization(model.get_env(), eval_env)
-    returns, _ = evaluate_policy(model, eval_env, n_eval_episodes=n_episodes, deterministic=True, return_episode_rewards=True)
-    eval_env.close()
-    return {
-        "eval_return_mean": float(np.mean(returns)),
-        "eval_return_std": float(np.std(returns)),
-        "eval_episodes": len(returns),
-    }
+    result: dict[str, Any] = {}
+    for prefix, deterministic in (("eval", True), ("eval_stochastic", False)):
+        eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
+        sync_envs_normalization(model.get_env(), eval_env)
+        returns, _ = evaluate_policy(
+            model, eval_env, n_eval_episodes=n_episodes, deterministic=deterministic, return_episode_rewards=True
+        )
+        eval_env.close()
+        result[f"{prefix}_return_mean"] = float(np.mean(returns))
+        result[f"{prefix}_return_std"] = float(np.std(returns))
+    result["eval_episodes"] = n_episodes
+    return result
+
+
+def evaluate_run(folder: str | Path, n_episodes: int = 10) -> dict[str, Any]:
+    """Evaluate a finished run's final model again (:func:`final_evaluation`) and merge the result into its
+    ``done.json``; returns the new ``done.json``. For runs an older version evaluated deterministically only.
+
+    The final checkpoint (written when training finished) is the model ``done.json`` reports on; the run's
+    ``config.json`` gives the env, hyperparameters and seed, so the eval envs are the ones training made.
+    """
+    import torch as th
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if n_episodes <= 0:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    folder = Path(folder)
+    done = _read_json(folder / "done.json")
+    config = _read_json(folder / "config.json")
+    if done is None or config is None:
+        raise ValueError(f"folder={str(folder)!r}: expected a finished run's folder, with config.json and done.json")
+    checkpoint = read_checkpoint(folder)
+    if checkpoint is None or checkpoint.state["joint_steps"] != done["joint_steps"]:
+        raise ValueError(f"folder={str(folder)!r}: no checkpoint of the final model done.json reports on")
+    th.set_num_threads(1)
+    fields = {key: config[key] for key in RunSpec.__dataclass_fields__ if key in config}
+    spec = RunSpec(**fields)
+    with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints the hyperparameters it reads
+        manager, _, _ = _manager(spec, folder)
+    env = manager.create_envs(manager.n_envs, no_log=True)
+    if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
+        env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
+    model = get_algorithm(spec.algo).cls.load(checkpoint.model, env=env, device="cpu")
+    done.update(final_evaluation(model, manager, n_episodes))
+    env.close()
+    _write_json(folder / "done.json", done)
+    return done
 
 
 def _host() -> dict[str, Any]:
