@@ -92,6 +92,10 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         np.isfinite(float(r["intrinsic_reward_share"])) and abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations
     )
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
+    for folder in (ma3po, mappo):  # the PPO family's train/ values of every iteration
+        for r in rows(folder / "iterations.csv"):
+            assert float(r["approx_kl"]) >= 0 and 0 <= float(r["clip_fraction"]) <= 1 and float(r["std"]) > 0, r
+            assert np.isfinite([float(r[k]) for k in ("entropy_loss", "value_loss", "explained_variance")]).all(), r
     done = json.loads((ma3po / "done.json").read_text())  # the final evaluations (10 team episodes each)
     assert done["eval_episodes"] == 10 and np.isfinite(done["eval_return_mean"]) and done["eval_return_std"] >= 0
     assert np.isfinite(done["eval_stochastic_return_mean"]) and done["eval_stochastic_return_std"] >= 0
@@ -186,3 +190,27 @@ def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_pa
     (folder / "done.json").unlink()
     with pytest.raises(ValueError, match="expected a finished run's folder"):
         evaluate_run(folder)
+
+
+def test_a_run_begun_by_an_older_version_resumes_with_its_iteration_columns(tmp_path):
+    """iterations.csv of a run an older version began has fewer columns: resumed, its new lines keep that header's."""
+    from sb3_ma3po.experiments.runner import ITERATION_FIELDS, RunSpec, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    spec = RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=small)
+    train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    old_fields = ITERATION_FIELDS[:7]  # the columns before the PPO family's train/ values were added
+    old_rows = [{k: r[k] for k in old_fields} for r in rows(folder / "iterations.csv")]
+    with open(folder / "iterations.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=old_fields)
+        writer.writeheader()
+        writer.writerows(old_rows)
+    (folder / "done.json").unlink()
+    done = train_run(RunSpec(**{**spec.__dict__, "n_timesteps": 400}), str(tmp_path))
+    assert done["status"] == "resumed" and done["joint_steps"] == 400
+    with open(folder / "iterations.csv", newline="") as file:
+        lines = list(csv.reader(file))
+    assert lines[0] == list(old_fields) and all(len(line) == len(old_fields) for line in lines)
+    assert lines[1 : 1 + len(old_rows)] == [[r[k] for k in old_fields] for r in old_rows]
+    assert [int(line[0]) for line in lines[1:]][-1] >= 300  # lines written after the resume

@@ -6,8 +6,9 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
 
 - ``episodes.csv``: one line per finished team episode: joint env steps so far, wall time so far
   (training only), team return, length;
-- ``iterations.csv``: one line per training iteration: joint steps, wall time, mean intrinsic reward
-  (MA3PO) and the mean team return of the latest 100 episodes;
+- ``iterations.csv``: one line per training iteration: joint steps, wall time, the mean team return of the
+  latest 100 episodes, MA3PO's intrinsic-reward diagnostics and the PPO family's ``train/`` values (approximate
+  KL, clip fraction, entropy loss, action std, value loss, explained variance; NaN where an algorithm has none);
 - a checkpoint every ``checkpoint_freq`` joint steps, and when the run is stopped by SIGTERM, Ctrl-C or
   ``ray.cancel``: ``checkpoint-<steps>-<id>/`` holding ``checkpoint.zip`` (+ ``vecnormalize.pkl``), and
   ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
@@ -55,8 +56,10 @@ EPISODE_FIELDS = ("joint_steps", "wall_time", "return", "length")
 ITERATION_FIELDS = (
     "joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100",
     "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm",
+    "approx_kl", "clip_fraction", "entropy_loss", "std", "value_loss", "explained_variance",
 )  # fmt: skip
-# MA3PO's logged diagnostics the iteration lines carry (NaN for the other algorithms): the other fields
+# The logged ``train/`` values the iteration lines carry: MA3PO's diagnostics (NaN for the other algorithms) and the
+# PPO family's (NaN for the off-policy ones). Runs begun by an older version keep their file's columns when resumed.
 LOGGED = {name: f"train/{name}" for name in ITERATION_FIELDS if name not in ("joint_steps", "wall_time", "return_mean_100")}
 INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
@@ -191,6 +194,7 @@ class _Recorder:
         self.n_episodes = state["n_episodes"] if state else 0
         self.n_iterations = state["n_iterations"] if state else 0
         self.recent: list[float] = list(state["recent_returns"]) if state else []
+        self.iteration_fields = ITERATION_FIELDS
         for name, fields in (("episodes.csv", EPISODE_FIELDS), ("iterations.csv", ITERATION_FIELDS)):
             path = folder / name
             if state is None or not path.is_file():
@@ -198,6 +202,10 @@ class _Recorder:
                     csv.writer(file).writerow(fields)
             else:
                 _truncate_csv(path, state["n_episodes"] if name == "episodes.csv" else state["n_iterations"])
+                if name == "iterations.csv":  # an older version's file may have fewer columns: keep writing those
+                    with open(path, newline="") as file:
+                        header = next(csv.reader(file), None)
+                    self.iteration_fields = tuple(header) if header else ITERATION_FIELDS
         self.start = time.perf_counter()
 
     def joint_steps(self, model: Any) -> int:
@@ -229,7 +237,7 @@ class _Recorder:
         }
         with interrupts.protected():
             with open(self.folder / "iterations.csv", "a", newline="") as file:
-                csv.writer(file).writerow([values[name] for name in ITERATION_FIELDS])
+                csv.writer(file).writerow([values.get(name, "nan") for name in self.iteration_fields])
             self.n_iterations += 1
 
     def intrinsic_samples(self, model: Any) -> None:
