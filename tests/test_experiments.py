@@ -214,3 +214,23 @@ def test_a_run_begun_by_an_older_version_resumes_with_its_iteration_columns(tmp_
     assert lines[0] == list(old_fields) and all(len(line) == len(old_fields) for line in lines)
     assert lines[1 : 1 + len(old_rows)] == [[r[k] for k in old_fields] for r in old_rows]
     assert [int(line[0]) for line in lines[1:]][-1] >= 300  # lines written after the resume
+
+
+def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
+    """share = w·std(r_in)/std(r) with w = λ·σ_r: the script recovers σ_r from w and λ and the rollout's stds."""
+    run = tmp_path / "data" / "ma3po__X__seed0"
+    run.mkdir(parents=True)
+    config = {"overrides": {"intrinsic_coef": 0.5}, "hyperparams": {"intrinsic_coef": "0.1"}}
+    (run / "config.json").write_text(json.dumps(config))
+    rng = np.random.default_rng(0)
+    team, intrinsic = rng.normal(0, 2.0, 4000), rng.normal(0, [0.1, 0.3], (4000, 2))
+    np.savez(run / "intrinsic_samples.npz", team_rewards=team, intrinsic_rewards=intrinsic, intrinsic_weight=np.float32(1.5))
+    (tmp_path / "data" / "mappo__X__seed0").mkdir()  # no samples: not listed
+    found = script("intrinsic_diagnostics").main([str(tmp_path / "data")])
+    (row,) = found.values()
+    assert row["lambda"] == 0.5 and row["running_std"] == pytest.approx(3.0)  # the override's λ, not the YAML's
+    assert row["rollout_std"] == pytest.approx(team.std()) and row["ratio"] == pytest.approx(3.0 / team.std())
+    assert row["intrinsic_std"] == pytest.approx(intrinsic.std(axis=0).mean())
+    assert row["share"] == pytest.approx(1.5 * intrinsic.std(axis=0).mean() / team.std())
+    with pytest.raises(SystemExit):
+        script("intrinsic_diagnostics").main([str(tmp_path / "data" / "mappo__X__seed0")])  # no MA3PO run there

@@ -1,0 +1,71 @@
+"""What sets MA3PO's intrinsic-reward share: per run, the pieces of ``w·std(r_in)/std(r)`` at the end of training.
+
+    python scripts/intrinsic_diagnostics.py docs/results/hopper-1m/data docs/results/hopper-delayed-1m/data
+
+For every MA3PO run folder (``intrinsic_samples.npz``: the last rollout's team rewards, as the algorithm saw them,
+i.e. after VecNormalize, and the final η's intrinsic rewards) it prints the weight ``w = λ·σ_r`` (σ_r: the running
+std of the team reward the weight is relative to), σ_r itself, the rollout's own team-reward std, their ratio, the
+std of ``r_in`` over the rollout's samples (mean over agents), and the resulting share
+``w·std(r_in)/std(r)`` of that rollout — so one can tell whether a small share comes from η (a flat ``r_in``) or
+from the reward's scale (a rollout std far from the running one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def diagnose(folder: Path) -> dict[str, float] | None:
+    """The pieces of the intrinsic share of one run folder, or None if it has no intrinsic sample."""
+    samples_path, config_path = folder / "intrinsic_samples.npz", folder / "config.json"
+    if not (samples_path.is_file() and config_path.is_file()):
+        return None
+    config = json.loads(config_path.read_text())
+    coef = config.get("overrides", {}).get("intrinsic_coef", config["hyperparams"].get("intrinsic_coef", "0.01"))
+    scale = config.get("overrides", {}).get("intrinsic_scale", config["hyperparams"].get("intrinsic_scale", "reward_std"))
+    samples = np.load(samples_path)
+    weight = float(samples["intrinsic_weight"])
+    team_std = float(samples["team_rewards"].std())
+    intrinsic_std = float(samples["intrinsic_rewards"].std(axis=0).mean())
+    running_std = weight / float(coef) if str(scale).strip("'\"") == "reward_std" else float("nan")
+    return {
+        "lambda": float(coef),
+        "weight": weight,
+        "running_std": running_std,
+        "rollout_std": team_std,
+        "ratio": running_std / team_std,
+        "intrinsic_std": intrinsic_std,
+        "share": weight * intrinsic_std / team_std,
+    }
+
+
+def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", nargs="+", help="results folders (or their data/ copies under docs/results/)")
+    args = parser.parse_args(argv)
+    found: dict[str, dict[str, float]] = {}
+    for results in args.results:
+        if not Path(results).is_dir():
+            parser.error(f"results {results}: not a folder")
+        for folder in sorted(Path(results).iterdir()):
+            row = diagnose(folder)
+            if row is not None:
+                found[f"{Path(results).parent.name}/{folder.name}"] = row
+    if not found:
+        parser.error(f"no MA3PO run with intrinsic_samples.npz under {args.results}")
+    print("| run | lambda | w | sigma_r (running) | std(r) (rollout) | sigma_r / std(r) | std(r_in) | share |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, r in found.items():
+        print(
+            f"| {name} | {r['lambda']:g} | {r['weight']:.3g} | {r['running_std']:.3g} | {r['rollout_std']:.3g} "
+            f"| {r['ratio']:.2f} | {r['intrinsic_std']:.3f} | {r['share']:.3f} |"
+        )
+    return found
+
+
+if __name__ == "__main__":
+    main()
