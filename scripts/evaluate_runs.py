@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+import torch as th
+
 from sb3_ma3po.experiments.runner import evaluate_run
 
 
@@ -29,6 +31,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
     results = Path(args.results)
     if not results.is_dir():
         parser.error(f"--results {args.results}: not a folder")
+    th.set_num_threads(1)  # as the runner's tasks
     evaluated: dict[str, dict] = {}
     print("| run | deterministic eval | stochastic eval |\n|---|---|---|")
     for folder in sorted(p for p in results.iterdir() if (p / "done.json").is_file()):

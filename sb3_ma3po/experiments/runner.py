@@ -441,9 +441,8 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any
     """The trained team's return on ``n_episodes`` episodes of fresh env copies (seeded away from training),
     with the training's observation normalisation frozen, once with the deterministic (mean) actions — what
     rl-baselines3-zoo's benchmark reports, ``eval_return_*`` — and once with actions sampled from the policy,
-    as in training (``eval_stochastic_return_*``; on predator-prey the mean actions of a policy that catches
-    the prey when it samples often never reach it). Both next to the training episodes' return (the thesis'
-    measure). Both evaluations run on env copies seeded alike."""
+    as in training (``eval_stochastic_return_*``), on env copies seeded alike. Both next to the training
+    episodes' return (the thesis' measure)."""
     if n_episodes <= 0:
         return {}
     from stable_baselines3.common.vec_env import sync_envs_normalization
@@ -460,7 +459,7 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any
         eval_env.close()
         result[f"{prefix}_return_mean"] = float(np.mean(returns))
         result[f"{prefix}_return_std"] = float(np.std(returns))
-    result["eval_episodes"] = n_episodes
+        result["eval_episodes"] = len(returns)
     return result
 
 
@@ -471,7 +470,6 @@ def evaluate_run(folder: str | Path, n_episodes: int = 10) -> dict[str, Any]:
     The final checkpoint (written when training finished) is the model ``done.json`` reports on; the run's
     ``config.json`` gives the env, hyperparameters and seed, so the eval envs are the ones training made.
     """
-    import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
 
     if n_episodes <= 0:
@@ -484,7 +482,6 @@ def evaluate_run(folder: str | Path, n_episodes: int = 10) -> dict[str, Any]:
     checkpoint = read_checkpoint(folder)
     if checkpoint is None or checkpoint.state["joint_steps"] != done["joint_steps"]:
         raise ValueError(f"folder={str(folder)!r}: no checkpoint of the final model done.json reports on")
-    th.set_num_threads(1)
     fields = {key: config[key] for key in RunSpec.__dataclass_fields__ if key in config}
     spec = RunSpec(**fields)
     with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints the hyperparameters it reads
