@@ -101,6 +101,7 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert np.isfinite(done["eval_stochastic_return_mean"]) and done["eval_stochastic_return_std"] >= 0
     samples = np.load(ma3po / "intrinsic_samples.npz")  # what eta learned: the last rollout and the final r_in
     assert samples["intrinsic_rewards"].shape == (50 * 2, 3) and samples["states"].shape == (50 * 2, 48)
+    assert report["comparisons"] == [] and not (tmp_path / "out" / "comparisons.csv").exists()  # one seed each
     summary = rows(tmp_path / "out" / "summary.csv")
     assert [(r["algo"], r["seeds"], r["joint_steps"]) for r in summary] == [("ma3po", "1", "300"), ("mappo", "1", "300")]
     expected = np.mean([float(e["return"]) for e in episodes][-100:])
@@ -117,6 +118,41 @@ def test_mean_and_ci_and_iqm():
     assert mean == 2.5 and half == pytest.approx(3.182446 * np.std(values, ddof=1) / 2, rel=1e-5)  # t(0.975, 3)
     iqm, low, high = iqm_with_ci(np.array([0.0, 1.0, 2.0, 3.0, 100.0]))
     assert iqm == pytest.approx(2.0) and low <= iqm <= high  # the outlier does not move the IQM
+
+
+def test_compare_agrees_with_scipys_welch_test_and_mann_whitney_u():
+    from scipy import stats
+
+    from sb3_ma3po.experiments.plots import compare
+
+    a, b = np.array([1057.0, 608.0, 1905.0, 349.0, 1348.0]), np.array([868.0, 368.0, 1436.0, 774.0])
+    result = compare(a, b)
+    welch = stats.ttest_ind(a, b, equal_var=False)
+    assert result["welch_p"] == pytest.approx(welch.pvalue, rel=1e-9)
+    assert result["difference"] == pytest.approx(a.mean() - b.mean())
+    interval = welch.confidence_interval(0.95)
+    assert result["difference_ci95"] == pytest.approx((interval.high - interval.low) / 2, rel=1e-9)
+    u = stats.mannwhitneyu(a, b).statistic  # the pairs (a_i, b_j) with a_i > b_j, ties a half
+    assert result["prob_improvement"] == pytest.approx(u / (len(a) * len(b)))
+    assert result["prob_improvement_low"] <= result["prob_improvement"] <= result["prob_improvement_high"]
+    ties = compare(np.array([1.0, 2.0]), np.array([2.0, 1.0]))
+    assert ties["prob_improvement"] == 0.5 and ties["difference"] == 0 and ties["welch_p"] == pytest.approx(1.0)
+    separated = compare(np.array([10.0, 11.0, 12.0]), np.array([1.0, 2.0, 3.0]))
+    assert separated["prob_improvement"] == 1.0 and separated["difference_ci95"] < separated["difference"]
+    with pytest.raises(ValueError, match="at least 2 seeds of each algorithm, got 1 and 2"):
+        compare(np.array([1.0]), np.array([1.0, 2.0]))
+
+
+def test_comparison_rows_of_a_committed_grid():
+    """The delayed-Hopper study's data (docs/results/): one MA3PO-vs-MAPPO row over its 5 + 5 seeds."""
+    from sb3_ma3po.experiments.plots import comparison_rows, final_returns, load_results
+
+    runs = load_results(str(ROOT / "docs" / "results" / "hopper-delayed-1m" / "data"))
+    (row,) = comparison_rows(runs)
+    env = "MaMuJoCo-Hopper-3x1:reward_delay=20"
+    assert (row["env_id"], row["a"], row["b"], row["seeds_a"], row["seeds_b"]) == (env, "ma3po", "mappo", 5, 5)
+    expected = final_returns(runs[(env, "ma3po")]).mean() - final_returns(runs[(env, "mappo")]).mean()
+    assert row["difference"] == pytest.approx(expected)
 
 
 def test_unknown_algorithm_and_bad_env_spec():

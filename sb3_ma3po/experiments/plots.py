@@ -103,6 +103,51 @@ def iqm_with_ci(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[fl
     return point, float(low), float(high)
 
 
+def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, float]:
+    """How algorithm A's final returns compare with B's, over seeds (independent runs of each):
+
+    - ``difference``: mean(A) - mean(B), with the 95% Welch interval (``difference_ci95``: its half-width;
+      unequal variances, Welch-Satterthwaite degrees of freedom);
+    - ``welch_p``: the two-sided p-value of Welch's t-test;
+    - ``prob_improvement``: P(A > B), the probability that a run of A ends above a run of B (ties count a
+      half; rliable's ``probability_of_improvement`` for one task, the Mann-Whitney U over n·m), with its 95%
+      percentile-bootstrap interval (``prob_improvement_low`` / ``_high``; seeds resampled within each
+      algorithm).
+
+    The difference's interval excluding 0 is a weaker requirement than the two algorithms' own intervals not
+    overlapping (which the issue's targets ask for): both are given so neither is mistaken for the other.
+    """
+    a, b = np.asarray(scores_a, dtype=float), np.asarray(scores_b, dtype=float)
+    if len(a) < 2 or len(b) < 2:
+        raise ValueError(f"compare needs at least 2 seeds of each algorithm, got {len(a)} and {len(b)}")
+    var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    difference = float(a.mean() - b.mean())
+    se = float(np.sqrt(var_a + var_b))
+    if se > 0:
+        dof = (var_a + var_b) ** 2 / (var_a**2 / (len(a) - 1) + var_b**2 / (len(b) - 1))
+        half = float(stats.t.ppf(0.975, dof) * se)
+        p_value = float(2 * stats.t.sf(abs(difference) / se, dof))
+    else:  # every seed of each algorithm ended alike
+        half, p_value = 0.0, 1.0 if difference == 0 else 0.0
+
+    def improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:  # x: (..., n), y: (..., m)
+        greater = (x[..., :, None] > y[..., None, :]).mean(axis=(-2, -1))
+        ties = (x[..., :, None] == y[..., None, :]).mean(axis=(-2, -1))
+        return greater + 0.5 * ties
+
+    rng = np.random.default_rng(seed)
+    boots = improvement(a[rng.integers(0, len(a), size=(reps, len(a)))], b[rng.integers(0, len(b), size=(reps, len(b)))])
+    low, high = np.percentile(boots, [2.5, 97.5])
+    return {
+        "difference": difference,
+        "difference_ci95": half,
+        "welch_p": p_value,
+        "prob_improvement": float(improvement(a, b)),
+        "prob_improvement_low": float(low),
+        "prob_improvement_high": float(high),
+    }
+
+
 def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
     for algo, runs in runs_by_algo.items():
         grid, curves = _curves(runs, x_key)
@@ -267,12 +312,53 @@ def make_report(results: str, out: str) -> dict[str, list]:
                     **eval_summary(algo_runs, "eval_stochastic"),
                 }
             )
-    with open(out_path / "summary.csv", "w", newline="") as file:
+    _write_csv(out_path / "summary.csv", rows)
+    comparisons = comparison_rows(runs)
+    if comparisons:
+        _write_csv(out_path / "comparisons.csv", comparisons)
+    return {"figures": figures, "rows": rows, "comparisons": comparisons}
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
-    return {"figures": figures, "rows": rows}
+
+
+# (A, B) pairs compared on every env that has both with >= 2 seeds: the intrinsic reward, the centralised critic;
+# and every variant against the algorithm it varies.
+PAIRS = (("ma3po", "mappo"), ("mappo", "ppo"), ("ma3po", "ppo"))
+
+
+def comparison_rows(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
+    """One row per env and pair of algorithms (:data:`PAIRS`, variants against their base) with both run on at
+    least two seeds: :func:`compare` of their final returns."""
+    pairs = [*PAIRS, *((name, entry.zoo_name) for name, entry in ALGORITHMS.items() if entry.is_variant)]
+    rows = []
+    for env_id in sorted({env for env, _ in runs}):
+        for a, b in pairs:
+            runs_a, runs_b = runs.get((env_id, a), []), runs.get((env_id, b), [])
+            if len(runs_a) >= 2 and len(runs_b) >= 2:
+                result = compare(final_returns(runs_a), final_returns(runs_b))
+                rows.append({"env_id": env_id, "a": a, "b": b, "seeds_a": len(runs_a), "seeds_b": len(runs_b), **result})
+    return rows
+
+
+def markdown_comparisons(rows: list[dict]) -> str:
+    lines = [
+        "| env | A vs B | seeds | mean(A) - mean(B), 95% Welch CI | Welch p | P(A > B) [95% CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['env_id']} | {LABELS.get(row['a'], row['a'])} vs {LABELS.get(row['b'], row['b'])} "
+            f"| {row['seeds_a']} / {row['seeds_b']} | {row['difference']:.2f} ± {row['difference_ci95']:.2f} "
+            f"| {row['welch_p']:.2f} | {row['prob_improvement']:.2f} "
+            f"[{row['prob_improvement_low']:.2f}, {row['prob_improvement_high']:.2f}] |"
+        )
+    return "\n".join(lines)
 
 
 def eval_summary(runs: list[dict], prefix: str = "eval") -> dict[str, Any]:
