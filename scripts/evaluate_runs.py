@@ -38,7 +38,11 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
         done = json.loads((folder / "done.json").read_text())
         if "eval_stochastic_return_mean" in done and not args.all:
             continue
-        done = evaluate_run(folder, args.eval_episodes)
+        try:
+            done = evaluate_run(folder, args.eval_episodes)
+        except ValueError as error:  # e.g. a run extended past its done.json and stopped: its model is another one
+            print(f"| {folder.name} | skipped: {error} | |", flush=True)
+            continue
         evaluated[folder.name] = done
         print(
             f"| {folder.name} | {done['eval_return_mean']:.2f} ± {done['eval_return_std']:.2f} "

@@ -220,6 +220,11 @@ def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_pa
     assert again["eval_return_std"] == recorded["eval_return_std"]
     assert np.isfinite(again["eval_stochastic_return_mean"]) and again["joint_steps"] == 200  # the rest kept
     assert script("evaluate_runs").main(["--results", str(tmp_path)]) == {}  # evaluated already: skipped
+    checkpoint = json.loads((folder / "checkpoint.json").read_text())  # as if extended past done.json, then stopped
+    (folder / "checkpoint.json").write_text(json.dumps({**checkpoint, "joint_steps": 300}))
+    with pytest.raises(ValueError, match="no checkpoint of the final model"):
+        evaluate_run(folder)
+    assert script("evaluate_runs").main(["--results", str(tmp_path), "--all"]) == {}  # said, and skipped
 
     with pytest.raises(ValueError, match="n_episodes must be >= 1, got 0"):
         evaluate_run(folder, 0)
