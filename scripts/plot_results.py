@@ -5,7 +5,8 @@
 Writes per env: <env>_curves.png (cumulative reward of every algorithm vs sampled steps and vs wall time; thesis
 Figures 5.1, 5.2), <env>_<variant>_vs_<base>.png for variants (e.g. parameter sharing, 5.3),
 <env>_ma3po_vs_mappo.png (5.4/5.5), <env>_intrinsic_reward.png (what the intrinsic reward did over training, 5.6)
-and <env>_eta.png (what eta learned), summary.csv and comparisons.csv (MA3PO vs MAPPO, MAPPO vs IPPO, ... per env:
+<env>_eta.png (what eta learned), <env>_eval_curves.png (runs with --eval-freq: the deterministic
+evaluations during training), summary.csv and comparisons.csv (MA3PO vs MAPPO, MAPPO vs IPPO, ... per env:
 the difference of the means with its 95% Welch interval, Welch's p, P(A > B)); prints both as markdown tables. ``--keep-data``
 also copies every run's small files (config, done, episodes, iterations, the intrinsic-reward sample; no
 checkpoints) to <out>/data/, so the figures can be made again from the repository:
@@ -20,7 +21,7 @@ from pathlib import Path
 
 from sb3_ma3po.experiments.plots import make_report, markdown_comparisons, markdown_table
 
-KEPT = ("config.json", "done.json", "episodes.csv", "iterations.csv", "intrinsic_samples.npz")
+KEPT = ("config.json", "done.json", "episodes.csv", "iterations.csv", "evaluations.csv", "intrinsic_samples.npz")
 
 
 def keep_data(results: Path, out: Path) -> int:

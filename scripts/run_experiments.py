@@ -49,11 +49,19 @@ def main(argv: list[str] | None = None) -> dict:
         default=10,
         help="evaluation episodes at the end, deterministic and stochastic (0: none)",
     )
+    parser.add_argument(
+        "--eval-freq",
+        type=at_least(0),
+        default=0,
+        help="joint env steps between deterministic evaluations during training, to evaluations.csv (0: none)",
+    )
     parser.add_argument("--results", default="results", help="the results folder")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, key:value")
     args = parser.parse_args(argv)
+    if args.eval_freq and not args.eval_episodes:
+        parser.error("--eval-freq needs --eval-episodes >= 1")
     specs = grid(
         args.algos,
         args.envs,
@@ -62,6 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
         checkpoint_freq=args.checkpoint_freq,
         overrides=args.hyperparams,
         eval_episodes=args.eval_episodes,
+        eval_freq=args.eval_freq,
     )
     try:
         outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)

@@ -35,7 +35,8 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
 
     def grid(n_timesteps: int) -> list[str]:
         return ["--algos", "ma3po", "mappo", "--envs", "PredatorPrey-3a", "--seeds", "0", "--n-timesteps", str(n_timesteps),
-                "--checkpoint-freq", "100", "--results", str(results), "--num-cpus", "2", *SMALL]  # fmt: skip
+                "--checkpoint-freq", "100", "--eval-freq", "100", "--results", str(results), "--num-cpus", "2",
+                *SMALL]  # fmt: skip
 
     outcomes = run_experiments.main(grid(200))  # two runs as Ray tasks
     assert {o["status"] for o in outcomes.values()} == {"trained"}
@@ -51,6 +52,11 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         episodes = rows(folder / "episodes.csv")
         assert len(episodes) == 200 // 25 and {e["length"] for e in episodes} == {"25"}  # 2 copies x 100 steps
         assert json.loads((folder / "done.json").read_text())["joint_steps"] == 200
+        evaluations = rows(folder / "evaluations.csv")  # every 100 joint steps, the last at the end of training
+        assert [int(e["joint_steps"]) for e in evaluations] == [100, 200] and {e["episodes"] for e in evaluations} == {"10"}
+        assert all(np.isfinite(float(e["return_mean"])) and float(e["return_std"]) >= 0 for e in evaluations)
+        done = json.loads((folder / "done.json").read_text())
+        assert float(evaluations[-1]["return_mean"]) == pytest.approx(done["eval_return_mean"], rel=1e-5)  # same model, envs
     assert all(np.isfinite(float(r["intrinsic_reward_mean"])) for r in rows(ma3po / "iterations.csv"))
     assert all(np.isnan(float(r["intrinsic_reward_mean"])) for r in rows(mappo / "iterations.csv"))
 
@@ -63,6 +69,8 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     (ma3po / "done.json").unlink()
     with open(ma3po / "episodes.csv", "a") as file:
         file.write("250,9.0,999,25\n250,9.0,999,25\n")
+    with open(ma3po / "evaluations.csv", "a") as file:  # and an evaluation after the checkpoint
+        file.write("250,9.0,999,0,10\n")
     outcomes = run_experiments.main(grid(300))
     assert outcomes[ma3po.name]["status"] == "resumed" and outcomes[mappo.name]["status"] == "resumed"
     done = json.loads((ma3po / "done.json").read_text())
@@ -71,11 +79,15 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     steps = [int(e["joint_steps"]) for e in episodes]
     assert len(episodes) == 300 // 25 and "999" not in {e["return"] for e in episodes} and steps == sorted(steps)
     assert steps[-1] == 300 and float(episodes[-1]["wall_time"]) > float(episodes[7]["wall_time"])
+    evaluations = rows(ma3po / "evaluations.csv")
+    assert [int(e["joint_steps"]) for e in evaluations] == [100, 200, 300] and "999" not in {
+        e["return_mean"] for e in evaluations
+    }
 
     report = plot_results.main(["--results", str(results), "--out", str(tmp_path / "out"), "--keep-data"])
     kept = tmp_path / "out" / "data" / ma3po.name  # the small files only: the figures can be made again from them
     assert sorted(p.name for p in kept.iterdir()) == sorted(
-        ["config.json", "done.json", "episodes.csv", "iterations.csv", "intrinsic_samples.npz"]
+        ["config.json", "done.json", "episodes.csv", "iterations.csv", "evaluations.csv", "intrinsic_samples.npz"]
     )
     again = plot_results.main(["--results", str(tmp_path / "out" / "data"), "--out", str(tmp_path / "again")])
     assert [r["final_return_mean"] for r in again["rows"]] == [r["final_return_mean"] for r in report["rows"]]
@@ -85,6 +97,7 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         "PredatorPrey-3a_ma3po_vs_mappo.png",
         "PredatorPrey-3a_intrinsic_reward.png",
         "PredatorPrey-3a_eta.png",
+        "PredatorPrey-3a_eval_curves.png",
     }
     assert all(Path(f).stat().st_size > 10_000 for f in report["figures"])
     iterations = rows(ma3po / "iterations.csv")  # MA3PO's diagnostics per iteration, NaN for MAPPO
@@ -178,6 +191,7 @@ def test_env_specs_give_env_variants_their_own_runs(tmp_path):
     dense = rows(tmp_path / "mappo__PredatorPrey-3a__seed0" / "episodes.csv")
     delayed = rows(tmp_path / "mappo__PredatorPrey-3a:reward_delay=5__seed0" / "episodes.csv")
     assert len(dense) == len(delayed) == 4 and [e["return"] for e in dense] == [e["return"] for e in delayed]
+    assert not (tmp_path / "mappo__PredatorPrey-3a__seed0" / "evaluations.csv").exists()  # no eval_freq: no file
     config = json.loads((tmp_path / "mappo__PredatorPrey-3a:reward_delay=5__seed0" / "config.json").read_text())
     assert config["env_id"] == "PredatorPrey-3a:reward_delay=5"
     assert config["env_kwargs"] == {"view_radius": 1.5, "reward_delay": 5}
@@ -190,12 +204,23 @@ def test_env_specs_give_env_variants_their_own_runs(tmp_path):
         ("--checkpoint-freq", "0", "must be >= 1, got 0"),
         ("--num-cpus", "0", "must be >= 1, got 0"),
         ("--eval-episodes", "-1", "must be >= 0, got -1"),
+        ("--eval-freq", "-1", "must be >= 0, got -1"),
     ],
 )
 def test_runner_flags_out_of_range_fail_naming_the_flag(flag, value, message, capsys):
     with pytest.raises(SystemExit):
         script("run_experiments").main([flag, value])
     assert f"argument {flag}: {message}" in capsys.readouterr().err
+
+
+def test_evaluations_during_training_need_episodes(capsys):
+    from sb3_ma3po.experiments.runner import RunSpec
+
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(["--eval-freq", "100", "--eval-episodes", "0"])
+    assert "--eval-freq needs --eval-episodes >= 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="eval_freq=100, eval_episodes=0"):
+        RunSpec("mappo", "PredatorPrey-3a", 0, eval_freq=100, eval_episodes=0)
 
 
 @pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s

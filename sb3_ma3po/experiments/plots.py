@@ -44,6 +44,7 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
         if len(episodes.get("return", [])) == 0:
             continue
         iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
+        evaluations = _read_csv(folder / "evaluations.csv") if (folder / "evaluations.csv").is_file() else {}
         samples_path = folder / "intrinsic_samples.npz"
         intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
         done_path = folder / "done.json"
@@ -53,6 +54,7 @@ def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
                 "seed": config["seed"],
                 "episodes": episodes,
                 "iterations": iterations,
+                "evaluations": evaluations,
                 "done": done is not None,
                 "intrinsic_samples": intrinsic_samples,
                 "eval_return_mean": (done or {}).get("eval_return_mean"),
@@ -175,6 +177,31 @@ def _figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]], x_keys:
     return str(path)
 
 
+def _eval_figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]]) -> str:
+    """The deterministic evaluations during training (``evaluations.csv``): mean over seeds with a 95% band, at
+    the evaluation points all seeds of an algorithm share."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(6, 4))
+    for algo, runs in runs_by_algo.items():
+        n_points = min(len(r["evaluations"]["joint_steps"]) for r in runs)
+        steps = runs[0]["evaluations"]["joint_steps"][:n_points]
+        mean, half = mean_and_ci(np.stack([r["evaluations"]["return_mean"][:n_points] for r in runs]))
+        axes.plot(steps, mean, marker=".", color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
+        axes.fill_between(steps, mean - half, mean + half, color=COLORS.get(algo), alpha=0.2)
+    axes.set_xlabel("sampled joint env steps")
+    axes.set_ylabel("deterministic evaluation (team return)")
+    axes.set_title(title)
+    axes.legend(loc="best", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
 INTRINSIC_PANELS = (
     ("intrinsic_reward_mean", "mean intrinsic reward r_in"),
     ("intrinsic_reward_share", "intrinsic share w·std(r_in)/std(r)"),
@@ -268,6 +295,10 @@ def make_report(results: str, out: str) -> dict[str, list]:
                 pair = {base: by_algo[base], variant: by_algo[variant]}
                 title = f"{env_id}: {LABELS[variant]} vs {LABELS[base]}"
                 figures.append(_figure(out_path / f"{stem}_{variant}_vs_{base}.png", title, pair, ("joint_steps",)))
+        evaluated = {a: [r for r in rs if len(r["evaluations"].get("joint_steps", [])) > 0] for a, rs in main.items()}
+        evaluated = {a: rs for a, rs in evaluated.items() if rs}
+        if evaluated:
+            figures.append(_eval_figure(out_path / f"{stem}_eval_curves.png", env_id, evaluated))
         if "ma3po" in by_algo and "mappo" in by_algo:
             pair = {a: by_algo[a] for a in ("ma3po", "mappo")}
             figures.append(

@@ -9,6 +9,10 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
 - ``iterations.csv``: one line per training iteration: joint steps, wall time, the mean team return of the
   latest 100 episodes, MA3PO's intrinsic-reward diagnostics and the PPO family's ``train/`` values (approximate
   KL, clip fraction, entropy loss, action std, value loss, explained variance; NaN where an algorithm has none);
+- ``evaluations.csv`` (with ``eval_freq``): every ``eval_freq`` joint steps, the deterministic team return on
+  ``eval_episodes`` episodes of fresh env copies (as the final evaluation; rl-baselines3-zoo's and HARL's
+  curves are of this kind): joint steps, training wall time, mean, std, episodes. The evaluations' own time is
+  not counted in the wall times;
 - a checkpoint every ``checkpoint_freq`` joint steps, and when the run is stopped by SIGTERM, Ctrl-C or
   ``ray.cancel``: ``checkpoint-<steps>-<id>/`` holding ``checkpoint.zip`` (+ ``vecnormalize.pkl``), and
   ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
@@ -61,6 +65,7 @@ ITERATION_FIELDS = (
 # The logged ``train/`` values the iteration lines carry: MA3PO's diagnostics (NaN for the other algorithms) and the
 # PPO family's (NaN for the off-policy ones). Runs begun by an older version keep their file's columns when resumed.
 LOGGED = {name: f"train/{name}" for name in ITERATION_FIELDS if name not in ("joint_steps", "wall_time", "return_mean_100")}
+EVALUATION_FIELDS = ("joint_steps", "wall_time", "return_mean", "return_std", "episodes")
 INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"
@@ -94,6 +99,8 @@ class RunSpec:
     :param checkpoint_freq: joint env steps between checkpoints
     :param overrides: hyperparameters that replace the YAML's for this run
     :param eval_episodes: evaluation episodes at the end, deterministic and stochastic (0: none)
+    :param eval_freq: joint env steps between two deterministic evaluations during training (0: none), of
+        ``eval_episodes`` episodes each (at least 1), written to ``evaluations.csv``
     """
 
     algo: str
@@ -103,6 +110,14 @@ class RunSpec:
     checkpoint_freq: int = 50_000
     overrides: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 10
+    eval_freq: int = 0
+
+    def __post_init__(self) -> None:
+        if self.eval_freq < 0 or (self.eval_freq > 0 and self.eval_episodes < 1):
+            raise ValueError(
+                f"eval_freq must be >= 0 (0: no evaluations during training), and with eval_freq > 0 eval_episodes "
+                f">= 1; got eval_freq={self.eval_freq}, eval_episodes={self.eval_episodes}"
+            )
 
     @property
     def name(self) -> str:
@@ -186,26 +201,36 @@ def _truncate_csv(path: Path, n_rows: int) -> None:
 class _Recorder:
     """Appends episodes and iterations to the run's CSV files and checkpoints the model."""
 
-    def __init__(self, folder: Path, n_agents: int, rows_count: bool, state: dict[str, Any] | None):
+    def __init__(self, folder: Path, n_agents: int, rows_count: bool, state: dict[str, Any] | None, evaluations: bool = False):
         self.folder = folder
         self.n_agents = n_agents
         self.rows_count = rows_count  # IPPO's num_timesteps counts agent rows
         self.wall_offset = state["wall_time"] if state else 0.0
         self.n_episodes = state["n_episodes"] if state else 0
         self.n_iterations = state["n_iterations"] if state else 0
+        self.n_evaluations = state.get("n_evaluations", 0) if state else 0
         self.recent: list[float] = list(state["recent_returns"]) if state else []
         self.iteration_fields = ITERATION_FIELDS
-        for name, fields in (("episodes.csv", EPISODE_FIELDS), ("iterations.csv", ITERATION_FIELDS)):
+        counts = {"episodes.csv": self.n_episodes, "iterations.csv": self.n_iterations, "evaluations.csv": self.n_evaluations}
+        files = [("episodes.csv", EPISODE_FIELDS), ("iterations.csv", ITERATION_FIELDS)]
+        if evaluations or (folder / "evaluations.csv").is_file():  # a run with eval_freq (or resumed from one)
+            files.append(("evaluations.csv", EVALUATION_FIELDS))
+        for name, fields in files:
             path = folder / name
             if state is None or not path.is_file():
                 with open(path, "w", newline="") as file:
                     csv.writer(file).writerow(fields)
             else:
-                _truncate_csv(path, state["n_episodes"] if name == "episodes.csv" else state["n_iterations"])
+                _truncate_csv(path, counts[name])
                 if name == "iterations.csv":  # an older version's file may have fewer columns: keep writing those
                     with open(path, newline="") as file:
                         header = next(csv.reader(file), None)
                     self.iteration_fields = tuple(header) if header else ITERATION_FIELDS
+        rows = []
+        if (folder / "evaluations.csv").is_file():  # where the last evaluation kept was made
+            with open(folder / "evaluations.csv", newline="") as file:
+                rows = list(csv.DictReader(file))
+        self.last_eval_steps = int(rows[-1]["joint_steps"]) if rows else 0
         self.start = time.perf_counter()
 
     def joint_steps(self, model: Any) -> int:
@@ -240,6 +265,24 @@ class _Recorder:
                 csv.writer(file).writerow([values.get(name, "nan") for name in self.iteration_fields])
             self.n_iterations += 1
 
+    def evaluation(self, model: Any, evaluate: Any) -> None:
+        """Evaluate now (``evaluate(model)``: :func:`final_evaluation`'s deterministic part) and append the line;
+        the evaluation's own time is kept out of the training wall time."""
+        start = time.perf_counter()
+        result = evaluate(model)
+        self.wall_offset -= time.perf_counter() - start
+        values = [self.joint_steps(model), f"{self.wall_time():.3f}", f"{result['eval_return_mean']:.6g}",
+                  f"{result['eval_return_std']:.6g}", result["eval_episodes"]]  # fmt: skip
+        with interrupts.protected():
+            with open(self.folder / "evaluations.csv", "a", newline="") as file:
+                csv.writer(file).writerow(values)
+            self.n_evaluations += 1
+            self.last_eval_steps = values[0]
+
+    def evaluation_due(self, model: Any, eval_freq: int) -> bool:
+        """Whether a multiple of ``eval_freq`` joint steps was passed since the last evaluation."""
+        return eval_freq > 0 and self.joint_steps(model) // eval_freq > self.last_eval_steps // eval_freq
+
     def intrinsic_samples(self, model: Any) -> None:
         """What ``η`` learned, for the plots: the last rollout's states, team rewards and the final ``r_in``."""
         from sb3_ma3po.ma3po import MA3PO
@@ -268,7 +311,7 @@ class _Recorder:
         """Write a new checkpoint folder, then commit it by replacing ``checkpoint.json`` (one rename)."""
         with interrupts.protected():
             steps = self.joint_steps(model)
-            for name in ("episodes.csv", "iterations.csv"):  # the rows the checkpoint counts are on disk
+            for name in ("episodes.csv", "iterations.csv", "evaluations.csv"):  # the rows the checkpoint counts, on disk
                 _fsync(self.folder / name)
             files = Path(tempfile.mkdtemp(prefix=f"{CHECKPOINT_PREFIX}{steps}-", dir=self.folder))
             umask = os.umask(0)
@@ -287,6 +330,7 @@ class _Recorder:
                     "wall_time": self.wall_time(),
                     "n_episodes": self.n_episodes,
                     "n_iterations": self.n_iterations,
+                    "n_evaluations": self.n_evaluations,
                     "recent_returns": self.recent,
                     "files": files.name,
                 },
@@ -294,7 +338,7 @@ class _Recorder:
             _remove_stale_checkpoints(self.folder)
 
 
-def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
+def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, evaluate: Any = None) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RecorderCallback(BaseCallback):
@@ -309,15 +353,18 @@ def _callback(recorder: _Recorder, checkpoint_freq: int) -> Any:
 
         def _on_rollout_start(self) -> None:
             # The previous iteration's train() is done: log it (at most every LOG_EVERY joint steps: off-policy
-            # iterations can be a single env step), checkpoint when due (every checkpoint_freq joint steps).
+            # iterations can be a single env step), evaluate when due (every eval_freq joint steps; also one a
+            # resumed run's checkpoint came before), then checkpoint when due (every checkpoint_freq joint steps).
             steps = recorder.joint_steps(self.model)
-            if self.model.num_timesteps != self._start:
-                if steps - self._last_log >= LOG_EVERY:
-                    self._last_log = steps
-                    recorder.iteration(self.model)
-                if steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
-                    recorder.checkpoint(self.model)
-                    self._last_checkpoint = steps
+            trained = self.model.num_timesteps != self._start
+            if trained and steps - self._last_log >= LOG_EVERY:
+                self._last_log = steps
+                recorder.iteration(self.model)
+            if recorder.evaluation_due(self.model, eval_freq):
+                recorder.evaluation(self.model, evaluate)
+            if trained and steps // checkpoint_freq > self._last_checkpoint // checkpoint_freq:
+                recorder.checkpoint(self.model)
+                self._last_checkpoint = steps
             interrupts.hold()
 
         def _on_rollout_end(self) -> None:
@@ -395,7 +442,11 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         )
         model = cls(env=env, seed=spec.seed, device="cpu", verbose=0, **hyperparams)
     n_agents = find_ma_vec_env(env).n_agents
-    recorder = _Recorder(folder, n_agents, rows_count=isinstance(model, IPPO), state=state)
+
+    def evaluate(trained: Any) -> dict[str, Any]:  # the evaluations during training: deterministic
+        return final_evaluation(trained, manager, spec.eval_episodes, stochastic=False)
+
+    recorder = _Recorder(folder, n_agents, rows_count=isinstance(model, IPPO), state=state, evaluations=spec.eval_freq > 0)
     done_steps = recorder.joint_steps(model)
     depth = interrupts.holds()
     finished = False
@@ -403,11 +454,13 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         try:
             model.learn(
                 max(n_timesteps - done_steps, 0),
-                callback=_callback(recorder, spec.checkpoint_freq),
+                callback=_callback(recorder, spec.checkpoint_freq, spec.eval_freq, evaluate),
                 reset_num_timesteps=state is None,
             )
             with interrupts.protected():
                 recorder.iteration(model)
+                if recorder.evaluation_due(model, spec.eval_freq):  # the multiple passed in the last iteration
+                    recorder.evaluation(model, evaluate)
                 recorder.checkpoint(model)
                 recorder.intrinsic_samples(model)
                 evaluation = final_evaluation(model, manager, spec.eval_episodes)
@@ -437,12 +490,13 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     return {**done, "status": "resumed" if state else "trained"}
 
 
-def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any]:
+def final_evaluation(model: Any, manager: Any, n_episodes: int, stochastic: bool = True) -> dict[str, Any]:
     """The trained team's return on ``n_episodes`` episodes of fresh env copies (seeded away from training),
     with the training's observation normalisation frozen, once with the deterministic (mean) actions — what
     rl-baselines3-zoo's benchmark reports, ``eval_return_*`` — and once with actions sampled from the policy,
     as in training (``eval_stochastic_return_*``), on env copies seeded alike. Both next to the training
-    episodes' return (the thesis' measure)."""
+    episodes' return (the thesis' measure). ``stochastic=False``: the deterministic one only (the evaluations
+    during training, ``eval_freq``)."""
     if n_episodes <= 0:
         return {}
     from stable_baselines3.common.vec_env import sync_envs_normalization
@@ -450,7 +504,7 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int) -> dict[str, Any
     from sb3_ma3po.common.evaluation import evaluate_policy
 
     result: dict[str, Any] = {}
-    for prefix, deterministic in (("eval", True), ("eval_stochastic", False)):
+    for prefix, deterministic in (("eval", True), ("eval_stochastic", False))[: 2 if stochastic else 1]:
         eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
         sync_envs_normalization(model.get_env(), eval_env)
         returns, _ = evaluate_policy(
