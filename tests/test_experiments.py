@@ -300,3 +300,26 @@ def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     assert row["share"] == pytest.approx(1.5 * intrinsic.std(axis=0).mean() / team.std())
     with pytest.raises(SystemExit):
         script("intrinsic_diagnostics").main([str(tmp_path / "data" / "mappo__X__seed0")])  # no MA3PO run there
+
+
+def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_path, capsys):
+    """Two committed grids of MAPPO on Hopper (constant and annealed lr): one row, the figure, the errors."""
+    from sb3_ma3po.experiments.plots import compare, final_returns, load_results
+
+    base, other = (str(ROOT / "docs" / "results" / name / "data") for name in ("hopper-1m-state-critic", "hopper-1m-linlr"))
+    compare_results = script("compare_results")
+    (row,) = compare_results.main(["--results", base, other, "--labels", "constant", "annealed", "--out", str(tmp_path)])
+    key = ("MaMuJoCo-Hopper-3x1", "mappo")
+    expected = compare(final_returns(load_results(other)[key]), final_returns(load_results(base)[key]))
+    assert (row["env_id"], row["algo"], row["base"], row["other"]) == (*key, "constant", "annealed")
+    assert row["return"] == expected and len(row["eval_other"]) == len(row["eval_base"]) == 3
+    assert (tmp_path / "MaMuJoCo-Hopper-3x1_mappo_compared.png").stat().st_size > 10_000
+    for argv, message in (
+        (["--results", base], "needs at least 2 folders, got 1"),
+        (["--results", base, other, "--labels", "one"], "one label per --results folder: 2, got 1"),
+        (["--results", base, str(tmp_path / "missing")], "not a folder"),
+        (["--results", base, str(ROOT / "docs" / "results" / "walker-1m" / "data")], "is in another of the folders"),
+    ):
+        with pytest.raises(SystemExit):
+            compare_results.main(argv)
+        assert message in capsys.readouterr().err

@@ -1,0 +1,122 @@
+"""Compare configurations: the same algorithm and env in several results folders (an ablation, a tuned default).
+
+    python scripts/compare_results.py --results docs/results/hopper-1m-state-critic/data docs/results/hopper-1m-linlr/data \
+        --labels "constant lr" "annealed lr" --out docs/results/hopper-1m-linlr
+
+For every (env, algorithm) run in the first folder and in another: each folder's final returns (the mean of
+each seed's latest 100 training episodes) and deterministic evaluations, and the comparison of every other
+folder with the first — the difference of the means with its 95% Welch interval, Welch's p and P(other >
+first) (:func:`sb3_ma3po.experiments.plots.compare`), of the training returns and of the evaluations. With
+``--out``, one figure per (env, algorithm) with every folder's learning curve (mean over seeds, 95% band)
+against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from sb3_ma3po.experiments.plots import LABELS, _curves, compare, file_stem, final_returns, load_results, mean_and_ci
+
+
+def _figure(path: Path, title: str, groups: dict[str, list[dict]]) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(6, 4))
+    for label, runs in groups.items():
+        grid, curves = _curves(runs, "joint_steps")
+        mean, half = mean_and_ci(curves)
+        axes.plot(grid, mean, label=f"{label} ({len(runs)} seeds)")
+        axes.fill_between(grid, mean - half, mean + half, alpha=0.2)
+    axes.set_xlabel("sampled joint env steps")
+    axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
+    axes.set_title(title)
+    axes.legend(loc="best", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return str(path)
+
+
+def _evaluations(runs: list[dict]) -> np.ndarray:
+    return np.array([run["eval_return_mean"] for run in runs if run.get("eval_return_mean") is not None])
+
+
+def compare_folders(folders: list[str], labels: list[str], out: str | None = None) -> list[dict]:
+    """One row per (env, algorithm) of the first folder and per other folder that has it too."""
+    loaded = [load_results(folder) for folder in folders]
+    rows = []
+    for env_id, algo in sorted(loaded[0]):
+        groups = {labels[0]: loaded[0][(env_id, algo)]}
+        for label, runs in zip(labels[1:], loaded[1:]):
+            if (env_id, algo) not in runs:
+                continue
+            groups[label] = other = runs[(env_id, algo)]
+            base = groups[labels[0]]
+            row: dict = {"env_id": env_id, "algo": algo, "base": labels[0], "other": label}
+            for kind, scores in (("return", final_returns), ("eval", _evaluations)):
+                a, b = scores(other), scores(base)
+                row[f"{kind}_other"], row[f"{kind}_base"] = a, b
+                row[kind] = compare(a, b) if len(a) >= 2 and len(b) >= 2 else None
+            rows.append(row)
+        if out and len(groups) > 1:
+            Path(out).mkdir(parents=True, exist_ok=True)
+            path = Path(out) / f"{file_stem(env_id)}_{algo}_compared.png"
+            _figure(path, f"{env_id}: {LABELS.get(algo, algo)}", groups)
+            print(path)
+    return rows
+
+
+def _cell(scores: np.ndarray) -> str:
+    return f"{', '.join(f'{x:.4g}' for x in scores)} (mean {scores.mean():.4g})" if len(scores) else "-"
+
+
+def _comparison(result: dict | None) -> str:
+    if result is None:
+        return "- | - | -"
+    return (
+        f"{result['difference']:.4g} ± {result['difference_ci95']:.4g} | {result['welch_p']:.2f} | "
+        f"{result['prob_improvement']:.2f} [{result['prob_improvement_low']:.2f}, {result['prob_improvement_high']:.2f}]"
+    )
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", nargs="+", required=True, help="results folders; the first is the baseline")
+    parser.add_argument("--labels", nargs="+", default=None, help="one per folder (default: the folders' names)")
+    parser.add_argument("--out", default=None, help="a folder for the figures (default: none)")
+    args = parser.parse_args(argv)
+    if len(args.results) < 2:
+        parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
+    labels = args.labels or [
+        Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name for folder in args.results
+    ]
+    if len(labels) != len(args.results):
+        parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
+    for folder in args.results:
+        if not Path(folder).is_dir():
+            parser.error(f"--results {folder}: not a folder")
+    rows = compare_folders(args.results, labels, args.out)
+    if not rows:
+        parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
+    print(
+        "| env | algorithm | configuration | final return per seed | vs the first: difference, 95% Welch CI | Welch p "
+        "| P(better) [95% CI] | deterministic eval per seed | eval: difference, 95% CI | Welch p | P(better) [95% CI] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        print(
+            f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['other']} vs {row['base']} "
+            f"| {_cell(row['return_other'])} vs {_cell(row['return_base'])} | {_comparison(row['return'])} "
+            f"| {_cell(row['eval_other'])} vs {_cell(row['eval_base'])} | {_comparison(row['eval'])} |"
+        )
+    return rows
+
+
+if __name__ == "__main__":
+    main()
