@@ -18,33 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import LABELS, _curves, compare, file_stem, final_returns, load_results, mean_and_ci
-
-
-def _figure(path: Path, title: str, groups: dict[str, list[dict]]) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axes = plt.subplots(figsize=(6, 4))
-    for label, runs in groups.items():
-        grid, curves = _curves(runs, "joint_steps")
-        mean, half = mean_and_ci(curves)
-        axes.plot(grid, mean, label=f"{label} ({len(runs)} seeds)")
-        axes.fill_between(grid, mean - half, mean + half, alpha=0.2)
-    axes.set_xlabel("sampled joint env steps")
-    axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
-    axes.set_title(title)
-    axes.legend(loc="best", fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return str(path)
-
-
-def _evaluations(runs: list[dict]) -> np.ndarray:
-    return np.array([run["eval_return_mean"] for run in runs if run.get("eval_return_mean") is not None])
+from sb3_ma3po.experiments.plots import LABELS, _figure, compare, eval_scores, file_stem, final_returns, load_results
 
 
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None) -> list[dict]:
@@ -59,7 +33,7 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
             groups[label] = other = runs[(env_id, algo)]
             base = groups[labels[0]]
             row: dict = {"env_id": env_id, "algo": algo, "base": labels[0], "other": label}
-            for kind, scores in (("return", final_returns), ("eval", _evaluations)):
+            for kind, scores in (("return", final_returns), ("eval", eval_scores)):
                 a, b = scores(other), scores(base)
                 row[f"{kind}_other"], row[f"{kind}_base"] = a, b
                 row[kind] = compare(a, b) if len(a) >= 2 and len(b) >= 2 else None
@@ -67,7 +41,7 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
         if out and len(groups) > 1:
             Path(out).mkdir(parents=True, exist_ok=True)
             path = Path(out) / f"{file_stem(env_id)}_{algo}_compared.png"
-            _figure(path, f"{env_id}: {LABELS.get(algo, algo)}", groups)
+            _figure(path, f"{env_id}: {LABELS.get(algo, algo)}", groups, ("joint_steps",))  # labels as curve names
             print(path)
     return rows
 

@@ -13,10 +13,14 @@ from the reward's scale (a rollout std far from the running one).
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from sb3_ma3po.ma3po import MA3PO
 
 
 def diagnose(folder: Path) -> dict[str, float] | None:
@@ -25,13 +29,17 @@ def diagnose(folder: Path) -> dict[str, float] | None:
     if not (samples_path.is_file() and config_path.is_file()):
         return None
     config = json.loads(config_path.read_text())
-    coef = config.get("overrides", {}).get("intrinsic_coef", config["hyperparams"].get("intrinsic_coef", "0.01"))
-    scale = config.get("overrides", {}).get("intrinsic_scale", config["hyperparams"].get("intrinsic_scale", "reward_std"))
+
+    def setting(name: str) -> Any:  # the run's override, else its YAML's value, else MA3PO's default
+        default = inspect.signature(MA3PO.__init__).parameters[name].default
+        return config.get("overrides", {}).get(name, config["hyperparams"].get(name, default))
+
+    coef, scale = setting("intrinsic_coef"), setting("intrinsic_scale")
     samples = np.load(samples_path)
     weight = float(samples["intrinsic_weight"])
     team_std = float(samples["team_rewards"].std())
     intrinsic_std = float(samples["intrinsic_rewards"].std(axis=0).mean())
-    running_std = weight / float(coef) if str(scale).strip("'\"") == "reward_std" else float("nan")
+    running_std = weight / float(coef) if scale == "reward_std" else float("nan")
     return {
         "lambda": float(coef),
         "weight": weight,

@@ -292,8 +292,15 @@ def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     team, intrinsic = rng.normal(0, 2.0, 4000), rng.normal(0, [0.1, 0.3], (4000, 2))
     np.savez(run / "intrinsic_samples.npz", team_rewards=team, intrinsic_rewards=intrinsic, intrinsic_weight=np.float32(1.5))
     (tmp_path / "data" / "mappo__X__seed0").mkdir()  # no samples: not listed
+    defaults = tmp_path / "data" / "ma3po__X__seed1"  # neither override nor YAML value: MA3PO's defaults
+    defaults.mkdir()
+    (defaults / "config.json").write_text(json.dumps({"overrides": {}, "hyperparams": {}}))
+    np.savez(
+        defaults / "intrinsic_samples.npz", team_rewards=team, intrinsic_rewards=intrinsic, intrinsic_weight=np.float32(0.3)
+    )
     found = script("intrinsic_diagnostics").main([str(tmp_path / "data")])
-    (row,) = found.values()
+    row, default_row = found.values()
+    assert default_row["lambda"] == 0.1 and default_row["running_std"] == pytest.approx(3.0)  # λ 0.1, reward_std
     assert row["lambda"] == 0.5 and row["running_std"] == pytest.approx(3.0)  # the override's λ, not the YAML's
     assert row["rollout_std"] == pytest.approx(team.std()) and row["ratio"] == pytest.approx(3.0 / team.std())
     assert row["intrinsic_std"] == pytest.approx(intrinsic.std(axis=0).mean())

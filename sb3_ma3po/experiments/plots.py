@@ -154,8 +154,8 @@ def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
     for algo, runs in runs_by_algo.items():
         grid, curves = _curves(runs, x_key)
         mean, half = mean_and_ci(curves)
-        axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
-        axes.fill_between(grid, mean - half, mean + half, color=COLORS.get(algo), alpha=0.2)
+        (line,) = axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
+        axes.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)  # also a cycle colour
     axes.set_xlabel({"joint_steps": "sampled joint env steps", "wall_time": "wall time (s)"}[x_key])
     axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
     axes.legend(loc="best", fontsize=8)
@@ -190,8 +190,9 @@ def _eval_figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]]) ->
         n_points = min(len(r["evaluations"]["joint_steps"]) for r in runs)
         steps = runs[0]["evaluations"]["joint_steps"][:n_points]
         mean, half = mean_and_ci(np.stack([r["evaluations"]["return_mean"][:n_points] for r in runs]))
-        axes.plot(steps, mean, marker=".", color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
-        axes.fill_between(steps, mean - half, mean + half, color=COLORS.get(algo), alpha=0.2)
+        label = f"{LABELS.get(algo, algo)} ({len(runs)} seeds)"
+        (line,) = axes.plot(steps, mean, marker=".", color=COLORS.get(algo), label=label)
+        axes.fill_between(steps, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     axes.set_xlabel("sampled joint env steps")
     axes.set_ylabel("deterministic evaluation (team return)")
     axes.set_title(title)
@@ -392,10 +393,15 @@ def markdown_comparisons(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def eval_scores(runs: list[dict], prefix: str = "eval") -> np.ndarray:
+    """Per seed that has one: the final evaluation's mean return (``prefix`` as in :func:`eval_summary`)."""
+    return np.array([run[f"{prefix}_return_mean"] for run in runs if run.get(f"{prefix}_return_mean") is not None])
+
+
 def eval_summary(runs: list[dict], prefix: str = "eval") -> dict[str, Any]:
     """Mean and 95% CI over seeds of the final evaluation (runs that have one): ``prefix`` ``"eval"`` for the
     deterministic one, ``"eval_stochastic"`` for the one with sampled actions."""
-    scores = np.array([run[f"{prefix}_return_mean"] for run in runs if run.get(f"{prefix}_return_mean") is not None])
+    scores = eval_scores(runs, prefix)
     if len(scores) == 0:
         return {f"{prefix}_seeds": 0, f"{prefix}_return_mean": float("nan"), f"{prefix}_return_ci95": float("nan")}
     mean, half = mean_and_ci(scores)
