@@ -24,6 +24,14 @@ avoid either.
     python scripts/bench_cem.py                          # Hopper 3x1 and predator-prey, COVDN and COMIX
     python scripts/bench_cem.py --rounds 11 --steps 20
     python scripts/bench_cem.py --threads 2              # torch's intra-op threads (default 1, as bench_algos)
+    python scripts/bench_cem.py --baseline-rev 60a643d --batch-sizes 100 800 --rounds 5   # against another commit
+
+``--baseline-rev REV`` times the gradient step of the package as it was at commit ``REV`` (``git archive`` into a
+temporary folder) against this checkout's, each in a fresh subprocess per round (``PYTHONPATH`` pointing at its
+tree, rounds alternating which goes first), with the same model settings through the public API. ``60a643d`` is the
+code the throughput issue was filed against; its COVDN / COMIX ran the CEM through the whole Q-network on every
+candidate, like ``old`` above, plus the per-call draws that were later fixed and saved. The zoo's predator-prey files
+train on batches of 800 (FACMAC's 32 episodes), its MaMuJoCo files on 100.
 
 One torch thread by default: on a machine shared with other work a second thread mostly waits for a core (and its
 spinning counts as CPU time), so multi-threaded figures say more about the load than about the code.
@@ -35,10 +43,19 @@ Target (throughput issue, part 4): gradient steps >= 3x faster, greedy actions u
 from __future__ import annotations
 
 import argparse
+import io
+import json
+import os
 import resource
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 import torch as th
@@ -110,6 +127,81 @@ def run(algo: str, env_id: str, args: argparse.Namespace) -> dict[str, dict[str,
     return results
 
 
+def step_times(algo: str, env_id: str, batch_size: int, args: argparse.Namespace) -> list[float]:
+    """In a ``--worker`` subprocess: ms of CPU time per gradient step, per repeat, of the package on ``sys.path``.
+
+    Only the public API both revisions share: the model as :func:`build` makes it, ``train`` timed over
+    ``--steps`` gradient steps, ``--repeats`` times after two of warm-up.
+
+    :return: ms per gradient step, one value per repeat
+    """
+    th.set_num_threads(args.threads)
+    env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=args.seed)
+    model = ALGOS[algo](
+        "MlpPolicy", env, learning_starts=args.learning_starts, batch_size=batch_size, buffer_size=100_000,
+        seed=args.seed, device="cpu", policy_kwargs=dict(net_arch=[64, 64], cem_samples=64, cem_elites=6, cem_iterations=2),
+    )  # fmt: skip
+    model.learn(args.learning_starts)
+    model.train(gradient_steps=2, batch_size=batch_size)
+    return [timed(lambda: model.train(gradient_steps=1, batch_size=batch_size), args.steps)[0] for _ in range(args.repeats)]
+
+
+def export_tree(rev: str) -> Path:
+    """This repository's files at commit ``rev`` in a new temporary folder (``git archive``; nothing is checked out).
+
+    :param rev: any git revision
+    :return: the folder (the caller removes it)
+    """
+    repo = Path(__file__).resolve().parent.parent
+    archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", rev], capture_output=True, check=False)
+    if archive.returncode:
+        raise SystemExit(f"--baseline-rev {rev!r}: git archive failed: {archive.stderr.decode().strip()}")
+    folder = Path(tempfile.mkdtemp(prefix=f"bench-cem-{rev}-"))
+    with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder
+
+
+def worker_times(tree: Path, algo: str, env_id: str, batch_size: int, args: argparse.Namespace) -> list[float]:
+    """:func:`step_times` of the package in ``tree``, in a fresh subprocess; checks which package it imported."""
+    command = [sys.executable, __file__, "--worker", algo, env_id, str(batch_size), "--threads", str(args.threads),
+               "--steps", str(args.steps), "--repeats", str(args.repeats), "--n-envs", str(args.n_envs),
+               "--learning-starts", str(args.learning_starts), "--seed", str(args.seed)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    if done.returncode:
+        raise SystemExit(f"worker for {tree} failed:\n{done.stderr[-3000:]}")
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if Path(result["package"]).resolve() != (tree / "sb3_ma3po").resolve():
+        raise SystemExit(f"the worker for {tree} imported sb3_ma3po from {result['package']}")
+    return result["ms"]
+
+
+def against_revision(args: argparse.Namespace) -> None:
+    """``--baseline-rev``: the table of gradient steps, that commit's package against this checkout's."""
+    current = Path(__file__).resolve().parent.parent
+    baseline = export_tree(args.baseline_rev)
+    try:
+        print(
+            f"gradient step of {args.baseline_rev} against this checkout: n_envs={args.n_envs} net_arch=[64, 64] "
+            f"CEM 64/6/2 rounds={args.rounds} repeats={args.repeats} x steps={args.steps} threads={args.threads}; "
+            "ms of CPU time, medians over rounds\n"
+        )
+        print(f"| env | algorithm | batch | {args.baseline_rev} ms | this checkout ms | ratio |")
+        print("|---|---|---|---|---|---|")
+        for env_id in args.envs:
+            for algo in args.algos:
+                for batch_size in args.batch_sizes:
+                    runs: dict[str, list[float]] = {"old": [], "new": []}
+                    for round_ in range(args.rounds):
+                        order = (("old", baseline), ("new", current))
+                        for name, tree in order if round_ % 2 == 0 else order[::-1]:
+                            runs[name].append(float(np.median(worker_times(tree, algo, env_id, batch_size, args))))
+                    print("| " + " | ".join([env_id, algo, str(batch_size), *cells(runs)]) + " |", flush=True)
+    finally:
+        shutil.rmtree(baseline, ignore_errors=True)
+
+
 def cells(runs: dict[str, list[float]]) -> list[str]:
     """Table cells: the median old and new ms, and the median of the per-round ratios old / new.
 
@@ -132,7 +224,21 @@ def main() -> None:
     parser.add_argument("--acts", type=int, default=50, help="acting calls per round and variant")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--baseline-rev", help="time the gradient step against the package at this git commit")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100], help="with --baseline-rev")
+    parser.add_argument("--repeats", type=int, default=3, help="with --baseline-rev: timings per subprocess")
+    parser.add_argument("--worker", nargs=3, metavar=("ALGO", "ENV", "BATCH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        algo, env_id, batch_size = args.worker
+        ms = step_times(algo, env_id, int(batch_size), args)
+        import sb3_ma3po
+
+        print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))
+        return
+    if args.baseline_rev:
+        against_revision(args)
+        return
     th.set_num_threads(args.threads)
 
     print(
