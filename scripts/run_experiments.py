@@ -19,7 +19,7 @@ import signal
 
 from rl_zoo3.utils import StoreDict
 
-from sb3_ma3po.experiments.runner import ALGOS, grid, run_grid
+from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, grid, run_grid
 from sb3_ma3po.zoo import interrupts
 
 
@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     try:
         outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)
+    except OtherRunError as error:  # a run folder of other hyperparameters, found before anything ran
+        parser.error(f"--results {args.results}: {error}")
     except KeyboardInterrupt as stop:  # SIGTERM or Ctrl-C: the running runs have checkpointed
         signum = stop.signum if isinstance(stop, interrupts.Interrupted) else signal.SIGINT
         print(f"Stopped by {signal.Signals(signum).name}: rerun the same command to resume.", flush=True)

@@ -197,6 +197,33 @@ def test_env_specs_give_env_variants_their_own_runs(tmp_path):
     assert config["env_kwargs"] == {"view_radius": 1.5, "reward_delay": 5}
 
 
+def test_a_run_folder_of_other_hyperparameters_is_refused_not_resumed_or_skipped(tmp_path, capsys):
+    """Rerunning a grid with other ``-params`` into the same results folder would resume (or skip as finished) the
+    old runs under the new configuration's name: refused before anything runs, naming the folder and both
+    settings. The same settings resume and a longer budget extends, as before."""
+    from sb3_ma3po.experiments.runner import OtherRunError, RunSpec, check_same_run, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides=small), str(tmp_path))
+    folder = tmp_path / "mappo__PredatorPrey-3a__seed0"
+    other = RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides={**small, "learning_rate": 0.5})
+    with pytest.raises(OtherRunError, match=r"'learning_rate': 0\.5") as refused:
+        train_run(other, str(tmp_path))  # finished: it would have been skipped as done
+    assert str(folder) in str(refused.value) and "'n_epochs': 1" in str(refused.value)
+    (folder / "done.json").unlink()  # as if interrupted: it would have been resumed
+    with pytest.raises(OtherRunError):
+        train_run(other, str(tmp_path))
+    check_same_run(folder, RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=300, overrides=dict(small)))
+    assert train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, overrides=small), str(tmp_path))["resumed_from"]
+
+    command = ["--algos", "mappo", "--envs", "PredatorPrey-3a", "--seeds", "0", "--n-timesteps", "100", "--results",
+               str(tmp_path), "-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:2"]  # fmt: skip
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(command)
+    err = capsys.readouterr().err
+    assert f"--results {tmp_path}: {folder} holds a run with the overrides" in err and "'n_epochs': 2" in err
+
+
 @pytest.mark.parametrize(
     "flag, value, message",
     [

@@ -186,6 +186,29 @@ def is_finished(folder: Path, spec: RunSpec) -> bool:
     return done is not None and (spec.n_timesteps is None or done["joint_steps"] >= spec.n_timesteps)
 
 
+class OtherRunError(ValueError):
+    """A run folder holds a run of other hyperparameters than the grid asks for."""
+
+
+def check_same_run(folder: Path, spec: RunSpec) -> None:
+    """Refuse a run folder that holds a run of other hyperparameters (``config.json``'s ``overrides``): resuming it
+    would continue the old model under the new name, and a finished one would be skipped as if it were this one.
+    The budget may differ (a longer ``n_timesteps`` resumes a finished run), as may checkpoint and evaluation
+    frequencies.
+
+    :raises OtherRunError: naming the folder, what it holds and what ``spec`` asks for
+    """
+    config = _read_json(folder / "config.json")
+    if config is None or "overrides" not in config:
+        return
+    asked = json.loads(json.dumps(spec.overrides, default=str))  # as config.json records them
+    if config["overrides"] != asked:
+        raise OtherRunError(
+            f"{folder} holds a run with the overrides (-params) {config['overrides']}, but this grid asks for "
+            f"{asked}: give the grid another --results folder, or rerun with the run's own -params to resume it."
+        )
+
+
 def _truncate_csv(path: Path, n_rows: int) -> None:
     """Keep the header and the first ``n_rows`` lines (what existed at the checkpoint); atomically."""
     if not path.is_file():
@@ -415,6 +438,7 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     th.set_num_threads(1)  # one CPU per run
     folder = Path(results) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
+    check_same_run(folder, spec)
     if is_finished(folder, spec):
         return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
 
@@ -572,6 +596,14 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
     """
     import ray
 
+    mismatched = []
+    for spec in specs:
+        try:
+            check_same_run(Path(results) / spec.name, spec)
+        except OtherRunError as error:
+            mismatched.append(str(error))
+    if mismatched:  # before anything runs
+        raise OtherRunError("\n".join(mismatched))
     todo = [spec for spec in specs if not is_finished(Path(results) / spec.name, spec)]
     outcomes: dict[str, dict] = {spec.name: {"status": "skipped"} for spec in specs if spec not in todo}
     print(f"{len(specs)} runs: {len(outcomes)} already finished, {len(todo)} to run", flush=True)
