@@ -3,6 +3,7 @@
     python scripts/run_experiments.py --algos ma3po mappo ppo --envs PredatorPrey-3a MaMuJoCo-Hopper-3x1 \
         --seeds 0 1 2 --n-timesteps 300000 --results results/
     python scripts/run_experiments.py ... --address auto          # an existing Ray cluster
+    python scripts/run_experiments.py ... --status                # where each run stands; nothing runs
     python scripts/plot_results.py --results results/ --out docs/results/
 
 Hyperparameters come from zoo_hyperparams/<algo>.yml (ma3po-unshared: ma3po.yml with share_parameters=False);
@@ -19,7 +20,7 @@ import signal
 
 from rl_zoo3.utils import StoreDict
 
-from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, grid, run_grid
+from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, grid, run_grid, status_table
 from sb3_ma3po.zoo import interrupts
 
 
@@ -59,6 +60,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
     parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, key:value")
+    parser.add_argument(
+        "--status", action="store_true", help="print where each run of the grid stands (from its folder) and exit"
+    )
     args = parser.parse_args(argv)
     if args.eval_freq and not args.eval_episodes:
         parser.error("--eval-freq needs --eval-episodes >= 1")
@@ -72,6 +76,9 @@ def main(argv: list[str] | None = None) -> dict:
         eval_episodes=args.eval_episodes,
         eval_freq=args.eval_freq,
     )
+    if args.status:
+        print(status_table(specs, args.results))
+        return {}
     try:
         outcomes = run_grid(specs, args.results, address=args.address, num_cpus=args.num_cpus)
     except OtherRunError as error:  # a run folder of other hyperparameters, found before anything ran

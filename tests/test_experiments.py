@@ -224,6 +224,42 @@ def test_a_run_folder_of_other_hyperparameters_is_refused_not_resumed_or_skipped
     assert f"--results {tmp_path}: {folder} holds a run with the overrides" in err and "'n_epochs': 2" in err
 
 
+def test_status_says_where_each_run_stands_without_running_anything(tmp_path, capsys):
+    """``--status``: finished, in progress (begun, not finished: running or interrupted), not started, or of other
+    ``-params``, with the joint steps, the last checkpoint, the last 100 episodes' mean return and the final
+    evaluation, read from the run folders; nothing is trained."""
+    from sb3_ma3po.experiments.runner import RunSpec, run_status, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    specs = [RunSpec("mappo", "MaMuJoCo-Hopper-3x1", seed, n_timesteps=200, overrides=small) for seed in (0, 1, 2)]
+    for spec in specs[:2]:
+        train_run(spec, str(tmp_path))
+    interrupted = tmp_path / specs[1].name
+    (interrupted / "done.json").unlink()
+    finished = json.loads((tmp_path / specs[0].name / "done.json").read_text())
+    returns = [float(e["return"]) for e in rows(tmp_path / specs[0].name / "episodes.csv")]
+    assert len(returns) >= 2 and len(set(returns)) > 1  # a random hopper falls within 200 joint steps, unevenly
+
+    status = [run_status(spec, tmp_path) for spec in specs]
+    assert [row["status"] for row in status] == ["finished", "in progress", "not started"]
+    assert status[0]["joint_steps"] == finished["joint_steps"] == 200
+    assert status[0]["return_mean_100"] == pytest.approx(np.mean(returns))
+    assert status[0]["eval_return_mean"] == finished["eval_return_mean"]
+    assert status[1]["checkpoint"] == json.loads((interrupted / "checkpoint.json").read_text())["joint_steps"]
+    assert status[1]["eval_return_mean"] is None and status[2]["joint_steps"] == 0
+    other = RunSpec("mappo", "MaMuJoCo-Hopper-3x1", 0, n_timesteps=200, overrides={**small, "n_epochs": 3})
+    assert run_status(other, tmp_path)["status"] == "other -params"
+
+    command = ["--algos", "mappo", "--envs", "MaMuJoCo-Hopper-3x1", "--seeds", "0", "1", "2", "--n-timesteps", "200",
+               "--results", str(tmp_path), "--status",
+               "-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:1"]  # fmt: skip
+    assert script("run_experiments").main(command) == {}
+    out = capsys.readouterr().out
+    assert "3 runs: 1 finished, 1 in progress, 1 not started" in out
+    assert f"| {specs[0].name} | finished | 200 | 200 | 200 | {np.mean(returns):.2f} |" in out
+    assert not (tmp_path / specs[2].name).exists() and not (interrupted / "done.json").exists()  # nothing ran
+
+
 @pytest.mark.parametrize(
     "flag, value, message",
     [

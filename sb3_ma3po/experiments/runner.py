@@ -654,6 +654,64 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
     return outcomes
 
 
+def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
+    """Where a run of the grid stands, from its folder alone (nothing is trained; a run may be training now).
+
+    :return: ``run``, ``status`` (``"finished"``, ``"in progress"``: begun, not finished — running or interrupted —,
+        ``"not started"``, or ``"other -params"``: a run of other hyperparameters, which the grid refuses),
+        ``joint_steps`` (of the last logged episode; a finished run's total), ``budget`` (joint steps; ``None`` if
+        not started and the YAML's), ``checkpoint`` (joint steps of the last checkpoint),
+        ``return_mean_100`` (the last 100 logged episodes' mean team return) and ``eval_return_mean`` (the final
+        deterministic evaluation, finished runs)
+    """
+    folder = Path(results) / spec.name
+    config = _read_json(folder / "config.json") or {}
+    done = _read_json(folder / "done.json")
+    checkpoint = _read_json(folder / CHECKPOINT_JSON)
+    episodes: list[dict[str, str]] = []
+    if (folder / "episodes.csv").is_file():
+        with open(folder / "episodes.csv", newline="") as file:
+            episodes = [row for row in csv.DictReader(file) if row.get("return")]  # a half-written last line is skipped
+    returns = [float(row["return"]) for row in episodes[-100:]]
+    finished = is_finished(folder, spec)
+    status = "finished" if finished else ("in progress" if config or checkpoint or episodes else "not started")
+    try:
+        check_same_run(folder, spec)
+    except OtherRunError:
+        status = "other -params"  # the grid would refuse it
+    return {
+        "run": spec.name,
+        "status": status,
+        "joint_steps": done["joint_steps"] if finished and done else (int(episodes[-1]["joint_steps"]) if episodes else 0),
+        "budget": spec.n_timesteps or config.get("n_timesteps"),
+        "checkpoint": checkpoint["joint_steps"] if checkpoint else None,
+        "return_mean_100": float(np.mean(returns)) if returns else None,
+        "eval_return_mean": done.get("eval_return_mean") if finished and done else None,
+    }
+
+
+def status_table(specs: list[RunSpec], results: str | Path) -> str:
+    """:func:`run_status` of every run, as a markdown table, and a count of each status."""
+    lines = [
+        "| run | status | joint steps | budget | last checkpoint | return (last 100 episodes) | deterministic eval |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    counts: dict[str, int] = {}
+    for spec in specs:
+        row = run_status(spec, results)
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+        cells = [row["run"], row["status"], str(row["joint_steps"]), str(row["budget"] or "the YAML's")]
+        cells += [
+            "-" if row["checkpoint"] is None else str(row["checkpoint"]),
+            "-" if row["return_mean_100"] is None else f"{row['return_mean_100']:.2f}",
+            "-" if row["eval_return_mean"] is None else f"{row['eval_return_mean']:.2f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    order = ("finished", "in progress", "not started", "other -params")
+    summary = ", ".join(f"{counts[name]} {name}" for name in order if name in counts)
+    return "\n".join([*lines, "", f"{len(specs)} runs: {summary}"])
+
+
 def _yaml_entry(zoo_algo: str, env_id: str) -> dict[str, Any]:
     """The YAML hyperparameters of ``env_id`` for ``zoo_algo`` (empty if it has none)."""
     import yaml
