@@ -87,6 +87,7 @@ class MultiAgentPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
+        data.pop("normalize_images", None)  # always False here, not a constructor argument (policy.save / Policy.load)
         data.update(
             n_agents=self.n_agents,
             state_dim=self.state_dim,
