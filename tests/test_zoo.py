@@ -94,6 +94,30 @@ def test_unknown_env_id_fails_clearly(tmp_path):
         train(["--algo", "ma3po", "--env", "Nope-v0", "-f", str(tmp_path / "logs")])
 
 
+@pytest.mark.parametrize(
+    "source", [{"hyperparams": {"env_kwargs": {"agent_obsk": 0}}}, {"env_kwargs": {"agent_obsk": 0}}, {"yaml": True}]
+)
+def test_the_eval_env_gets_the_training_envs_kwargs(source, tmp_path):
+    """env_kwargs from ``-params``, ``--env-kwargs`` or a YAML (``-conf``) reach the eval env too: rl_zoo3 left
+    the eval env at the env's defaults unless ``--env-kwargs`` was passed, so the first evaluation of a run with
+    ``agent_obsk: 0`` from its YAML died on the observation shape (and ``max_cycles`` differed silently)."""
+    register()
+    config = hyperparams_folder() / "mappo.yml"
+    if source.get("yaml"):
+        config = tmp_path / "own.yml"
+        config.write_text("MaMuJoCo-Hopper-3x1:\n  policy: MlpPolicy\n  n_timesteps: 100\n  env_kwargs:\n    agent_obsk: 0\n")
+    manager = MultiAgentExperimentManager(
+        argparse.Namespace(env_kwargs=None), "mappo", "MaMuJoCo-Hopper-3x1", str(tmp_path), eval_freq=-1,
+        config=str(config), hyperparams=source.get("hyperparams"), env_kwargs=source.get("env_kwargs"),
+    )  # fmt: skip
+    hyperparams, _ = manager.read_hyperparameters()
+    manager._preprocess_hyperparams(hyperparams)
+    train_env, eval_env = manager.create_envs(1), manager.create_envs(1, eval_env=True)
+    assert train_env.observation_space.shape == eval_env.observation_space.shape == (7,)  # agent_obsk 1: (9,)
+    train_env.close()
+    eval_env.close()
+
+
 def test_intrinsic_lr_schedule():
     hyperparams = MultiAgentExperimentManager._preprocess_schedules({"intrinsic_lr": "lin_1e-3", "learning_rate": 3e-4})
     assert isinstance(hyperparams["intrinsic_lr"], SimpleLinearSchedule) and hyperparams["intrinsic_lr"](0.5) == 5e-4

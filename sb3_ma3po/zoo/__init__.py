@@ -251,6 +251,8 @@ class MultiAgentExperimentManager(ExperimentManager):
     - SIGTERM stops training like Ctrl-C (:mod:`sb3_ma3po.zoo.interrupts`): the final model, its statistics, the
       learning curve and, with ``--save-freq``, a checkpoint of the step it stopped at are written; saves are atomic;
     - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
+    - the eval env gets the training env's ``env_kwargs`` also when they come from the YAML or ``-params``
+      (``--eval-env-kwargs`` still overrides them);
     - after training it writes ``learning_curve.png`` from the team monitor file and says where things are.
     """
 
@@ -262,6 +264,10 @@ class MultiAgentExperimentManager(ExperimentManager):
                 f"{self.config}, entry {self.env_name.gym_id!r}: unknown hyperparameter(s) {unknown} for {self.algo}. "
                 f"Valid: {sorted(accepted_arguments(self.algo) | ZOO_KEYS)}."
             )
+        if "env_kwargs" in hyperparams and self._eval_env_kwargs_args is None:
+            # rl_zoo3 gives the eval env the YAML's / -params' env_kwargs only when --env-kwargs is also passed
+            # (otherwise its eval env keeps the env's defaults): evaluate on the env the team trains on.
+            self.eval_env_kwargs = hyperparams["env_kwargs"]
         return hyperparams, saved_hyperparams
 
     @staticmethod
