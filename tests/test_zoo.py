@@ -118,6 +118,30 @@ def test_the_eval_env_gets_the_training_envs_kwargs(source, tmp_path):
     eval_env.close()
 
 
+def test_gym_packages_may_register_the_trained_env_id(tmp_path, monkeypatch):
+    """``--gym-packages`` are imported before the env id is checked, so a module that calls ``register_env`` can
+    supply the id trained on (as ``enjoy`` does); ``-n`` below 1 fails naming the flag (-1: the YAML's)."""
+    (tmp_path / "my_team_envs.py").write_text(
+        "from sb3_ma3po import register_env\n"
+        "from sb3_ma3po.envs.predator_prey import PredatorPreyEnv\n"
+        "register_env('MyPredatorPrey-v0', lambda **kwargs: PredatorPreyEnv(max_cycles=10, **kwargs), overwrite=True)\n"
+    )
+    conf = tmp_path / "my.yml"
+    conf.write_text(
+        "MyPredatorPrey-v0:\n  policy: MlpPolicy\n  n_timesteps: 40\n  n_envs: 2\n  n_steps: 10\n  batch_size: 20\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    logs = tmp_path / "logs"
+    common = ["--algo", "mappo", "--env", "MyPredatorPrey-v0", "-conf", str(conf), "-f", str(logs), "--eval-freq", "-1"]
+    with pytest.raises(ValueError, match="Unknown env id 'MyPredatorPrey-v0'"):
+        train(common)  # without the module, the id is unknown
+    train([*common, "--gym-packages", "my_team_envs"])
+    assert (logs / "mappo" / "MyPredatorPrey-v0_1" / "MyPredatorPrey-v0.zip").is_file()
+    for bad in ("0", "-5"):
+        with pytest.raises(SystemExit, match=f"argument -n/--n-timesteps: must be >= 1 .*got {bad}"):
+            train([*common, "-n", bad])
+
+
 def test_intrinsic_lr_schedule():
     hyperparams = MultiAgentExperimentManager._preprocess_schedules({"intrinsic_lr": "lin_1e-3", "learning_rate": 3e-4})
     assert isinstance(hyperparams["intrinsic_lr"], SimpleLinearSchedule) and hyperparams["intrinsic_lr"](0.5) == 5e-4

@@ -11,6 +11,7 @@ enjoy   evaluate the team return of a trained model, optionally ``--record`` a v
 
 from __future__ import annotations
 
+import importlib
 import signal
 import sys
 
@@ -30,6 +31,31 @@ def _value(argv: list[str], *names: str) -> str | None:
             if arg.startswith(name + "="):
                 return arg.split("=", 1)[1]
     return None
+
+
+def _values(argv: list[str], name: str) -> list[str]:
+    """The values of a ``nargs="+"`` flag: the arguments after it up to the next flag."""
+    if name not in argv:
+        return []
+    values = []
+    for arg in argv[argv.index(name) + 1 :]:
+        if arg.startswith("-"):
+            break
+        values.append(arg)
+    return values
+
+
+def _check_budget(argv: list[str]) -> None:
+    """``-n`` below 1 fails naming the flag; -1 (rl_zoo3's default) means the YAML's budget."""
+    value = _value(argv, "-n", "--n-timesteps")
+    if value is None:
+        return
+    try:
+        number = int(value)
+    except ValueError:
+        number = 0
+    if number < 1 and number != -1:
+        raise SystemExit(f"argument -n/--n-timesteps: must be >= 1 (or -1: the YAML's budget), got {value}")
 
 
 def train_argv(argv: list[str]) -> list[str]:
@@ -56,6 +82,9 @@ def train(argv: list[str]) -> None:
     argv = train_argv(argv)
     env_id = _value(argv, "--env")
     assert env_id is not None
+    _check_budget(argv)
+    for module in _values(argv, "--gym-packages"):  # before the id check: they may register_env the id
+        importlib.import_module(module)
     check_env_id(env_id)
     register()
     register_gym_id(env_id)
