@@ -66,16 +66,19 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     if args.eval_freq and not args.eval_episodes:
         parser.error("--eval-freq needs --eval-episodes >= 1")
-    specs = grid(
-        args.algos,
-        args.envs,
-        args.seeds,
-        n_timesteps=args.n_timesteps,
-        checkpoint_freq=args.checkpoint_freq,
-        overrides=args.hyperparams,
-        eval_episodes=args.eval_episodes,
-        eval_freq=args.eval_freq,
-    )
+    try:
+        specs = grid(
+            args.algos,
+            args.envs,
+            args.seeds,
+            n_timesteps=args.n_timesteps,
+            checkpoint_freq=args.checkpoint_freq,
+            overrides=args.hyperparams,
+            eval_episodes=args.eval_episodes,
+            eval_freq=args.eval_freq,
+        )
+    except ValueError as error:  # an unknown env id or a malformed env spec, before Ray starts
+        parser.error(f"--envs: {error}")
     if args.status:
         print(status_table(specs, args.results))
         return {}

@@ -175,6 +175,16 @@ def test_unknown_algorithm_and_bad_env_spec():
         grid(["maddpg-v9"], ["PredatorPrey-3a"], [0])
     with pytest.raises(ValueError, match="options are key=value"):
         grid(["mappo"], ["PredatorPrey-3a:reward_delay"], [0])
+    with pytest.raises(ValueError, match=r"Unknown env id 'PredatorPrey-9a'\. Known ids: .*PredatorPrey-3a"):
+        grid(["mappo"], ["PredatorPrey-9a:reward_delay=5"], [0])  # before Ray starts, not inside a task
+    names = [spec.name for spec in grid(["mappo", "mappo"], ["PredatorPrey-3a"], [5, 5, 1])]
+    assert names == ["mappo__PredatorPrey-3a__seed5", "mappo__PredatorPrey-3a__seed1"]  # one run per folder
+
+
+def test_the_script_names_an_unknown_env_before_starting_ray(capsys):
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(["--algos", "mappo", "--envs", "PredatorPrey-9a", "--seeds", "0"])
+    assert "--envs: Unknown env id 'PredatorPrey-9a'" in capsys.readouterr().err
 
 
 def test_env_specs_give_env_variants_their_own_runs(tmp_path):
@@ -246,6 +256,7 @@ def test_status_says_where_each_run_stands_without_running_anything(tmp_path, ca
     assert status[0]["return_mean_100"] == pytest.approx(np.mean(returns))
     assert status[0]["eval_return_mean"] == finished["eval_return_mean"]
     assert status[1]["checkpoint"] == json.loads((interrupted / "checkpoint.json").read_text())["joint_steps"]
+    assert status[1]["joint_steps"] >= status[1]["checkpoint"]  # the later of the last episode and checkpoint
     assert status[1]["eval_return_mean"] is None and status[2]["joint_steps"] == 0
     other = RunSpec("mappo", "MaMuJoCo-Hopper-3x1", 0, n_timesteps=200, overrides={**small, "n_epochs": 3})
     assert run_status(other, tmp_path)["status"] == "other -params"

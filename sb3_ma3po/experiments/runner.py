@@ -659,8 +659,9 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
 
     :return: ``run``, ``status`` (``"finished"``, ``"in progress"``: begun, not finished — running or interrupted —,
         ``"not started"``, or ``"other -params"``: a run of other hyperparameters, which the grid refuses),
-        ``joint_steps`` (of the last logged episode; a finished run's total), ``budget`` (joint steps; ``None`` if
-        not started and the YAML's), ``checkpoint`` (joint steps of the last checkpoint),
+        ``joint_steps`` (of the last logged episode or checkpoint, whichever is later; a finished run's total),
+        ``budget`` (joint steps; ``None`` if not started and the YAML's), ``checkpoint`` (joint steps of the last
+        checkpoint),
         ``return_mean_100`` (the last 100 logged episodes' mean team return) and ``eval_return_mean`` (the final
         deterministic evaluation, finished runs)
     """
@@ -682,7 +683,9 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
     return {
         "run": spec.name,
         "status": status,
-        "joint_steps": done["joint_steps"] if finished and done else (int(episodes[-1]["joint_steps"]) if episodes else 0),
+        "joint_steps": done["joint_steps"]
+        if finished and done
+        else max(int(episodes[-1]["joint_steps"]) if episodes else 0, checkpoint["joint_steps"] if checkpoint else 0),
         "budget": spec.n_timesteps or config.get("n_timesteps"),
         "checkpoint": checkpoint["joint_steps"] if checkpoint else None,
         "return_mean_100": float(np.mean(returns)) if returns else None,
@@ -726,6 +729,17 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
     unknown = sorted(set(algos) - set(ALGOS))
     if unknown:
         raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {list(ALGOS)}.")
+    from sb3_ma3po.envs.registry import is_registered, make_parallel_env
+
     for env_spec in env_ids:
-        parse_env_spec(env_spec)  # a malformed spec fails before anything runs
-    return [RunSpec(algo, env_id, seed, **kwargs) for env_id in env_ids for algo in algos for seed in seeds]
+        env_id, _ = parse_env_spec(env_spec)  # a malformed spec fails before anything runs
+        if not is_registered(env_id):
+            make_parallel_env(env_id)  # raises the registry's "Unknown env id ... Known ids: ..."
+    # A value given twice (--seeds 5 5) is one run: two tasks would train into the same folder at once.
+    unique = {
+        RunSpec(algo, env_id, seed, **kwargs).name: (algo, env_id, seed)
+        for env_id in env_ids
+        for algo in algos
+        for seed in seeds
+    }
+    return [RunSpec(algo, env_id, seed, **kwargs) for algo, env_id, seed in unique.values()]
