@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import optuna
@@ -211,13 +212,25 @@ def test_two_trial_optimization_with_a_journal_storage_and_training_with_a_trial
         assert 1e-3 <= trial.params["intrinsic_coef"] <= 1e-1 and 1e-4 <= trial.params["intrinsic_lr"] <= 1e-2
     assert study.trials[0].params != study.trials[1].params
 
-    # --trial-id: train with trial 1's parameters (rl_zoo3 reads trial ids from 1: 0 means "none").
+    # --trial-id N: train with the parameters of Optuna's trial number N (rl_zoo3 skipped N = 0; here it loads)
+    def train_trial(number: str, study_name: str = "test-study", params: tuple[str, ...] = ()) -> Any:
+        train(
+            ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(tmp_path / f"trial{number}"), "-n", "256",
+             "--storage", str(storage), "--study-name", study_name, "--trial-id", number, "--eval-freq", "-1",
+             "-params", "n_envs:2", *params]
+        )  # fmt: skip
+        return ALGORITHMS["ma3po"].load(tmp_path / f"trial{number}" / "ma3po" / "PredatorPrey-3a_1" / "PredatorPrey-3a.zip")
+
+    first = train_trial("0", params=("n_epochs:3",))
+    assert first.n_steps == 2 ** study.trials[0].params["n_steps_pow"]
+    assert first.gamma == pytest.approx(1 - study.trials[0].params["one_minus_gamma"])
+    assert first.n_epochs == 3 != study.trials[0].params["n_epochs"]  # -params on top of the trial, as rl_zoo3 orders them
+    with pytest.raises(ValueError, match="--trial-id 2: study 'test-study' has 2 trials, numbered 0 to 1"):
+        train_trial("2")
+    with pytest.raises(ValueError, match="--study-name 'no-such-study': no such study in"):
+        train_trial("3", study_name="no-such-study")
     trial = study.trials[1].params
-    train(
-        ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(tmp_path / "trial"), "-n", "256", "--storage",
-         str(storage), "--study-name", "test-study", "--trial-id", "1", "--eval-freq", "-1", "-params", "n_envs:2"]
-    )  # fmt: skip
-    model = ALGORITHMS["ma3po"].load(tmp_path / "trial" / "ma3po" / "PredatorPrey-3a_1" / "PredatorPrey-3a.zip")
+    model = train_trial("1")
     assert model.n_steps == 2 ** trial["n_steps_pow"] and model.batch_size == 2 ** trial["batch_size_pow"]
     assert model.gamma == pytest.approx(1 - trial["one_minus_gamma"]) and model.n_epochs == trial["n_epochs"]
     assert model_value(model, "learning_rate") == pytest.approx(trial["learning_rate"])

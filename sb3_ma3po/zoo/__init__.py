@@ -19,6 +19,7 @@ import random
 import re
 import sys
 import time
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -258,6 +259,12 @@ class MultiAgentExperimentManager(ExperimentManager):
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         hyperparams, saved_hyperparams = super().read_hyperparameters()
+        if self.storage and self.study_name and self.trial_id == 0:  # rl_zoo3 skips the first trial (a falsy id)
+            print("Loading from Optuna study...")
+            custom = self.custom_hyperparams or {}  # -params stay on top, as rl_zoo3 orders them
+            trial = self.load_trial(self.storage, self.study_name, 0)
+            hyperparams.update({key: value for key, value in trial.items() if key not in custom})
+            saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
         unknown = sorted(set(hyperparams) - accepted_arguments(self.algo) - ZOO_KEYS)
         if unknown:
             raise ValueError(
@@ -269,6 +276,28 @@ class MultiAgentExperimentManager(ExperimentManager):
             # (otherwise its eval env keeps the env's defaults): evaluate on the env the team trains on.
             self.eval_env_kwargs = hyperparams["env_kwargs"]
         return hyperparams, saved_hyperparams
+
+    def load_trial(self, storage: str, study_name: str, trial_id: int | None = None, convert: bool = True) -> dict[str, Any]:
+        """rl_zoo3's, with errors that name the flag: a study that does not exist, a trial number out of range."""
+        try:
+            return super().load_trial(storage, study_name, trial_id, convert)
+        except KeyError as error:
+            raise ValueError(f"--study-name {study_name!r}: no such study in {redact(storage)} ({error})") from None
+        except IndexError:
+            import optuna
+
+            n_trials = len(optuna.load_study(storage=self._optuna_storage(storage), study_name=study_name).trials)
+            raise ValueError(
+                f"--trial-id {trial_id}: study {study_name!r} has {n_trials} trials, numbered 0 to {n_trials - 1}."
+            ) from None
+
+    @staticmethod
+    def _optuna_storage(storage: str) -> Any:
+        import optuna
+
+        if storage.endswith(".log"):  # as rl_zoo3's load_trial
+            return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))
+        return storage
 
     @staticmethod
     def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
