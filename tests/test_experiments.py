@@ -101,9 +101,9 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     }
     assert all(Path(f).stat().st_size > 10_000 for f in report["figures"])
     iterations = rows(ma3po / "iterations.csv")  # MA3PO's diagnostics per iteration, NaN for MAPPO
-    assert all(
-        np.isfinite(float(r["intrinsic_reward_share"])) and abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations
-    )
+    shares = [float(r["intrinsic_reward_share"]) for r in iterations]  # NaN for a rollout without team reward
+    assert all(np.isnan(share) or 0 <= share < 10 for share in shares)
+    assert all(abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations)
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
     for folder in (ma3po, mappo):  # the PPO family's train/ values of every iteration
         for r in rows(folder / "iterations.csv"):

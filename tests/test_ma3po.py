@@ -459,6 +459,19 @@ def test_logged_keys_and_joint_timestep_counting():
     assert len(model.ep_info_buffer) == 2 * 4  # 50 steps per copy = 2 team episodes per copy
 
 
+@pytest.mark.parametrize("episode_length, defined", [(1, False), (5, True)])
+def test_the_intrinsic_share_is_undefined_for_a_constant_team_reward(episode_length, defined):
+    """``train/intrinsic_reward_share`` divides by the rollout's team-reward std: NaN when that is 0 (every step
+    rewarded alike, as predator-prey's early all-zero rollouts), not a ratio to 1e-8 (it logged 1e6)."""
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, obs_dims=(2, 2), act_dims=(1, 1), episode_length=episode_length)
+    model = MA3PO("MlpPolicy", env, n_steps=10, batch_size=20, n_epochs=1, seed=0, device="cpu")
+    capture = capture_logs(model)
+    model.learn(60)  # three rollouts: the logs of the first two iterations are written
+    share = capture.values["train/intrinsic_reward_share"][-1]
+    assert capture.values["train/intrinsic_reward_std"][-1] > 0
+    assert (np.isfinite(share) and 0 < share < 10) if defined else np.isnan(share)
+
+
 def test_share_parameters_false_stacks_one_network_per_agent(hopper):
     env = hopper
     model = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, share_parameters=False, seed=0, device="cpu")

@@ -194,7 +194,10 @@ class MA3PO(MAPPO):
         self.logger.record("train/intrinsic_reward_mean", float(intrinsic_rewards.mean()))
         self.logger.record("train/intrinsic_reward_std", float(intrinsic_rewards.std()))
         self.logger.record("train/intrinsic_weight", weight)
-        self.logger.record("train/intrinsic_reward_share", weight * float(intrinsic_rewards.std()) / max(team_std, 1e-8))
+        # undefined for a rollout whose team reward is constant (e.g. all zero, predator-prey's early rollouts):
+        # NaN rather than a ratio to 1e-8
+        share = weight * float(intrinsic_rewards.std()) / team_std if team_std > 0 else float("nan")
+        self.logger.record("train/intrinsic_reward_share", share)
         proxy, extrinsic = buffer.proxy_advantages.ravel(), buffer.advantages.ravel()
         if proxy.std() > 0 and extrinsic.std() > 0:
             self.logger.record("train/proxy_extrinsic_adv_corr", float(np.corrcoef(proxy, extrinsic)[0, 1]))
