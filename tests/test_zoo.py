@@ -143,6 +143,11 @@ def test_gym_packages_may_register_the_trained_env_id(tmp_path, monkeypatch):
             train([*common, "-n", bad])
 
 
+def test_an_algorithm_without_a_yaml_fails_naming_the_flag():
+    with pytest.raises(SystemExit, match=r"argument --algo: 'sac' has no zoo_hyperparams/sac\.yml; .*ma3po, mappo, ppo"):
+        train_argv(["--algo", "sac"])
+
+
 def test_intrinsic_lr_schedule():
     hyperparams = MultiAgentExperimentManager._preprocess_schedules({"intrinsic_lr": "lin_1e-3", "learning_rate": 3e-4})
     assert isinstance(hyperparams["intrinsic_lr"], SimpleLinearSchedule) and hyperparams["intrinsic_lr"](0.5) == 5e-4

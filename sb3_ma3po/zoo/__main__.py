@@ -17,7 +17,15 @@ import sys
 
 import rl_zoo3.train
 
-from sb3_ma3po.zoo import MultiAgentExperimentManager, check_env_id, hyperparams_folder, interrupts, register, register_gym_id
+from sb3_ma3po.zoo import (
+    ALGORITHMS,
+    MultiAgentExperimentManager,
+    check_env_id,
+    hyperparams_folder,
+    interrupts,
+    register,
+    register_gym_id,
+)
 
 DEFAULT_ALGO = "ma3po"
 DEFAULT_ENV = "PredatorPrey-3a"
@@ -68,6 +76,12 @@ def train_argv(argv: list[str]) -> list[str]:
     if _value(argv, "--env") is None:
         argv += ["--env", DEFAULT_ENV]
     if _value(argv, "-conf", "--conf-file") is None:
+        if algo not in ALGORITHMS:  # rl_zoo3 lists SB3's algorithms too; there are no YAMLs of them here
+            raise SystemExit(
+                f"argument --algo: {algo!r} has no zoo_hyperparams/{algo}.yml; this launcher's algorithms are "
+                f"{', '.join(ALGORITHMS)} (pass -conf FILE for your own hyperparameters; SB3's own algorithms on "
+                "single-agent envs: python -m rl_zoo3.train)"
+            )
         argv += ["-conf", str(hyperparams_folder() / f"{algo}.yml")]
     if _value(argv, "-tb", "--tensorboard-log") is None:
         argv += ["-tb", f"{_value(argv, '-f', '--log-folder') or 'logs'}/tensorboard"]
