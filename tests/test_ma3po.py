@@ -627,6 +627,12 @@ def test_bad_arguments():
         MA3PO("MlpPolicy", env, use_sde=True)
     with pytest.raises(ValueError, match="Discrete"):
         make_ma_vec_env(MultiAgentTestEnv, discrete_agent=0)
+    for name, value in (("n_steps", 0), ("n_epochs", 0), ("n_epochs", 2.5)):
+        with pytest.raises(ValueError, match=f"{name} must be a positive integer, got {value}"):
+            MAPPO("MlpPolicy", env, batch_size=2, **{name: value})
+    for value in (-1, float("nan"), "0.1"):
+        with pytest.raises(ValueError, match=r"intrinsic_coef \(lambda\) must be a number >= 0"):
+            MA3PO("MlpPolicy", env, intrinsic_coef=value)
 
 
 # --- learning ---------------------------------------------------------------------------------------

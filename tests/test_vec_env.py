@@ -305,6 +305,12 @@ def test_bad_n_envs(n_envs):
         make_ma_vec_env("PredatorPrey-3a", n_envs=n_envs)
 
 
+@pytest.mark.parametrize("seed", ["a", 1.5, True])
+def test_bad_seed(seed):
+    with pytest.raises(ValueError, match=f"seed must be None or an integer, got {seed!r}"):
+        make_ma_vec_env("PredatorPrey-3a", seed=seed)
+
+
 def test_bad_env_argument():
     with pytest.raises(TypeError, match="registered env id or a callable"):
         make_ma_vec_env(42)

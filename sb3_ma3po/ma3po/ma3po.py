@@ -112,6 +112,8 @@ class MA3PO(MAPPO):
                 raise ValueError(f"{name} must be one of {allowed}, got {value!r}.")
         if isinstance(meta_unroll_steps, bool) or not isinstance(meta_unroll_steps, int) or meta_unroll_steps < 1:
             raise ValueError(f"meta_unroll_steps must be a positive integer, got {meta_unroll_steps!r}.")
+        if not isinstance(intrinsic_coef, (int, float)) or isinstance(intrinsic_coef, bool) or not intrinsic_coef >= 0:
+            raise ValueError(f"intrinsic_coef (lambda) must be a number >= 0 (0: MAPPO's updates), got {intrinsic_coef!r}.")
         super().__init__(policy, env, _init_setup_model=False, **kwargs)
         self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
         for name, value, _ in choices:

@@ -158,6 +158,9 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.target_kl = target_kl
         self.share_parameters = share_parameters
         self._set_team(ma_env)
+        for name, value in (("n_steps", n_steps), ("n_epochs", n_epochs)):  # SB3's PPO fails later, obscurely
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
         if ma_env is not None:
             rollout_size = n_steps * ma_env.n_envs
             if batch_size < 1 or (normalize_advantage and batch_size < 2):

@@ -269,6 +269,8 @@ def make_ma_vec_env(
         raise ValueError(f"n_envs must be a positive integer (the number of env copies), got {n_envs!r}.")
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, (int, np.integer)) or num_cpus < 0:
         raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}.")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise ValueError(f"seed must be None or an integer, got {seed!r}.")
     n_envs, num_cpus = int(n_envs), int(num_cpus)
     if isinstance(env, str):
         env_id: str | None = env
