@@ -234,6 +234,26 @@ def test_replay_buffer_is_truncation_aware():
     np.testing.assert_array_equal(model.replay_buffer.dones[:4], [0, 1, 0, 1])  # the only agent left: terminated
 
 
+def test_a_replay_buffer_of_another_team_is_refused_and_the_current_one_kept(tmp_path, hopper, predator_prey):
+    """It loaded, then the first gradient step failed with a numpy shape error; a buffer of the same team from
+    another algorithm of the package loads (the same format)."""
+    source = small(MADDPG, predator_prey)
+    source.learn(16)
+    source.save_replay_buffer(tmp_path / "predator_prey.pkl")
+    model = small(MADDPG, hopper)
+    model.learn(16)
+    before = model.replay_buffer
+    with pytest.raises(
+        ValueError,
+        match=r"predator_prey\.pkl' is of another team: .* = \(3, \(16,\), 2, 48\), this model's \(3, \(9,\), 1, 11\)",
+    ):
+        model.load_replay_buffer(tmp_path / "predator_prey.pkl")
+    assert model.replay_buffer is before and model.replay_buffer.size() == 16
+    other = small(COMIX, make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=1))
+    other.load_replay_buffer(tmp_path / "predator_prey.pkl")
+    np.testing.assert_array_equal(other.replay_buffer.observations, source.replay_buffer.observations)
+
+
 @pytest.mark.parametrize("cls", BASELINES)
 def test_save_load_round_trip_with_replay_buffer(cls, tmp_path, hopper):
     env = hopper

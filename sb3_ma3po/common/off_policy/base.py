@@ -145,6 +145,29 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         for name in self.aliases:  # e.g. self.actor is self.policy.actor
             setattr(self, name, getattr(self.policy, name))
 
+    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
+        """SB3's, refusing a buffer of another team (agents, observation and action sizes, state size), which
+        would otherwise load and fail at the first gradient step with a numpy shape error; the current buffer
+        stays. A buffer of the same team from another of the package's algorithms loads (same format)."""
+        current = self.replay_buffer
+        super().load_replay_buffer(path, truncate_last_traj)
+        loaded = self.replay_buffer
+        expected = (self.n_agents, tuple(self.observation_space.shape), int(self.action_space.shape[0]), self.state_dim)
+        found = None
+        if isinstance(loaded, MultiAgentReplayBuffer):
+            found = (
+                loaded.n_agents,
+                tuple(loaded.observations.shape[2:]),
+                int(loaded.actions.shape[-1]),
+                loaded.states.shape[1],
+            )
+        if found != expected:
+            self.replay_buffer = current
+            raise ValueError(
+                f"The replay buffer {str(path)!r} is of another team: (n_agents, padded observation shape, padded action "
+                f"size, state size) = {found or type(loaded).__name__}, this model's {expected}."
+            )
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), *self.aliases]
 
