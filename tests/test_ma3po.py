@@ -567,6 +567,11 @@ def test_predict_per_agent_dict_for_decentralised_execution():
     np.testing.assert_allclose(rows[1, :1], actions["agent_1"], rtol=1e-6)
     with pytest.raises(ValueError, match="all 2 agents"):
         model.predict(np.zeros((3, 5), dtype=np.float32))
+    wrong = {**observations, "agent_1": np.zeros((2, len(observations["agent_1"])))}  # a batch, not one copy's
+    with pytest.raises(ValueError, match=r"observation of agent 'agent_1': expected shape \(\d+,\) .*got \(2, \d+\)"):
+        model.predict(wrong)
+    with pytest.raises(ValueError, match="missing \\['agent_0'\\]"):
+        model.predict({"agent_1": observations["agent_1"]})
 
 
 def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):

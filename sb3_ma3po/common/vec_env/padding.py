@@ -124,6 +124,12 @@ class AgentPadding:
         missing = set(self.agent_names) - set(observations)
         if missing:
             raise ValueError(f"Need an observation for every agent; missing {sorted(missing)}.")
+        for name, dim in zip(self.agent_names, self.obs_dims):  # the slow path only: predict on a dict
+            shape = np.shape(observations[name])
+            if shape != (dim,):
+                raise ValueError(
+                    f"observation of agent {name!r}: expected shape ({dim},) (one env copy's, unpadded), got {shape}."
+                )
         rows = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
         self.write_observations(observations, rows)
         return rows
