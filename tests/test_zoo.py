@@ -68,6 +68,14 @@ def test_enjoy_evaluates_the_team_and_records_a_video(trained):
          "--n-eval-episodes", "2", "--record", "--video-length", "30"]
     )  # fmt: skip
     assert result["video"].endswith(".mp4") and os.path.getsize(result["video"]) > 1000
+    # a checkpoint or run that is not there: the flag, and what the run folder has (not an rl_zoo3 traceback)
+    common = ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained)]
+    with pytest.raises(
+        SystemExit, match=r"argument --load-checkpoint: no rl_model_1500_steps\.zip in .*; its checkpoints: 256, 512"
+    ):
+        enjoy([*common, "--load-checkpoint", "1500"])
+    with pytest.raises(SystemExit, match=r"--exp-id 5: no run folder .*PredatorPrey-3a_5"):
+        enjoy([*common, "--exp-id", "5"])
 
 
 def test_default_arguments():

@@ -19,6 +19,7 @@ import importlib
 import io
 import math
 import os
+import re
 import time
 import warnings
 from typing import Any
@@ -27,7 +28,7 @@ import numpy as np
 import torch as th
 import yaml
 from huggingface_sb3 import EnvironmentName
-from rl_zoo3.utils import ALGOS, StoreDict, get_model_path, get_saved_hyperparams
+from rl_zoo3.utils import ALGOS, StoreDict, get_latest_run_id, get_model_path, get_saved_hyperparams
 from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, VecVideoRecorder
@@ -158,6 +159,28 @@ def run_steps(model: Any, env: VecEnv, n_timesteps: int, deterministic: bool) ->
     return returns, lengths
 
 
+def _check_run(args: argparse.Namespace, env_name: EnvironmentName) -> None:
+    """The run folder ``--exp-id`` names, and with ``--load-checkpoint`` that checkpoint, exist; else fail naming the
+    flag and what is there (rl_zoo3 asserts, or says only that no model was found)."""
+    exp_id = args.exp_id if args.exp_id != 0 else get_latest_run_id(os.path.join(args.folder, args.algo), env_name)
+    log_path = (
+        os.path.join(args.folder, args.algo, f"{env_name}_{exp_id}") if exp_id > 0 else os.path.join(args.folder, args.algo)
+    )
+    if not os.path.isdir(log_path):
+        raise SystemExit(
+            f"-f {args.folder} --algo {args.algo} --env {env_name} --exp-id {args.exp_id}: no run folder {log_path}"
+        )
+    if args.load_checkpoint is not None and not os.path.isfile(
+        os.path.join(log_path, f"rl_model_{args.load_checkpoint}_steps.zip")
+    ):
+        pattern = re.compile(r"rl_model_(\d+)_steps\.zip")
+        steps = sorted(int(m.group(1)) for m in map(pattern.fullmatch, os.listdir(log_path)) if m)
+        raise SystemExit(
+            f"argument --load-checkpoint: no rl_model_{args.load_checkpoint}_steps.zip in {log_path}; "
+            f"its checkpoints: {', '.join(map(str, steps)) or 'none'}"
+        )
+
+
 def enjoy(argv: list[str] | None = None) -> dict[str, Any]:
     """Evaluate (and optionally record) a trained team; returns the episode returns and the video path."""
     from sb3_ma3po.zoo import register
@@ -171,9 +194,13 @@ def enjoy(argv: list[str] | None = None) -> dict[str, Any]:
     say = print if args.verbose > 0 else (lambda *_, **__: None)
     env_name: EnvironmentName = args.env
     with contextlib.redirect_stdout(io.StringIO()) if args.verbose <= 0 else contextlib.nullcontext():  # its prints
-        name_prefix, model_path, log_path = get_model_path(
-            args.exp_id, args.folder, args.algo, env_name, args.load_best, args.load_checkpoint, args.load_last_checkpoint
-        )
+        _check_run(args, env_name)
+        try:
+            name_prefix, model_path, log_path = get_model_path(
+                args.exp_id, args.folder, args.algo, env_name, args.load_best, args.load_checkpoint, args.load_last_checkpoint
+            )
+        except ValueError as error:  # no final model / best model / checkpoint
+            raise SystemExit(f"-f {args.folder} --algo {args.algo} --env {env_name}: {error}") from None
     say(f"Loading {model_path}")
     set_random_seed(args.seed)
     stats_path = os.path.join(log_path, env_name)
