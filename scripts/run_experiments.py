@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> dict:
             eval_episodes=args.eval_episodes,
             eval_freq=args.eval_freq,
         )
-    except ValueError as error:  # an unknown env id or a malformed env spec, before Ray starts
-        parser.error(f"--envs: {error}")
+    except ValueError as error:  # an unknown env id, a malformed env spec or -params key, before Ray starts
+        parser.error(str(error) if str(error).startswith("-params") else f"--envs: {error}")
     if args.status:
         print(status_table(specs, args.results))
         return {}

@@ -181,10 +181,17 @@ def test_unknown_algorithm_and_bad_env_spec():
     assert names == ["mappo__PredatorPrey-3a__seed5", "mappo__PredatorPrey-3a__seed1"]  # one run per folder
 
 
-def test_the_script_names_an_unknown_env_before_starting_ray(capsys):
+def test_the_script_names_an_unknown_env_or_hyperparameter_before_starting_ray(capsys):
     with pytest.raises(SystemExit):
         script("run_experiments").main(["--algos", "mappo", "--envs", "PredatorPrey-9a", "--seeds", "0"])
     assert "--envs: Unknown env id 'PredatorPrey-9a'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(["--algos", "mappo", "ma3po", "--seeds", "0", "-params", "learning_rte:0.1"])
+    assert "-params: unknown hyperparameter(s) ['learning_rte'] for mappo; valid: [" in capsys.readouterr().err
+    grid = script("run_experiments").main  # MA3PO's own keys are valid for MA3PO only
+    with pytest.raises(SystemExit):
+        grid(["--algos", "ma3po", "mappo", "--seeds", "0", "-params", "intrinsic_coef:0.5", "--status"])
+    assert "unknown hyperparameter(s) ['intrinsic_coef'] for mappo" in capsys.readouterr().err
 
 
 def test_env_specs_give_env_variants_their_own_runs(tmp_path):

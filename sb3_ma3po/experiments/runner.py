@@ -731,6 +731,16 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
         raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {list(ALGOS)}.")
     from sb3_ma3po.envs.registry import is_registered, make_parallel_env
 
+    overrides = kwargs.get("overrides") or {}
+    if overrides:  # a misspelt -params key fails here, not inside every task after Ray started
+        from sb3_ma3po.zoo import ZOO_KEYS, accepted_arguments
+
+        for algo in algos:
+            valid = accepted_arguments(get_algorithm(algo).zoo_name) | ZOO_KEYS
+            if set(overrides) - valid:
+                raise ValueError(
+                    f"-params: unknown hyperparameter(s) {sorted(set(overrides) - valid)} for {algo}; valid: {sorted(valid)}."
+                )
     for env_spec in env_ids:
         env_id, _ = parse_env_spec(env_spec)  # a malformed spec fails before anything runs
         if not is_registered(env_id):
