@@ -42,15 +42,18 @@ def _value(argv: list[str], *names: str) -> str | None:
 
 
 def _values(argv: list[str], name: str) -> list[str]:
-    """The values of a ``nargs="+"`` flag: the arguments after it up to the next flag."""
-    if name not in argv:
-        return []
-    values = []
-    for arg in argv[argv.index(name) + 1 :]:
-        if arg.startswith("-"):
-            break
-        values.append(arg)
-    return values
+    """The values of a ``nargs="+"`` flag: the arguments after it up to the next flag (or its ``--flag=value``)."""
+    for i, arg in enumerate(argv):
+        if arg.startswith(name + "="):
+            return [arg.split("=", 1)[1]]
+        if arg == name:
+            values = []
+            for value in argv[i + 1 :]:
+                if value.startswith("-"):
+                    break
+                values.append(value)
+            return values
+    return []
 
 
 def _check_budget(argv: list[str]) -> None:
