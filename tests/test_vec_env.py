@@ -322,9 +322,11 @@ def test_bad_env_argument():
 
 # --- envs whose state() breaks once agents have left (SISL multiwalker destroys a fallen walker's bodies) ------
 def multiwalker(**kwargs):
-    from pettingzoo.sisl import multiwalker_v9
+    """SISL's multiwalker of the installed PettingZoo: v10 (1.28+, time limits as truncations) or v9."""
+    import pettingzoo.sisl
 
-    return multiwalker_v9.parallel_env(**kwargs)
+    module = getattr(pettingzoo.sisl, "multiwalker_v10", None) or pettingzoo.sisl.multiwalker_v9
+    return module.parallel_env(**kwargs)
 
 
 def run_until_episode_ends(vec_env: MultiAgentVecEnv, max_steps: int = 2000) -> tuple[list[np.ndarray], list[dict], list]:
