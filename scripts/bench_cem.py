@@ -127,23 +127,20 @@ def run(algo: str, env_id: str, args: argparse.Namespace) -> dict[str, dict[str,
     return results
 
 
-def step_times(algo: str, env_id: str, batch_size: int, args: argparse.Namespace) -> list[float]:
+def step_times(algo: str, env_id: str, args: argparse.Namespace) -> list[float]:
     """In a ``--worker`` subprocess: ms of CPU time per gradient step, per repeat, of the package on ``sys.path``.
 
-    Only the public API both revisions share: the model as :func:`build` makes it, ``train`` timed over
-    ``--steps`` gradient steps, ``--repeats`` times after two of warm-up.
+    Only the public API both revisions share: the model :func:`build` makes, ``train`` timed over ``--steps``
+    gradient steps of ``--batch-size``, ``--repeats`` times after two of warm-up.
 
     :return: ms per gradient step, one value per repeat
     """
     th.set_num_threads(args.threads)
-    env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=args.seed)
-    model = ALGOS[algo](
-        "MlpPolicy", env, learning_starts=args.learning_starts, batch_size=batch_size, buffer_size=100_000,
-        seed=args.seed, device="cpu", policy_kwargs=dict(net_arch=[64, 64], cem_samples=64, cem_elites=6, cem_iterations=2),
-    )  # fmt: skip
-    model.learn(args.learning_starts)
-    model.train(gradient_steps=2, batch_size=batch_size)
-    return [timed(lambda: model.train(gradient_steps=1, batch_size=batch_size), args.steps)[0] for _ in range(args.repeats)]
+    model, _ = build(algo, env_id, args)
+    model.train(gradient_steps=2, batch_size=args.batch_size)
+    return [
+        timed(lambda: model.train(gradient_steps=1, batch_size=args.batch_size), args.steps)[0] for _ in range(args.repeats)
+    ]
 
 
 def export_tree(rev: str) -> Path:
@@ -164,8 +161,8 @@ def export_tree(rev: str) -> Path:
 
 def worker_times(tree: Path, algo: str, env_id: str, batch_size: int, args: argparse.Namespace) -> list[float]:
     """:func:`step_times` of the package in ``tree``, in a fresh subprocess; checks which package it imported."""
-    command = [sys.executable, __file__, "--worker", algo, env_id, str(batch_size), "--threads", str(args.threads),
-               "--steps", str(args.steps), "--repeats", str(args.repeats), "--n-envs", str(args.n_envs),
+    command = [sys.executable, __file__, "--worker", algo, env_id, "--batch-size", str(batch_size), "--threads",
+               str(args.threads), "--steps", str(args.steps), "--repeats", str(args.repeats), "--n-envs", str(args.n_envs),
                "--learning-starts", str(args.learning_starts), "--seed", str(args.seed)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
@@ -227,11 +224,10 @@ def main() -> None:
     parser.add_argument("--baseline-rev", help="time the gradient step against the package at this git commit")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100], help="with --baseline-rev")
     parser.add_argument("--repeats", type=int, default=3, help="with --baseline-rev: timings per subprocess")
-    parser.add_argument("--worker", nargs=3, metavar=("ALGO", "ENV", "BATCH"), help=argparse.SUPPRESS)
+    parser.add_argument("--worker", nargs=2, metavar=("ALGO", "ENV"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        algo, env_id, batch_size = args.worker
-        ms = step_times(algo, env_id, int(batch_size), args)
+        ms = step_times(*args.worker, args)
         import sb3_ma3po
 
         print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))

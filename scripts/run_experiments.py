@@ -20,7 +20,7 @@ import signal
 
 from rl_zoo3.utils import StoreDict
 
-from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, grid, run_grid, status_table
+from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, UnknownHyperparameterError, grid, run_grid, status_table
 from sb3_ma3po.zoo import interrupts
 
 
@@ -77,8 +77,10 @@ def main(argv: list[str] | None = None) -> dict:
             eval_episodes=args.eval_episodes,
             eval_freq=args.eval_freq,
         )
-    except ValueError as error:  # an unknown env id, a malformed env spec or -params key, before Ray starts
-        parser.error(str(error) if str(error).startswith("-params") else f"--envs: {error}")
+    except UnknownHyperparameterError as error:  # before Ray starts; the message names -params
+        parser.error(str(error))
+    except ValueError as error:  # an unknown env id or a malformed env spec, before Ray starts
+        parser.error(f"--envs: {error}")
     if args.status:
         print(status_table(specs, args.results))
         return {}

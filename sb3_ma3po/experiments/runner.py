@@ -190,6 +190,10 @@ class OtherRunError(ValueError):
     """A run folder holds a run of other hyperparameters than the grid asks for."""
 
 
+class UnknownHyperparameterError(ValueError):
+    """An override (``-params``) that an algorithm of the grid does not take."""
+
+
 def check_same_run(folder: Path, spec: RunSpec) -> None:
     """Refuse a run folder that holds a run of other hyperparameters (``config.json``'s ``overrides``): resuming it
     would continue the old model under the new name, and a finished one would be skipped as if it were this one.
@@ -198,15 +202,23 @@ def check_same_run(folder: Path, spec: RunSpec) -> None:
 
     :raises OtherRunError: naming the folder, what it holds and what ``spec`` asks for
     """
-    config = _read_json(folder / "config.json")
-    if config is None or "overrides" not in config:
-        return
-    asked = json.loads(json.dumps(spec.overrides, default=str))  # as config.json records them
-    if config["overrides"] != asked:
+    config = _read_json(folder / "config.json") or {}
+    if _other_overrides(config, spec):
         raise OtherRunError(
             f"{folder} holds a run with the overrides (-params) {config['overrides']}, but this grid asks for "
-            f"{asked}: give the grid another --results folder, or rerun with the run's own -params to resume it."
+            f"{_recorded(spec.overrides)}: give the grid another --results folder, or rerun with the run's own -params "
+            "to resume it."
         )
+
+
+def _recorded(overrides: dict[str, Any]) -> Any:
+    """``overrides`` as ``config.json`` records them (classes as strings, tuples as lists)."""
+    return json.loads(json.dumps(overrides, default=str))
+
+
+def _other_overrides(config: dict[str, Any], spec: RunSpec) -> bool:
+    """Whether a run folder's ``config.json`` (older versions may lack ``overrides``) records other overrides."""
+    return "overrides" in config and config["overrides"] != _recorded(spec.overrides)
 
 
 def _truncate_csv(path: Path, n_rows: int) -> None:
@@ -676,9 +688,7 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
     returns = [float(row["return"]) for row in episodes[-100:]]
     finished = is_finished(folder, spec)
     status = "finished" if finished else ("in progress" if config or checkpoint or episodes else "not started")
-    try:
-        check_same_run(folder, spec)
-    except OtherRunError:
+    if _other_overrides(config, spec):
         status = "other -params"  # the grid would refuse it
     return {
         "run": spec.name,
@@ -726,30 +736,24 @@ def _yaml_entry(zoo_algo: str, env_id: str) -> dict[str, Any]:
 
 
 def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) -> list[RunSpec]:
+    from sb3_ma3po.zoo import ZOO_KEYS, accepted_arguments, check_env_id
+
     unknown = sorted(set(algos) - set(ALGOS))
     if unknown:
         raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {list(ALGOS)}.")
-    from sb3_ma3po.envs.registry import is_registered, make_parallel_env
-
     overrides = kwargs.get("overrides") or {}
-    if overrides:  # a misspelt -params key fails here, not inside every task after Ray started
-        from sb3_ma3po.zoo import ZOO_KEYS, accepted_arguments
-
-        for algo in algos:
-            valid = accepted_arguments(get_algorithm(algo).zoo_name) | ZOO_KEYS
-            if set(overrides) - valid:
-                raise ValueError(
-                    f"-params: unknown hyperparameter(s) {sorted(set(overrides) - valid)} for {algo}; valid: {sorted(valid)}."
-                )
+    for algo in algos if overrides else ():  # a misspelt -params key fails here, not in every task after Ray started
+        valid = accepted_arguments(get_algorithm(algo).zoo_name) | ZOO_KEYS
+        if set(overrides) - valid:
+            raise UnknownHyperparameterError(
+                f"-params: unknown hyperparameter(s) {sorted(set(overrides) - valid)} for {algo}; valid: {sorted(valid)}."
+            )
     for env_spec in env_ids:
-        env_id, _ = parse_env_spec(env_spec)  # a malformed spec fails before anything runs
-        if not is_registered(env_id):
-            make_parallel_env(env_id)  # raises the registry's "Unknown env id ... Known ids: ..."
-    # A value given twice (--seeds 5 5) is one run: two tasks would train into the same folder at once.
-    unique = {
-        RunSpec(algo, env_id, seed, **kwargs).name: (algo, env_id, seed)
-        for env_id in env_ids
-        for algo in algos
-        for seed in seeds
-    }
-    return [RunSpec(algo, env_id, seed, **kwargs) for algo, env_id, seed in unique.values()]
+        check_env_id(parse_env_spec(env_spec)[0])  # a malformed spec or an unknown id fails before anything runs
+    specs: dict[str, RunSpec] = {}  # by run folder: a value given twice (--seeds 5 5) is one run, not two tasks on one folder
+    for env_id in env_ids:
+        for algo in algos:
+            for seed in seeds:
+                spec = RunSpec(algo, env_id, seed, **kwargs)
+                specs.setdefault(spec.name, spec)
+    return list(specs.values())
