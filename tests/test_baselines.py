@@ -255,6 +255,24 @@ def test_a_replay_buffer_of_another_team_is_refused_and_the_current_one_kept(tmp
 
 
 @pytest.mark.parametrize("cls", BASELINES)
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"train_freq": 0}, r"train_freq must be .* got 0"),  # SB3's collect loop never ended
+        ({"train_freq": (0, "episode")}, r"train_freq must be .* got \(0, 'episode'\)"),
+        ({"train_freq": (1, "epoch")}, r"train_freq must be .* 'step' \| 'episode'"),
+        ({"batch_size": 0}, r"batch_size must be an integer >= 1, got 0"),  # MADDPG trained on NaN losses
+        ({"buffer_size": 0}, r"buffer_size must be an integer >= 1, got 0"),
+        ({"learning_starts": -1}, r"learning_starts must be an integer >= 0, got -1"),
+        ({"policy_kwargs": {"net_arch": {"pi": [64], "qf": [64]}}}, r"net_arch of \w+Policy: expected a list"),
+    ],
+)
+def test_bad_sizes_and_net_arch_are_rejected_naming_the_argument(cls, kwargs, message, predator_prey):
+    with pytest.raises(ValueError, match=message):
+        cls("MlpPolicy", predator_prey, **kwargs)
+
+
+@pytest.mark.parametrize("cls", BASELINES)
 def test_save_load_round_trip_with_replay_buffer(cls, tmp_path, hopper):
     env = hopper
     model = small(cls, env)

@@ -25,6 +25,24 @@ from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_t
 SelfMultiAgentOffPolicy = TypeVar("SelfMultiAgentOffPolicy", bound="MultiAgentOffPolicyAlgorithm")
 
 
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_freq: Any) -> None:
+    """Raise a ``ValueError`` naming the first size argument SB3 would take and then fail on (or loop forever
+    with: ``train_freq=0`` collects nothing, ever)."""
+    sizes = (("buffer_size", buffer_size, 1), ("batch_size", batch_size, 1), ("learning_starts", learning_starts, 0))
+    for name, value, least in sizes:
+        if not _is_int(value) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
+    frequency, unit = train_freq if isinstance(train_freq, tuple) else (train_freq, "step")
+    if not _is_int(frequency) or frequency < 1 or unit not in ("step", "episode"):
+        raise ValueError(
+            f"train_freq must be a positive integer of env steps or a tuple (n >= 1, 'step' | 'episode'), got {train_freq!r}."
+        )
+
+
 class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgorithm):
     """Base of MADDPG, FacMADDPG, COVDN and COMIX: SB3's ``OffPolicyAlgorithm`` on a multi-agent VecEnv.
 
@@ -89,6 +107,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        _check_sizes(buffer_size, learning_starts, batch_size, train_freq)
         env, ma_env = self._team_env(env, seed)
         super().__init__(
             policy,

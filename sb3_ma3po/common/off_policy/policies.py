@@ -47,6 +47,14 @@ class OffPolicyTeamPolicy(MultiAgentPolicy):
         mixer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
+        if net_arch is not None and (
+            not isinstance(net_arch, (list, tuple))
+            or not all(isinstance(size, int) and not isinstance(size, bool) and size > 0 for size in net_arch)
+        ):
+            raise ValueError(
+                f"net_arch of {type(self).__name__}: expected a list of hidden layer sizes, the same for every actor "
+                f"and critic (e.g. [64, 64]), got {net_arch!r}; SB3's per-network dict (pi=..., qf=...) is not supported."
+            )
         hidden = [64, 64] if net_arch is None else list(net_arch)
         super().__init__(observation_space, action_space, net_arch=hidden, squash_output=True, **kwargs)
         self.register_buffer("action_mask", th.as_tensor(self.action_mask_array, dtype=th.float32))
