@@ -245,6 +245,77 @@ def test_padded_action_dimensions_never_reach_the_env():
         np.testing.assert_array_equal(step["agent_1"], actions[2 * c + 1, :1])
 
 
+# agent_0 acts in [-1, 1]^2, agent_1 in [0, 10] x [-1, 1] and agent_2 (one dimension) in [-5, 5]: position 0
+# differs between the agents, position 1 (agents 0 and 1 only) agrees
+UNEQUAL_BOUNDS = {"obs_dims": (3, 3, 2), "act_dims": (2, 2, 1), "action_bounds": [(-1, 1), ((0, -1), (10, 1)), (-5, 5)]}
+
+
+def test_agents_whose_action_bounds_differ_act_within_their_own():
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, **UNEQUAL_BOUNDS)
+    np.testing.assert_array_equal(env.action_space.low, [-1, -1])  # position 0 is mapped: [-1, 1]
+    np.testing.assert_array_equal(env.action_space.high, [1, 1])
+    env.reset()
+    actions = np.array([[-1, 0.5], [-1, 0.5], [-1, 0], [1, 1], [0.5, -0.2], [0, 0]], dtype=np.float32)
+    env.step(actions)
+    expected_per_copy = [
+        {"agent_0": [-1, 0.5], "agent_1": [0, 0.5], "agent_2": [-5]},
+        {"agent_0": [1, 1], "agent_1": [7.5, -0.2], "agent_2": [0]},
+    ]
+    for c, expected in enumerate(expected_per_copy):
+        received = env.get_attr("received_actions", indices=[3 * c])[0][0]
+        for agent, action in expected.items():
+            np.testing.assert_allclose(received[agent], action, rtol=0, atol=1e-6)
+    # equal bounds are left as they are: no mapping, the common space is the agents' own
+    same = make_ma_vec_env(MultiAgentTestEnv, obs_dims=(3, 3), act_dims=(2, 1), action_bounds=[(-0.4, 0.4), (-0.4, 0.4)])
+    np.testing.assert_allclose(same.action_space.low, -0.4)
+    assert find_ma_vec_env(same).padding.action_rescale is None
+
+
+def test_subprocess_workers_map_unequal_action_bounds_too():
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=0, num_cpus=2, **UNEQUAL_BOUNDS)
+    env.reset()
+    for value in (-1.0, 1.0):  # unmapped, agent_1's -1 would be outside [0, 10]: the env in its worker would raise
+        env.step(np.full((9, 2), value, dtype=np.float32))
+    env.close()
+
+
+@pytest.mark.parametrize("algo", ["MAPPO", "MADDPG"])
+def test_training_sends_every_agent_actions_within_its_own_bounds(algo):
+    import sb3_ma3po
+
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, episode_length=10, **UNEQUAL_BOUNDS)
+    kwargs = {"n_steps": 16, "batch_size": 16} if algo == "MAPPO" else {"learning_starts": 16, "batch_size": 8}
+    model = getattr(sb3_ma3po, algo)("MlpPolicy", env, seed=0, **kwargs).learn(64)  # the env raises outside its space
+    received = [step for copy in env.get_attr("received_actions", indices=[0, 3]) for step in copy]
+    agent_1 = np.array([step["agent_1"][0] for step in received])
+    assert agent_1.min() >= 0 and agent_1.max() > 1  # the whole of [0, 10] is reached, not only [0, 1]
+    actions, _ = model.predict({f"agent_{k}": np.zeros(d, np.float32) for k, d in enumerate((3, 3, 2))}, deterministic=True)
+    for agent, (low, high) in zip(actions, UNEQUAL_BOUNDS["action_bounds"]):
+        assert np.all(actions[agent] >= low) and np.all(actions[agent] <= high)
+
+
+def test_a_model_keeps_its_agents_action_bounds_and_refuses_an_env_with_others(tmp_path):
+    from sb3_ma3po import MAPPO
+
+    env = make_ma_vec_env(MultiAgentTestEnv, seed=0, **UNEQUAL_BOUNDS)
+    model = MAPPO("MlpPolicy", env, n_steps=8, batch_size=8, seed=0)
+    model.save(tmp_path / "model")
+    loaded = MAPPO.load(tmp_path / "model")  # no env: dict predictions still land in each agent's own bounds
+    obs = {f"agent_{k}": np.full(d, 0.3, np.float32) for k, d in enumerate((3, 3, 2))}
+    expected, _ = model.predict(obs, deterministic=True)
+    got, _ = loaded.predict(obs, deterministic=True)
+    for agent in expected:
+        np.testing.assert_array_equal(got[agent], expected[agent])
+    other = dict(UNEQUAL_BOUNDS, action_bounds=[(-1, 1), ((0, -1), (20, 1)), (-5, 5)])
+    with pytest.raises(ValueError, match="action bounds"):
+        MAPPO.load(tmp_path / "model", env=make_ma_vec_env(MultiAgentTestEnv, **other))
+
+
+def test_unbounded_actions_where_agents_bounds_differ_are_rejected_naming_the_agent():
+    with pytest.raises(ValueError, match=r"agent_1.*finite"):
+        make_ma_vec_env(MultiAgentTestEnv, obs_dims=(3, 3), act_dims=(1, 1), action_bounds=[(-1, 1), (-np.inf, np.inf)])
+
+
 def test_env_without_state_uses_concatenated_observations():
     env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, with_state=False)
     obs = env.reset()
@@ -288,6 +359,31 @@ def test_rgb_rendering_one_frame_per_copy():
 def test_discrete_action_space_is_rejected_naming_the_agent():
     with pytest.raises(ValueError, match=r"agent_1.*Discrete\(3\)"):
         make_ma_vec_env(MultiAgentTestEnv, discrete_agent=1)
+
+
+def test_a_two_dimensional_observation_space_is_rejected_with_the_way_out():
+    class ImageObservations(MultiAgentTestEnv):
+        def observation_space(self, agent):
+            return gymnasium.spaces.Box(-1, 1, (2, 2), np.float32)
+
+    with pytest.raises(ValueError, match=r"agent_0.*observation space.*1-D Box \(flatten it first, e\.g\. supersuit"):
+        make_ma_vec_env(ImageObservations)
+
+
+def test_vec_monitor_is_refused_where_the_team_env_is_looked_for(predator_prey):
+    """VecMonitor made every agent's row an episode: ep_rew_mean and evaluations became per-agent numbers."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from sb3_ma3po import MAPPO, evaluate_policy
+    from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
+    from sb3_ma3po.common.monitor import MultiAgentMonitor
+
+    monitored = VecMonitor(predator_prey)
+    with pytest.raises(ValueError, match=r"VecMonitor counts every agent.s row as an episode.*MultiAgentMonitor"):
+        MAPPO("MlpPolicy", monitored)
+    with pytest.raises(ValueError, match="VecMonitor"):
+        evaluate_policy(RandomMultiAgentPolicy(predator_prey.action_space), VecNormalize(monitored), n_eval_episodes=1)
+    assert find_ma_vec_env(VecNormalize(MultiAgentMonitor(predator_prey))) is predator_prey  # the team monitor is fine
 
 
 def test_unknown_id_lists_known_ids_and_the_mamujoco_pattern():

@@ -52,6 +52,7 @@ class MultiAgentMixin:
         self.agent_names = ma_env.agent_names if ma_env else None
         self.agent_obs_dims = ma_env.padding.obs_dims if ma_env else None
         self.agent_act_dims = ma_env.padding.act_dims if ma_env else None
+        self.agent_action_rescale = ma_env.padding.action_rescale if ma_env else None
         self.state_dim = ma_env.state_dim if ma_env else None
         self.action_mask = ma_env.action_mask if ma_env else None
 
@@ -63,6 +64,13 @@ class MultiAgentMixin:
             raise ValueError(
                 "The env does not fit this model: the model has (n_agents, observation sizes, action sizes, state size) "
                 f"= {saved}, the env has {given}."
+            )
+        # models saved before agents' own action bounds were kept have no attribute: they had equal bounds or none
+        saved_rescale = getattr(self, "agent_action_rescale", None)
+        if saved_rescale is not None and _as_tuples(saved_rescale) != ma_env.padding.action_rescale:
+            raise ValueError(
+                "The env does not fit this model: its agents' action bounds differ from those the model was made with "
+                "(the model maps its [-1, 1] actions onto those)."
             )
         return ma_env
 
@@ -105,7 +113,7 @@ class MultiAgentMixin:
             return self.policy.predict(observation, state, episode_start, deterministic)
         padding = self._padding()
         rows, _ = self.policy.predict(padding.observation_rows(observation), deterministic=deterministic)
-        return padding.agent_actions(rows), None
+        return padding.agent_actions(padding.env_actions(rows)), None
 
     def _padding(self) -> AgentPadding:
         """The team's padding, from the saved sizes (so a model loaded without an env can act on dicts)."""
@@ -116,4 +124,10 @@ class MultiAgentMixin:
             act_dims=tuple(self.agent_act_dims),
             observation_space=self.observation_space,
             action_space=self.action_space,  # type: ignore[attr-defined]
+            action_rescale=_as_tuples(getattr(self, "agent_action_rescale", None)),
         )
+
+
+def _as_tuples(value: Any) -> Any:
+    """Nested lists (as a saved model's JSON gives them back) as nested tuples; ``None`` stays ``None``."""
+    return tuple(map(_as_tuples, value)) if isinstance(value, (list, tuple)) else value

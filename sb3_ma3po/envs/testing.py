@@ -19,11 +19,12 @@ class MultiAgentTestEnv(ParallelEnv):
     from the seeded RNG and ``t`` counts steps; every agent gets the team reward ``t``.
 
     :param obs_dims: observation size of each agent
-    :param act_dims: action size of each agent (``Box(-1, 1)``)
+    :param act_dims: action size of each agent (``Box(-1, 1)`` unless ``action_bounds`` says otherwise)
     :param episode_length: steps until the episode is truncated
     :param leave_at: ``{agent index: step}``: the agent terminates at that step and leaves the episode
     :param discrete_agent: index of an agent given a ``Discrete(3)`` action space instead (for error tests)
     :param with_state: whether ``state()`` exists (``[t, offset]``); if not it raises ``NotImplementedError``
+    :param action_bounds: ``(low, high)`` of each agent's action space (scalars or one per dimension)
     """
 
     metadata = {"name": "team_test_env", "render_modes": []}  # noqa: RUF012
@@ -36,12 +37,15 @@ class MultiAgentTestEnv(ParallelEnv):
         leave_at: dict[int, int] | None = None,
         discrete_agent: int | None = None,
         with_state: bool = True,
+        action_bounds: Sequence[tuple[float | Sequence[float], float | Sequence[float]]] | None = None,
     ) -> None:
         self.possible_agents = [f"agent_{k}" for k in range(len(obs_dims))]
         self.agents = self.possible_agents[:]
         self._obs_spaces = {a: spaces.Box(-np.inf, np.inf, (d,), np.float32) for a, d in zip(self.possible_agents, obs_dims)}
+        bounds = action_bounds if action_bounds is not None else [(-1.0, 1.0)] * len(act_dims)
         self._act_spaces: dict[str, spaces.Space] = {
-            a: spaces.Box(-1.0, 1.0, (d,), np.float32) for a, d in zip(self.possible_agents, act_dims)
+            a: spaces.Box(np.float32(low), np.float32(high), (d,), np.float32)  # type: ignore[arg-type]
+            for a, d, (low, high) in zip(self.possible_agents, act_dims, bounds)
         }
         if discrete_agent is not None:
             self._act_spaces[self.possible_agents[discrete_agent]] = spaces.Discrete(3)

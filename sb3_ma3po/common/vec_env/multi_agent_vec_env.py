@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
-from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
 
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
@@ -204,6 +204,14 @@ def find_ma_vec_env(env: VecEnv) -> MultiAgentVecEnv:
     """The :class:`MultiAgentVecEnv` inside ``env`` (which may be wrapped, e.g. by ``VecNormalize``)."""
     current: Any = env
     while not isinstance(current, MultiAgentVecEnv):
+        if isinstance(current, VecMonitor):  # its statistics would silently be per agent
+            raise ValueError(
+                "VecMonitor counts every agent's row as an episode of its own (n_agents 'episodes' per team episode, "
+                "each with one agent's reward sum), so ep_rew_mean and evaluations would be per agent. The "
+                "multi-agent env reports team episodes itself (info['episode'], once per env copy), which the "
+                "algorithms, EvalCallback and sb3_ma3po.evaluate_policy read: drop the VecMonitor. For a monitor file "
+                "of team episodes, wrap the env in sb3_ma3po.common.monitor.MultiAgentMonitor(env, filename)."
+            )
         if not isinstance(current, VecEnvWrapper):
             raise TypeError(
                 f"{type(env).__name__} is not a multi-agent env: build it with sb3_ma3po.make_ma_vec_env "

@@ -6,7 +6,10 @@ padded to the largest agent:
 
 - observations get trailing zeros;
 - actions get trailing dimensions that are **cut off before the environment sees them**, and that the
-  policies mask out of log-probabilities and entropy (``action_mask``).
+  policies mask out of log-probabilities and entropy (``action_mask``);
+- an action position whose bounds differ between the agents that have it is ``[-1, 1]`` in the common space,
+  and each agent's value there is mapped affinely onto the agent's own bounds before the env sees it
+  (``action_rescale``), so that every agent acts within its own ``action_space(agent)``.
 
 SuperSuit's ``pad_observations_v0`` / ``pad_action_space_v0`` do the same through a parallel→AEC→parallel
 round trip that costs 2.8x throughput on Hopper 3x1 (``docs/algorithm.md``, §SuperSuit and SB3); this module
@@ -28,10 +31,49 @@ def check_box_spaces(agent_names: Sequence[str], agent_spaces: Sequence[spaces.S
     """Raise a ``ValueError`` naming the first agent whose ``kind`` space is not a 1-D ``Box``."""
     for name, space in zip(agent_names, agent_spaces):
         if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+            if kind == "action":
+                need = "sb3_ma3po supports continuous control only, every agent's action space must be a 1-D Box"
+            else:
+                need = "every agent's observation space must be a 1-D Box (flatten it first, e.g. supersuit.flatten_v0(env))"
+            raise ValueError(f"Agent {name!r} has {kind} space {space}: {need}.")
+
+
+def _disagreeing_positions(action_spaces: Sequence[spaces.Box], act_dims: Sequence[int]) -> np.ndarray:
+    """``(act_dim,)`` bool: the action positions whose bounds are not the same for every agent that has them."""
+    mapped = np.zeros(max(act_dims), dtype=bool)
+    for j in range(len(mapped)):
+        bounds = {(float(s.low[j]), float(s.high[j])) for s, dim in zip(action_spaces, act_dims) if j < dim}
+        mapped[j] = len(bounds) > 1
+    return mapped
+
+
+def _action_rescale(
+    agent_names: Sequence[str],
+    action_spaces: Sequence[spaces.Box],
+    act_dims: Sequence[int],
+    mapped: np.ndarray,
+    common_low: np.ndarray,
+    common_high: np.ndarray,
+) -> tuple[tuple[tuple[float, ...], ...], ...] | None:
+    """:attr:`AgentPadding.action_rescale` of the ``mapped`` positions (``None`` if there are none); raises a
+    ``ValueError`` naming the agent whose bound at a mapped position is infinite (it cannot be mapped onto)."""
+    if not mapped.any():
+        return None
+    n_agents, act_dim = len(action_spaces), len(mapped)
+    scale, offset = np.ones((n_agents, act_dim)), np.zeros((n_agents, act_dim))
+    low, high = np.tile(common_low, (n_agents, 1)), np.tile(common_high, (n_agents, 1))
+    for k, (name, space, dim) in enumerate(zip(agent_names, action_spaces, act_dims)):
+        own = mapped[:dim]
+        if not (np.isfinite(space.low[own]).all() and np.isfinite(space.high[own]).all()):
             raise ValueError(
-                f"Agent {name!r} has {kind} space {space}: sb3_ma3po supports continuous control only, "
-                f"every agent's {kind} space must be a 1-D gymnasium.spaces.Box."
+                f"Agent {name!r} has action space {space}: where agents' action bounds differ (positions "
+                f"{np.flatnonzero(mapped).tolist()}), sb3_ma3po maps [-1, 1] onto each agent's own bounds and needs them "
+                "finite: wrap the env so that this agent's action space is bounded there."
             )
+        low[k, :dim], high[k, :dim] = space.low, space.high
+        scale[k, :dim][own] = (space.high[own].astype(np.float64) - space.low[own]) / 2
+        offset[k, :dim][own] = (space.high[own].astype(np.float64) + space.low[own]) / 2
+    return tuple(tuple(map(tuple, array.tolist())) for array in (scale, offset, low, high))
 
 
 @dataclass(frozen=True)
@@ -42,8 +84,14 @@ class AgentPadding:
     :param obs_dims: each agent's own observation size
     :param act_dims: each agent's own action size
     :param observation_space: the common padded observation space (float32)
-    :param action_space: the common padded action space (float32); padded dimensions take the widest
-        bounds any agent has in that position, and ``[-1, 1]`` where no agent has one
+    :param action_space: the common padded action space (float32): each position has the bounds of the
+        agents that have it where they agree, ``[-1, 1]`` where they differ (see ``action_rescale``) or where
+        no agent has it
+    :param action_rescale: ``None`` if the agents agree on the bounds of every action position they share;
+        otherwise ``(scale, offset, low, high)``, each ``(n_agents, act_dim)`` nested tuples: an agent's env
+        action is ``clip(scale * u + offset, low, high)`` of its common-space action ``u`` (scale 1 and offset
+        0 where nothing is mapped; ``low`` / ``high`` the agent's own bounds, and the common ones at its padded
+        positions)
     """
 
     agent_names: tuple[str, ...]
@@ -51,6 +99,7 @@ class AgentPadding:
     act_dims: tuple[int, ...]
     observation_space: spaces.Box
     action_space: spaces.Box
+    action_rescale: tuple[tuple[tuple[float, ...], ...], ...] | None = None
 
     @classmethod
     def from_spaces(
@@ -78,12 +127,16 @@ class AgentPadding:
             obs_high = np.maximum(obs_high, 0.0)
         act_low[~np.isfinite(act_low)] = -1.0  # dims no agent has cannot occur; keep the space finite
         act_high[~np.isfinite(act_high)] = 1.0
+        mapped = _disagreeing_positions(action_spaces, act_dims)
+        rescale = _action_rescale(agent_names, action_spaces, act_dims, mapped, act_low, act_high)
+        act_low[mapped], act_high[mapped] = -1.0, 1.0
         return cls(
             agent_names=tuple(agent_names),
             obs_dims=obs_dims,
             act_dims=act_dims,
             observation_space=spaces.Box(obs_low.astype(np.float32), obs_high.astype(np.float32), dtype=np.float32),
             action_space=spaces.Box(act_low.astype(np.float32), act_high.astype(np.float32), dtype=np.float32),
+            action_rescale=rescale,
         )
 
     @property
@@ -107,6 +160,19 @@ class AgentPadding:
     def observation_mask(self) -> np.ndarray:
         """``(n_agents, obs_dim)`` bool: ``True`` where the entry is the agent's own observation."""
         return np.arange(self.obs_dim)[None, :] < np.asarray(self.obs_dims)[:, None]
+
+    def env_actions(self, rows: np.ndarray) -> np.ndarray:
+        """Common-space action rows ``(..., n_agents, act_dim)`` in every agent's own bounds: ``rows`` itself
+        unless the agents' bounds differ at some position (:attr:`action_rescale`)."""
+        if self.action_rescale is None:
+            return rows
+        scale, offset, low, high = self._rescale_arrays
+        return np.clip(rows * scale + offset, low, high).astype(np.float32, copy=False)
+
+    @functools.cached_property
+    def _rescale_arrays(self) -> tuple[np.ndarray, ...]:
+        assert self.action_rescale is not None
+        return tuple(np.asarray(array, dtype=np.float32) for array in self.action_rescale)
 
     # --- per-agent dicts <-> padded rows ---------------------------------------------------------------
     def write_observations(self, observations: Mapping[str, np.ndarray], rows: np.ndarray) -> None:

@@ -221,8 +221,8 @@ class ParallelEnvCopies:
         and its observations are copied into its rows. The rewards and the per-row info copies go through
         ``map`` over precomputed per-agent lists, the rewards become float32 in one conversion at the end.
         """
-        actions = np.asarray(actions)
         n, n_envs = self.n_agents, self.n_envs
+        actions = self.padding.env_actions(np.asarray(actions).reshape(n_envs, n, -1))  # own bounds (if they differ)
         names = self.possible_agents
         obs = np.zeros((self.num_envs, self.padding.obs_dim), dtype=np.float32)
         terminations = np.zeros(self.num_envs, dtype=bool)
@@ -233,7 +233,7 @@ class ParallelEnvCopies:
         padding = self.padding
         zero_rewards, no_infos = self._zero_rewards, self._no_infos
         envs = self.envs
-        copies = zip(envs, self._steps_padded, actions.reshape(n_envs, n, -1), obs.reshape(n_envs, n, -1))
+        copies = zip(envs, self._steps_padded, actions, obs.reshape(n_envs, n, -1))
         for c, (env, steps_padded, copy_actions, rows) in enumerate(copies):
             agents = env.agents
             if agents == names and steps_padded:  # the env reads its actions from and writes its observations into rows
