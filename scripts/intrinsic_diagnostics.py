@@ -51,6 +51,12 @@ def diagnose(folder: Path) -> dict[str, float] | None:
     }
 
 
+def _label(results: Path) -> str:
+    """A results folder's name in the table: ``docs/results/<grid>/data`` is ``<grid>``, any other folder the path
+    as given (two folders of one parent, ``results/a results/b``, must not share a label: rows are keyed by it)."""
+    return results.parent.name if results.name == "data" and results.parent.name else str(results)
+
+
 def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", nargs="+", help="results folders (or their data/ copies under docs/results/)")
@@ -62,7 +68,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         for folder in sorted(Path(results).iterdir()):
             row = diagnose(folder)
             if row is not None:
-                found[f"{Path(results).parent.name}/{folder.name}"] = row
+                found[f"{_label(Path(results))}/{folder.name}"] = row
     if not found:
         parser.error(f"no MA3PO run with intrinsic_samples.npz under {args.results}")
     print("| run | lambda | w | sigma_r (running) | std(r) (rollout) | sigma_r / std(r) | std(r_in) | share |")

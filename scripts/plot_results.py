@@ -19,7 +19,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-from sb3_ma3po.experiments.plots import make_report, markdown_comparisons, markdown_table
+from sb3_ma3po.experiments.plots import NoRunsError, make_report, markdown_comparisons, markdown_table
 
 KEPT = ("config.json", "done.json", "episodes.csv", "iterations.csv", "evaluations.csv", "intrinsic_samples.npz")
 
@@ -45,7 +45,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", default="docs/results")
     parser.add_argument("--keep-data", action="store_true", help="copy the runs' small files to <out>/data/")
     args = parser.parse_args(argv)
-    report = make_report(args.results, args.out)
+    if not Path(args.results).is_dir():
+        parser.error(f"--results {args.results}: not a folder")
+    try:
+        report = make_report(args.results, args.out)
+    except NoRunsError as error:
+        parser.error(f"--results {args.results}: {error}")
     if args.keep_data:
         print(f"kept the data of {keep_data(Path(args.results), Path(args.out))} runs in {args.out}/data")
     print("\n".join(report["figures"]))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -363,6 +364,15 @@ def test_a_run_begun_by_an_older_version_resumes_with_its_iteration_columns(tmp_
     assert [int(line[0]) for line in lines[1:]][-1] >= 300  # lines written after the resume
 
 
+@pytest.mark.parametrize(("folder", "message"), [("missing", "not a folder"), ("empty", "No runs with episodes")])
+def test_plot_results_on_a_folder_without_runs_is_a_usage_error_naming_the_flag(folder, message, tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit):  # was a FileNotFoundError / ValueError traceback
+        script("plot_results").main(["--results", str(tmp_path / folder), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert f"--results {tmp_path / folder}: {message}" in err
+
+
 def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     """share = w·std(r_in)/std(r) with w = λ·σ_r: the script recovers σ_r from w and λ and the rollout's stds."""
     run = tmp_path / "data" / "ma3po__X__seed0"
@@ -388,6 +398,13 @@ def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     assert row["share"] == pytest.approx(1.5 * intrinsic.std(axis=0).mean() / team.std())
     with pytest.raises(SystemExit):
         script("intrinsic_diagnostics").main([str(tmp_path / "data" / "mappo__X__seed0")])  # no MA3PO run there
+    # two results folders of one parent: a row each (they were keyed by the parent's name, the second replaced the first)
+    for grid in ("grid-a", "grid-b"):
+        shutil.copytree(tmp_path / "data", tmp_path / "results" / grid)
+    rows = script("intrinsic_diagnostics").main([str(tmp_path / "results" / "grid-a"), str(tmp_path / "results" / "grid-b")])
+    assert len(rows) == 4 and {name.rsplit("/", 1)[0] for name in rows} == {
+        str(tmp_path / "results" / g) for g in ("grid-a", "grid-b")
+    }
 
 
 def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_path, capsys):

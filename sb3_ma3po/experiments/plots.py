@@ -25,6 +25,10 @@ LABELS = {name: entry.label for name, entry in ALGORITHMS.items()}
 COLORS = {name: entry.color for name, entry in ALGORITHMS.items()}
 
 
+class NoRunsError(ValueError):
+    """A results folder holds no run with episodes."""
+
+
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     with open(path) as file:
         rows = list(csv.DictReader(file))
@@ -280,7 +284,7 @@ def make_report(results: str, out: str) -> dict[str, list]:
     out_path.mkdir(parents=True, exist_ok=True)
     runs = load_results(results)
     if not runs:
-        raise ValueError(f"No runs with episodes under {results}.")
+        raise NoRunsError(f"No runs with episodes under {results}.")
     figures: list[str] = []
     rows: list[dict] = []
     for env_id in sorted({env for env, _ in runs}):
