@@ -477,9 +477,25 @@ def test_share_parameters_false_stacks_one_network_per_agent(hopper):
     model = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, share_parameters=False, seed=0, device="cpu")
     first = model.policy.actor.mean_net.net[0]
     assert first.weight.shape == (3, 9, 64) and model.policy.actor.log_std.shape == (3, 1)
+    # the proxy critic U(s, z^a) and η too (U was one shared network with an agent bias whatever the flag said)
+    assert model.policy.proxy_critic.net[0].weight.shape == (3, 11 + 9, 64)
+    assert model.policy.intrinsic_reward.net.net[0].weight.shape == (3, 9 + 1, 64)
     model.learn(64)
     shared = MA3PO("MlpPolicy", env, n_steps=32, batch_size=32, seed=0, device="cpu")
     assert shared.policy.actor.mean_net.net[0].agent_bias.shape == (3, 64)
+    assert shared.policy.proxy_critic.net[0].agent_bias.shape == (3, 64)
+
+
+def test_ortho_init_and_layer_norm_apply_to_the_intrinsic_reward_too(hopper):
+    """η was built with orthogonal init and no LayerNorm whatever policy_kwargs said."""
+    kwargs = {"net_arch": [64], "ortho_init": False, "layer_norm": True}
+    model = MA3PO("MlpPolicy", hopper, n_steps=32, batch_size=32, seed=0, device="cpu", policy_kwargs=kwargs)
+    for net in (model.policy.intrinsic_reward.net, model.policy.proxy_critic):
+        assert any(isinstance(module, th.nn.LayerNorm) for module in net.modules())
+        linear = next(m for m in net.modules() if hasattr(m, "ortho_init"))
+        assert not linear.ortho_init and linear.bias.abs().sum() > 0  # PyTorch's init: non-zero biases
+    default = MA3PO("MlpPolicy", hopper, n_steps=32, batch_size=32, seed=0, device="cpu")
+    assert not any(isinstance(module, th.nn.LayerNorm) for module in default.policy.intrinsic_reward.modules())
 
 
 def test_padded_action_dims_do_not_enter_log_probs_or_entropy():

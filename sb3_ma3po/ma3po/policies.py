@@ -93,15 +93,12 @@ class MA3POPolicy(MAPPOPolicy):
     def _build_networks(self) -> None:
         super()._build_networks()
         hidden = self.hidden_sizes
-        if self.proxy_critic_kind == "centralized":  # U_a(s, z^a): one network for the team, the agent id as bias
-            self.proxy_critic = AgentMLP(
-                self.state_dim + self.obs_dim, 1, hidden["vf"], self.activation_fn, self.n_agents, True, 1.0,
-                self.ortho_init, self.layer_norm,
-            )  # fmt: skip
-        else:
-            self.proxy_critic = self.agent_mlp(self.obs_dim, 1, hidden["vf"], 1.0, self.ortho_init, self.layer_norm)
+        # U_a(s, z^a) (centralised) or the thesis' V^proxy(z^a) (local); like every network of the team, shared with
+        # an agent id or one per agent (share_parameters)
+        proxy_input = self.state_dim + self.obs_dim if self.proxy_critic_kind == "centralized" else self.obs_dim
+        self.proxy_critic = self.agent_mlp(proxy_input, 1, hidden["vf"], 1.0, self.ortho_init, self.layer_norm)
         self.intrinsic_reward = IntrinsicReward(
-            self.agent_mlp(self.obs_dim + self.act_dim, 1, hidden["intrinsic"]),
+            self.agent_mlp(self.obs_dim + self.act_dim, 1, hidden["intrinsic"], 1.0, self.ortho_init, self.layer_norm),
             self.action_mask_array,
             self.intrinsic_reward_bound,
         )
