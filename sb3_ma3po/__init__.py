@@ -4,6 +4,7 @@ import os
 
 from sb3_ma3po.common.callbacks import EvalCallback
 from sb3_ma3po.common.evaluation import evaluate_policy
+from sb3_ma3po.common.monitor import MultiAgentMonitor
 from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.covdn import COMIX, COVDN
 from sb3_ma3po.envs import THESIS_ENV_IDS, register_env, registered_env_ids
@@ -25,6 +26,7 @@ __all__ = [
     "THESIS_ENV_IDS",
     "EvalCallback",
     "FacMADDPG",
+    "MultiAgentMonitor",
     "MultiAgentVecEnv",
     "__version__",
     "evaluate_policy",

@@ -210,7 +210,7 @@ def find_ma_vec_env(env: VecEnv) -> MultiAgentVecEnv:
                 "each with one agent's reward sum), so ep_rew_mean and evaluations would be per agent. The "
                 "multi-agent env reports team episodes itself (info['episode'], once per env copy), which the "
                 "algorithms, EvalCallback and sb3_ma3po.evaluate_policy read: drop the VecMonitor. For a monitor file "
-                "of team episodes, wrap the env in sb3_ma3po.common.monitor.MultiAgentMonitor(env, filename)."
+                "of team episodes, wrap the env in sb3_ma3po.MultiAgentMonitor(env, filename)."
             )
         if not isinstance(current, VecEnvWrapper):
             raise TypeError(
