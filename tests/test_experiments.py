@@ -233,6 +233,8 @@ def test_a_run_folder_of_other_hyperparameters_is_refused_not_resumed_or_skipped
         train_run(other, str(tmp_path))
     check_same_run(folder, RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=300, overrides=dict(small)))
     assert train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, overrides=small), str(tmp_path))["resumed_from"]
+    config = json.loads((folder / "config.json").read_text())  # it said 100 after the extension to 200
+    assert config["n_timesteps"] == 200 and config["budgets"] == [100, 200]
 
     command = ["--algos", "mappo", "--envs", "PredatorPrey-3a", "--seeds", "0", "--n-timesteps", "100", "--results",
                str(tmp_path), "-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:2"]  # fmt: skip

@@ -20,6 +20,8 @@ and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, 
   kill at any point leaves the previous checkpoint as it was, or the new one whole;
 - ``config.json`` at the start and ``done.json`` at the end (with the final evaluations, deterministic and
   stochastic, and the host, pid and Ray node of the task); :func:`evaluate_run` evaluates a finished run again.
+  A run resumed with another budget has ``config.json``'s ``n_timesteps`` set to it and every budget it ran
+  with in ``budgets`` (``[300000, 1000000]``: run to 300k, then extended).
 
 A run with ``done.json`` for at least the requested budget is skipped; a run with a checkpoint resumes
 from it (the CSV lines written after the checkpoint are dropped and redone), so an interrupted grid
@@ -136,6 +138,15 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     """Atomically (and durably: fsync before the rename)."""
     write_atomically(path, json.dumps(data, indent=1, default=str).encode())
+
+
+def _record_budget(folder: Path, n_timesteps: int) -> None:
+    """``config.json`` of a resumed run says the budget it now runs to (and the earlier ones, in ``budgets``)."""
+    config = _read_json(folder / "config.json")
+    if config is None or config.get("n_timesteps") == n_timesteps:
+        return
+    budgets = config.get("budgets") or [config.get("n_timesteps")]
+    _write_json(folder / "config.json", {**config, "n_timesteps": n_timesteps, "budgets": [*budgets, n_timesteps]})
 
 
 @dataclass
@@ -466,6 +477,7 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
         if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
             env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
         model = cls.load(checkpoint.model, env=env, device="cpu")
+        _record_budget(folder, n_timesteps)
     else:
         _write_json(
             folder / "config.json",
