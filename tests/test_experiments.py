@@ -375,6 +375,18 @@ def test_plot_results_on_a_folder_without_runs_is_a_usage_error_naming_the_flag(
     assert f"--results {tmp_path / folder}: {message}" in err
 
 
+def test_a_single_seed_is_tabled_without_a_confidence_interval(tmp_path):
+    """One seed has no interval; the table printed a zero-width one (``578.16 ± 0.00``)."""
+    from sb3_ma3po.experiments.plots import make_report, markdown_table
+
+    ant = ROOT / "docs" / "results" / "ant-1m" / "data"
+    shutil.copytree(ant / "mappo__MaMuJoCo-Ant-4x2__seed0", tmp_path / "one" / "mappo__MaMuJoCo-Ant-4x2__seed0")
+    table = markdown_table(make_report(str(tmp_path / "one"), str(tmp_path / "out"))["rows"])
+    assert "± 0.00" not in table and table.count("(one seed, no CI)") == 3  # training return and both evaluations
+    several = markdown_table(make_report(str(ant), str(tmp_path / "out"))["rows"])
+    assert "no CI" not in several and "1297.80 ± 1653.40" in several
+
+
 def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     """share = w·std(r_in)/std(r) with w = λ·σ_r: the script recovers σ_r from w and λ and the rollout's stds."""
     run = tmp_path / "data" / "ma3po__X__seed0"

@@ -412,10 +412,17 @@ def eval_summary(runs: list[dict], prefix: str = "eval") -> dict[str, Any]:
     return {f"{prefix}_seeds": len(scores), f"{prefix}_return_mean": float(mean), f"{prefix}_return_ci95": float(half)}
 
 
+def _mean_cell(mean: float, half: float, seeds: int) -> str:
+    """``mean ± half``; one seed has no interval (not a zero-width one)."""
+    return f"{mean:.2f} ± {half:.2f}" if seeds > 1 else f"{mean:.2f} (one seed, no CI)"
+
+
 def _evaluation_cell(row: dict, prefix: str) -> str:
-    if not row.get(f"{prefix}_seeds"):
+    seeds = row.get(f"{prefix}_seeds")
+    if not seeds:
         return "-"
-    return f"{row[f'{prefix}_return_mean']:.2f} ± {row[f'{prefix}_return_ci95']:.2f} ({row[f'{prefix}_seeds']} seeds)"
+    cell = _mean_cell(row[f"{prefix}_return_mean"], row[f"{prefix}_return_ci95"], seeds)
+    return cell if seeds == 1 else f"{cell} ({seeds} seeds)"
 
 
 def markdown_table(rows: list[dict]) -> str:
@@ -425,11 +432,11 @@ def markdown_table(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
+        iqm = f"{row['iqm']:.2f}" + (f" [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}]" if row["seeds"] > 1 else "")
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
             f"| {row['wall_time_s']:.0f} | {row['per_seed']} "
-            f"| {row['final_return_mean']:.2f} ± {row['final_return_ci95']:.2f} "
-            f"| {row['iqm']:.2f} [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}] "
+            f"| {_mean_cell(row['final_return_mean'], row['final_return_ci95'], row['seeds'])} | {iqm} "
             f"| {_evaluation_cell(row, 'eval')} | {_evaluation_cell(row, 'eval_stochastic')} |"
         )
     return "\n".join(lines)
