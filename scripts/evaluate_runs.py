@@ -2,6 +2,7 @@
 
     python scripts/evaluate_runs.py --results results/grid13-pp              # runs without a stochastic evaluation
     python scripts/evaluate_runs.py --results results/grid13-pp --all --eval-episodes 100
+    python scripts/evaluate_runs.py --results results/grid13-pp-1m --all --runs '*reward_delay=20*'   # one cell
 
 The runner (scripts/run_experiments.py) evaluates each run's final model both ways when it finishes; runs of
 older versions have the deterministic evaluation only. This adds the other one to their done.json (written
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import torch as th
 
+from sb3_ma3po.experiments.plots import run_folders
 from sb3_ma3po.experiments.runner import evaluate_run
 
 
@@ -25,6 +27,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
     parser.add_argument("--results", required=True, help="a results folder of scripts/run_experiments.py")
     parser.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (>= 1)")
     parser.add_argument("--all", action="store_true", help="also runs that have a stochastic evaluation already")
+    parser.add_argument("--runs", default=None, metavar="PATTERN", help="only run folders matching this shell pattern")
     args = parser.parse_args(argv)
     if args.eval_episodes < 1:
         parser.error(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
@@ -34,7 +37,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
     th.set_num_threads(1)  # as the runner's tasks
     evaluated: dict[str, dict] = {}
     print("| run | deterministic eval | stochastic eval |\n|---|---|---|")
-    for folder in sorted(p for p in results.iterdir() if (p / "done.json").is_file()):
+    for folder in (p for p in run_folders(results, args.runs) if (p / "done.json").is_file()):
         done = json.loads((folder / "done.json").read_text())
         if "eval_stochastic_return_mean" in done and not args.all:
             continue

@@ -329,6 +329,8 @@ def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_pa
     assert again["eval_return_std"] == recorded["eval_return_std"]
     assert np.isfinite(again["eval_stochastic_return_mean"]) and again["joint_steps"] == 200  # the rest kept
     assert script("evaluate_runs").main(["--results", str(tmp_path)]) == {}  # evaluated already: skipped
+    assert script("evaluate_runs").main(["--results", str(tmp_path), "--all", "--runs", "ma3po*"]) == {}  # no match
+    assert list(script("evaluate_runs").main(["--results", str(tmp_path), "--all", "--runs", "*Hopper*"])) == [folder.name]
     checkpoint = json.loads((folder / "checkpoint.json").read_text())  # as if extended past done.json, then stopped
     (folder / "checkpoint.json").write_text(json.dumps({**checkpoint, "joint_steps": 300}))
     with pytest.raises(ValueError, match="no checkpoint of the final model"):
@@ -373,6 +375,27 @@ def test_plot_results_on_a_folder_without_runs_is_a_usage_error_naming_the_flag(
         script("plot_results").main(["--results", str(tmp_path / folder), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert f"--results {tmp_path / folder}: {message}" in err
+
+
+def test_plot_results_runs_pattern_keeps_one_cell_of_a_grid(tmp_path):
+    """``--runs``: a grid whose other runs are still going (the dense predator-prey runs next to the finished
+    delayed ones) is reported without them, figures, table and kept data alike."""
+    data = ROOT / "docs" / "results" / "predator-prey-1m-delayed" / "data"
+    for run in data.iterdir():
+        shutil.copytree(run, tmp_path / "grid" / run.name)
+    shutil.copytree(
+        data / "mappo__PredatorPrey-3a:reward_delay=20__seed0", tmp_path / "grid" / "mappo__PredatorPrey-3a__seed0"
+    )
+    dense = tmp_path / "grid" / "mappo__PredatorPrey-3a__seed0" / "config.json"
+    dense.write_text(json.dumps({**json.loads(dense.read_text()), "env_id": "PredatorPrey-3a"}))
+    everything = script("plot_results").main(["--results", str(tmp_path / "grid"), "--out", str(tmp_path / "all")])
+    assert {row["env_id"] for row in everything["rows"]} == {"PredatorPrey-3a", "PredatorPrey-3a:reward_delay=20"}
+    out = tmp_path / "delayed"
+    report = script("plot_results").main(
+        ["--results", str(tmp_path / "grid"), "--out", str(out), "--runs", "*reward_delay=20*", "--keep-data"]
+    )
+    assert {row["env_id"] for row in report["rows"]} == {"PredatorPrey-3a:reward_delay=20"}
+    assert sorted(p.name for p in (out / "data").iterdir()) == sorted(p.name for p in data.iterdir())
 
 
 def test_a_single_seed_is_tabled_without_a_confidence_interval(tmp_path):

@@ -10,6 +10,7 @@ a bootstrap 95% interval over seeds, as rliable computes them (Agarwal et al. 20
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -36,10 +37,17 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return {key: np.array([float(row[key]) for row in rows]) for key in keys}
 
 
-def load_results(results: str) -> dict[tuple[str, str], list[dict]]:
-    """``{(env_id, algo): [run, ...]}`` for every run folder with episodes (finished or not)."""
+def run_folders(results: str | Path, pattern: str | None = None) -> list[Path]:
+    """The folders under ``results`` whose name matches the shell pattern ``pattern`` (all if ``None``), sorted."""
+    folders = (p for p in Path(results).iterdir() if p.is_dir())
+    return sorted(p for p in folders if pattern is None or fnmatch.fnmatchcase(p.name, pattern))
+
+
+def load_results(results: str, pattern: str | None = None) -> dict[tuple[str, str], list[dict]]:
+    """``{(env_id, algo): [run, ...]}`` for every run folder with episodes (finished or not) whose name matches
+    ``pattern`` (a shell pattern, e.g. ``"*reward_delay=20*"``; all if ``None``)."""
     runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for folder in sorted(Path(results).iterdir()):
+    for folder in run_folders(results, pattern):
         config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
         if not (config_path.is_file() and episodes_path.is_file()):
             continue
@@ -278,13 +286,14 @@ def _eta_figure(path: Path, title: str, samples: dict[str, np.ndarray], n_featur
     return str(path)
 
 
-def make_report(results: str, out: str) -> dict[str, list]:
-    """Write the figures and ``summary.csv`` into ``out``; return the figure paths and the table rows."""
+def make_report(results: str, out: str, pattern: str | None = None) -> dict[str, list]:
+    """Write the figures and ``summary.csv`` into ``out``; return the figure paths and the table rows (of the runs
+    whose folder name matches ``pattern``, all if ``None``)."""
     out_path = Path(out)
     out_path.mkdir(parents=True, exist_ok=True)
-    runs = load_results(results)
+    runs = load_results(results, pattern)
     if not runs:
-        raise NoRunsError(f"No runs with episodes under {results}.")
+        raise NoRunsError(f"No runs with episodes under {results}" + (f" matching {pattern!r}." if pattern else "."))
     figures: list[str] = []
     rows: list[dict] = []
     for env_id in sorted({env for env, _ in runs}):
