@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_ma3po.experiments.plots import run_folders
 from sb3_ma3po.ma3po import MA3PO
 
 
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     for results in args.results:
         if not Path(results).is_dir():
             parser.error(f"results {results}: not a folder")
-        for folder in sorted(Path(results).iterdir()):
+        for folder in run_folders(results):
             row = diagnose(folder)
             if row is not None:
                 found[f"{_label(Path(results))}/{folder.name}"] = row

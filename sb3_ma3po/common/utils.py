@@ -1,11 +1,18 @@
-"""Small tensor utilities shared by the algorithm families."""
+"""Small utilities shared by the algorithm families and the env layer."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import torch as th
 from torch import nn
+
+
+def is_integer(value: Any) -> bool:
+    """Whether ``value`` is a Python or numpy integer (``True`` / ``False`` are not: argument checks reject them)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 @th.no_grad()

@@ -18,7 +18,7 @@ from torch.nn import functional as F
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.save_util import SaveLoadMixin
-from sb3_ma3po.common.utils import clip_grad_norms_
+from sb3_ma3po.common.utils import clip_grad_norms_, is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
@@ -159,7 +159,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.share_parameters = share_parameters
         self._set_team(ma_env)
         for name, value in (("n_steps", n_steps), ("n_epochs", n_epochs)):  # SB3's PPO fails later, obscurely
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            if not is_integer(value) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}.")
         if ma_env is not None:
             rollout_size = n_steps * ma_env.n_envs

@@ -19,14 +19,11 @@ from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
 from sb3_ma3po.common.off_policy.type_aliases import MultiAgentReplayBufferSamples
 from sb3_ma3po.common.save_util import SaveLoadMixin
+from sb3_ma3po.common.utils import is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 
 SelfMultiAgentOffPolicy = TypeVar("SelfMultiAgentOffPolicy", bound="MultiAgentOffPolicyAlgorithm")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_freq: Any) -> None:
@@ -34,10 +31,10 @@ def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_
     with: ``train_freq=0`` collects nothing, ever)."""
     sizes = (("buffer_size", buffer_size, 1), ("batch_size", batch_size, 1), ("learning_starts", learning_starts, 0))
     for name, value, least in sizes:
-        if not _is_int(value) or value < least:
+        if not is_integer(value) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
     frequency, unit = train_freq if isinstance(train_freq, tuple) else (train_freq, "step")
-    if not _is_int(frequency) or frequency < 1 or unit not in ("step", "episode"):
+    if not is_integer(frequency) or frequency < 1 or unit not in ("step", "episode"):
         raise ValueError(
             f"train_freq must be a positive integer of env steps or a tuple (n >= 1, 'step' | 'episode'), got {train_freq!r}."
         )

@@ -12,6 +12,7 @@ from pettingzoo.utils.env import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
 
+from sb3_ma3po.common.utils import is_integer
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
@@ -273,11 +274,11 @@ def make_ma_vec_env(
     """
     from sb3_ma3po.envs.registry import make_parallel_env
 
-    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+    if not is_integer(n_envs) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer (the number of env copies), got {n_envs!r}.")
-    if isinstance(num_cpus, bool) or not isinstance(num_cpus, (int, np.integer)) or num_cpus < 0:
+    if not is_integer(num_cpus) or num_cpus < 0:
         raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}.")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+    if seed is not None and not is_integer(seed):
         raise ValueError(f"seed must be None or an integer, got {seed!r}.")
     n_envs, num_cpus = int(n_envs), int(num_cpus)
     if isinstance(env, str):
