@@ -4,7 +4,8 @@ Every gradient step of COVDN / COMIX finds the target's greedy actions by CEM (6
 the target Q-network on 64 x 2 candidates for every agent of every sample of the batch), and acting does the same for
 the rollout's observations. ``new`` is :meth:`CEMQPolicy.greedy_scaled_actions
 <sb3_ma3po.covdn.policies.CEMQPolicy.greedy_scaled_actions>` (the observation's part of the first layer once per
-(sample, agent), all candidates of all agents and samples in one product per layer, in reused buffers); ``old`` is
+(sample, agent), the candidates through the network in cache-sized blocks of one agent's, every layer of a block
+before the next block, in reused buffers); ``old`` is
 the computation it replaced, kept as ``CEMQPolicy._greedy_scaled_actions_reference`` (the whole Q-network on the
 observation concatenated to every candidate). Both run on the same model, swapped in for each timing.
 

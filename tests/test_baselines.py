@@ -68,16 +68,21 @@ def cem_model(cls, env_id: str, share_parameters: bool, **policy_kwargs):
     return model, obs
 
 
+@pytest.mark.parametrize("act_dims", [(2, 1), (2, 2)], ids=["padded-actions", "equal-actions"])
+@pytest.mark.parametrize("block_rows", [48, 4096], ids=["blocks-of-3-problems", "one-block"])  # 28 = 9 x 3 + 1
 @pytest.mark.parametrize("share_parameters", [True, False], ids=["shared", "unshared"])
 @pytest.mark.parametrize(
     "activation_fn", [th.nn.ReLU, th.nn.Tanh, th.nn.ELU], ids=lambda fn: fn.__name__
 )  # in place (ReLU, Tanh) or not
-def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activation_fn):
+def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activation_fn, block_rows, act_dims):
     """The split first layer (observation part once, action part per candidate) computes ``Q^a(z^a, u)`` of the whole
-    network, padded action dimensions (agent_1 has 1 of 2) masked, for per-problem and for shared candidates."""
+    network, padded action dimensions (agent_1 has 1 of 2) masked, for per-problem and for shared candidates, whether
+    the candidates go through the network in one block or in many (the last one shorter), one agent at a time
+    (unshared parameters or padded actions) or all agents' problems together (shared, equal actions: blocks then
+    straddle agents, 56 problems in blocks of 3)."""
     from sb3_ma3po.covdn.policies import CandidateScorer, Workspace
 
-    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, obs_dims=(3, 5), act_dims=(2, 1))
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, obs_dims=(3, 5), act_dims=act_dims)
     policy = small(COMIX, env, share_parameters=share_parameters, policy_kwargs={"activation_fn": activation_fn}).policy
     th.manual_seed(0)
     for net in (policy.q_net, policy.q_net_target):
@@ -88,7 +93,7 @@ def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activati
     for target in (False, True):
         q_net = policy.q_net_target if target else policy.q_net
         with th.no_grad():
-            scorer = CandidateScorer(q_net, obs, policy.action_mask, Workspace())
+            scorer = CandidateScorer(q_net, obs, policy.action_mask, Workspace(), block_rows=block_rows)
             assert scorer.problem_shape == (2, 28, 2)
             per_problem = scorer(candidates).clone()
             shared = scorer(candidates[0, 0]).clone()  # (n_samples, act_dim) for every agent and observation
@@ -100,11 +105,12 @@ def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activati
         th.testing.assert_close(per_problem, expected, rtol=1e-5, atol=1e-5)
         th.testing.assert_close(shared, expected_shared, rtol=1e-5, atol=1e-5)
         assert per_problem.std() > 0.1  # the values do depend on the candidates
-        # a padded action dimension changes nothing
-        padded = candidates.clone()
-        padded[1, ..., 1] = 5.0
-        with th.no_grad():
-            th.testing.assert_close(scorer(padded)[1], per_problem[1])
+        assert len(scorer.groups) == (1 if share_parameters and act_dims == (2, 2) else 2)
+        if act_dims == (2, 1):  # a padded action dimension changes nothing
+            padded = candidates.clone()
+            padded[1, ..., 1] = 5.0
+            with th.no_grad():
+                th.testing.assert_close(scorer(padded)[1], per_problem[1])
 
 
 @pytest.mark.parametrize("share_parameters", [True, False], ids=["shared", "unshared"])

@@ -142,22 +142,28 @@ class CandidateScorer:
 
     ``Q^a(z, u)``'s first layer is linear in the concatenation ``[z; u]``: ``W [z; u] + b = (W_z z + b) + W_u u``.
     The observation part ``W_z z + b`` (with the agent bias of shared parameters) is computed once per
-    (observation, agent); the candidates' part ``W_u u`` for all candidates of all agents and observations in one
-    batched product, and every further layer is one product over all of them, written into the ``workspace``'s
-    two alternating buffers, activations in place: no observation is copied per candidate, nothing loops over
-    agents or samples, and nothing large is allocated. The action mask (padded action dimensions) is folded into
-    ``W_u``. Inference only (``out=`` products: call under ``torch.no_grad()``).
+    (observation, agent), the candidates' part ``W_u u`` per candidate; the action mask (padded action dimensions)
+    is folded into ``W_u``. No observation is copied per candidate and nothing loops over samples.
 
-    Problems are laid out agent-major, ``(n_agents, n_obs, ...)``, so that the per-agent weights of unshared
-    parameters apply as one ``bmm`` over agents.
+    The candidates go through the network in blocks of about ``block_rows`` candidates (of all agents when they share
+    the whole network, else of one agent), every layer of a block before the next block starts, in two reused
+    buffers of the ``workspace``: a block's activations (``block_rows x hidden`` floats, 1 MB at 4096 x 64) stay in
+    the core's cache from one layer to the next. Scoring every candidate of the batch layer by layer instead streams
+    each layer's activations (39 MB a layer at batch 800 on Hopper) through main memory several times (bias,
+    product, activation): the CEM took twice as long at batch 800 (``scripts/bench_cem.py``). Problems are laid out
+    agent-major, ``(n_agents, n_obs, ...)``, and weights ``(in, out)`` contiguous once per scorer, the layout the
+    products are fastest with. Inference only (``out=`` products: call under ``torch.no_grad()``).
 
     :param q_net: the per-agent Q-network on ``[z; u]``, output size 1 (its first module the first linear layer)
     :param obs: ``(..., n_agents, obs_dim)`` observations
     :param action_mask: ``(n_agents, act_dim)``: 1 for an agent's own action dimensions, 0 for padded ones
     :param workspace: scratch buffers; the scores returned are valid until the next call
+    :param block_rows: candidates per block (on one core, 2048-4096 were best at batch 800; at 100 level with one block)
     """
 
-    def __init__(self, q_net: AgentMLP, obs: th.Tensor, action_mask: th.Tensor, workspace: Workspace):
+    def __init__(
+        self, q_net: AgentMLP, obs: th.Tensor, action_mask: th.Tensor, workspace: Workspace, block_rows: int = 4096
+    ):
         first, *rest = q_net.net
         if not isinstance(first, AgentLinear):
             raise TypeError(f"The Q-network's first module must be an AgentLinear, got {type(first).__name__}.")
@@ -175,7 +181,24 @@ class CandidateScorer:
             self.obs_part = th.baddbmm(first.bias.unsqueeze(1), obs, first.weight[:, :obs_dim])
             action_weight = first.weight[:, obs_dim:]
         self.action_weight = action_weight * action_mask.unsqueeze(-1)  # (n_agents, act_dim, hidden)
-        self.rest, self.workspace = rest, workspace
+        # Agents whose whole network is the same (shared parameters, the same action mask) are one group, their
+        # problems scored together; otherwise every agent is a group of its own. Per group: its agents (a slice of
+        # the agent-major layout), and every later layer as (weight (in, out) contiguous, bias) or an activation.
+        same = first.share_parameters and bool((action_mask == action_mask[0]).all())
+        self.groups = [slice(0, n_agents)] if same else [slice(agent, agent + 1) for agent in range(n_agents)]
+        self.layers: list[list[tuple[th.Tensor, th.Tensor] | nn.Module]] = [[] for _ in self.groups]
+        for module in rest:
+            if isinstance(module, AgentLinear) and module.share_parameters:
+                weight = module.weight.t().contiguous()
+                for layers in self.layers:
+                    layers.append((weight, module.bias))
+            elif isinstance(module, AgentLinear):
+                for layers, group in zip(self.layers, self.groups):
+                    layers.append((module.weight[group.start], module.bias[group.start]))
+            else:
+                for layers in self.layers:
+                    layers.append(module)
+        self.workspace, self.block_rows = workspace, block_rows
 
     def __call__(self, candidates: th.Tensor) -> th.Tensor:
         """``Q^a`` of every candidate, ``(n_agents, n_obs, n_samples)``.
@@ -185,31 +208,43 @@ class CandidateScorer:
         :return: ``(n_agents, n_obs, n_samples)`` scores, a view of the workspace
         """
         n_agents, n_obs, act_dim = self.problem_shape
-        n_samples = candidates.shape[-2]
-        rows = n_obs * n_samples
-        x = self.workspace.get(0, (n_agents, rows, self.obs_part.shape[-1]), candidates)
-        if candidates.dim() == 2:  # W_u u once per agent and candidate, added to every observation's part
+        n_samples, hidden = candidates.shape[-2], self.obs_part.shape[-1]
+        scores = self.workspace.get(2, (n_agents, n_obs, n_samples), candidates)
+        shared = candidates.dim() == 2
+        if shared:  # W_u u once per agent and candidate, added to every observation's part
             action_part = th.matmul(candidates, self.action_weight)  # (n_agents, n_samples, hidden)
-            th.add(self.obs_part.unsqueeze(2), action_part.unsqueeze(1), out=x.view(n_agents, n_obs, n_samples, -1))
-        else:
-            th.bmm(candidates.reshape(n_agents, rows, act_dim), self.action_weight, out=x)
-            x.view(n_agents, n_obs, n_samples, -1).add_(self.obs_part.unsqueeze(2))
-        slot = 1
-        for module in self.rest:
-            if isinstance(module, AgentLinear):
-                y = self.workspace.get(slot, (n_agents, rows, module.bias.shape[-1]), x)
-                if module.share_parameters:
-                    th.addmm(module.bias, x.view(-1, x.shape[-1]), module.weight.t(), out=y.view(-1, y.shape[-1]))
+        per_block = max(1, self.block_rows // n_samples)  # problems (agent, observation) per block
+        for group, layers in zip(self.groups, self.layers):
+            agent = group.start  # the group's first layer's action weight and shared action part are its first's
+            obs_parts = self.obs_part[group].reshape(-1, hidden)  # (problems, hidden)
+            group_scores = scores[group].view(-1, n_samples)
+            if not shared:
+                group_candidates = candidates[group].reshape(-1, n_samples, act_dim)
+            for start in range(0, len(obs_parts), per_block):
+                stop = min(start + per_block, len(obs_parts))
+                rows = (stop - start) * n_samples
+                x = self.workspace.get(0, (rows, hidden), candidates)
+                obs_part = obs_parts[start:stop].unsqueeze(1)  # (block problems, 1, hidden)
+                if shared:
+                    th.add(obs_part, action_part[agent], out=x.view(stop - start, n_samples, hidden))
                 else:
-                    th.baddbmm(module.bias.unsqueeze(1), x, module.weight, out=y)
-                x, slot = y, 1 - slot
-            elif isinstance(module, nn.ReLU):
-                x = x.relu_()
-            elif isinstance(module, nn.Tanh):
-                x = x.tanh_()
-            else:
-                x = module(x)
-        return x.view(n_agents, n_obs, n_samples)
+                    x.view(stop - start, n_samples, hidden).copy_(obs_part)
+                    x.addmm_(group_candidates[start:stop].reshape(rows, act_dim), self.action_weight[agent])
+                slot = 1
+                for layer in layers:
+                    if isinstance(layer, tuple):
+                        weight, bias = layer
+                        y = self.workspace.get(slot, (rows, weight.shape[1]), x)
+                        th.addmm(bias, x, weight, out=y)
+                        x, slot = y, 1 - slot
+                    elif isinstance(layer, nn.ReLU):
+                        x = x.relu_()
+                    elif isinstance(layer, nn.Tanh):
+                        x = x.tanh_()
+                    else:
+                        x = layer(x)
+                group_scores[start:stop].view(rows, 1).copy_(x)
+        return scores
 
     def unflatten(self, actions: th.Tensor) -> th.Tensor:
         """Back from the agent-major layout: ``(n_agents, n_obs, act_dim)`` → ``(..., n_agents, act_dim)``.
