@@ -161,9 +161,7 @@ class CandidateScorer:
     :param block_rows: candidates per block (on one core, 2048-4096 were best at batch 800; at 100 level with one block)
     """
 
-    def __init__(
-        self, q_net: AgentMLP, obs: th.Tensor, action_mask: th.Tensor, workspace: Workspace, block_rows: int = 4096
-    ):
+    def __init__(self, q_net: AgentMLP, obs: th.Tensor, action_mask: th.Tensor, workspace: Workspace, block_rows: int = 4096):
         first, *rest = q_net.net
         if not isinstance(first, AgentLinear):
             raise TypeError(f"The Q-network's first module must be an AgentLinear, got {type(first).__name__}.")
