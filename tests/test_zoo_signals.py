@@ -55,6 +55,37 @@ def test_a_protected_block_left_by_an_error_drops_the_hold():
             time.sleep(30)
 
 
+def test_once_only_the_first_signal_interrupts():
+    """Under ``once``, signals after the first are recorded and raise nothing, inside or outside protected blocks;
+    without it a second signal interrupts again (the runner's wait for its tasks relies on that)."""
+    with interrupts.handle_termination(once=True):
+        before = len(interrupts.received())
+        with pytest.raises(Interrupted):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(30)
+        os.kill(os.getpid(), signal.SIGINT)  # after the first: ignored
+        with interrupts.protected():
+            os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)
+        assert interrupts.received()[before:] == [signal.SIGTERM, signal.SIGINT, signal.SIGTERM]
+    with interrupts.handle_termination():  # a new block: the default again, every signal interrupts
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            with pytest.raises(Interrupted):
+                os.kill(os.getpid(), signum)
+                time.sleep(30)
+
+
+def test_once_a_signal_deferred_by_a_protected_block_is_the_first():
+    with interrupts.handle_termination(once=True):
+        with pytest.raises(Interrupted) as caught, interrupts.protected():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        assert caught.value.signum == signal.SIGINT
+        os.kill(os.getpid(), signal.SIGTERM)  # the second: ignored
+        time.sleep(0.05)
+    assert interrupts.holds() == 0
+
+
 def wait_for(condition, process: subprocess.Popen, what: str, guard: float = 300.0) -> None:
     """Poll ``condition`` while ``process`` runs (``guard`` seconds at most: a hang guard, not a timing check)."""
     deadline = time.monotonic() + guard
@@ -72,6 +103,7 @@ def episodes_in(path: Path) -> int:
 
 
 def test_sigterm_during_zoo_training_saves_the_run_and_it_continues(tmp_path):
+    """Two SIGTERMs 5 ms apart (before the fix the second one cut the final saves short, in 4 of 4 tries)."""
     run = tmp_path / "logs" / "mappo" / f"{ENV}_1"
     command = [
         sys.executable, "-m", "sb3_ma3po.zoo", "train", "--algo", "mappo", "--env", ENV, "-f", "logs", "-n", "1000000",
@@ -82,6 +114,8 @@ def test_sigterm_during_zoo_training_saves_the_run_and_it_continues(tmp_path):
         try:
             wait_for(lambda: episodes_in(run / MONITOR_FILE) >= 5, process, "5 team episodes")
             process.send_signal(signal.SIGTERM)
+            time.sleep(0.005)
+            process.send_signal(signal.SIGTERM)  # a scheduler's second SIGTERM, during the saves: they still finish
             returncode = process.wait(timeout=300)
         finally:
             if process.poll() is None:

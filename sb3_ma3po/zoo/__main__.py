@@ -4,7 +4,8 @@ train   rl_zoo3's ``train`` (every flag of ``python -m rl_zoo3.train``) on multi
         ``--algo ma3po --env PredatorPrey-3a``, ``-conf zoo_hyperparams/<algo>.yml``,
         ``-tb <log folder>/tensorboard``,
         ``--num-threads 1`` on the CPU. SIGTERM stops it like Ctrl-C (the model, its VecNormalize
-        statistics and the learning curve are saved), then it exits with 143.
+        statistics and the learning curve are saved; signals after the first are ignored until
+        the saves are done), then it exits with 143.
 enjoy   evaluate the team return of a trained model, optionally ``--record`` a video; takes rl_zoo3's
         ``enjoy`` flags (``python -m sb3_ma3po.zoo enjoy --help``).
 """
@@ -108,7 +109,8 @@ def train(argv: list[str]) -> None:
     rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # rl_zoo3.train builds this class by name
     sys.argv = ["python -m sb3_ma3po.zoo train", *argv]
     before = len(interrupts.received())
-    with interrupts.handle_termination():  # SIGTERM is a Ctrl-C: rl_zoo3 stops training and saves
+    # SIGTERM is a Ctrl-C: rl_zoo3 stops training and saves; a second signal does not cut the saves short
+    with interrupts.handle_termination(once=True):
         rl_zoo3.train.train()
     if signal.SIGTERM in interrupts.received()[before:]:
         # Saved, but not finished: say so to whoever sent SIGTERM (a scheduler must not take the run as done).

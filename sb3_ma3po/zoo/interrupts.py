@@ -5,7 +5,10 @@ schedulers and container runtimes send SIGTERM, which Python does not turn into 
 and the run is lost. Inside :func:`handle_termination` both SIGINT and SIGTERM raise :class:`Interrupted`, a
 ``KeyboardInterrupt``, so every ``except KeyboardInterrupt`` that saves (rl_zoo3's ``learn``, the experiment
 runner) saves on either signal. A signal that arrives inside :func:`protected` (a save in progress) waits
-until the block is done, so an interrupt never leaves half a set of files behind.
+until the block is done, so an interrupt never leaves half a set of files behind. Under
+``handle_termination(once=True)`` (the zoo launcher) only the first signal interrupts: later ones, a second Ctrl-C
+or a scheduler's repeated SIGTERM while the final saves run, are recorded (:func:`received`) and change nothing
+(``kill -9`` still ends the process).
 
 Signals reach Python's main thread only: elsewhere both context managers do nothing.
 """
@@ -33,19 +36,29 @@ class _State:
     installed = 0  # nesting depth of handle_termination
     protected = 0  # nesting depth of protected
     pending: int | None = None  # a signal that arrived inside protected, raised when it ends
+    once = False  # only the first signal interrupts (handle_termination(once=True))
+    stopping = False  # under once: the first signal has interrupted
     received: ClassVar[list[int]] = []  # every signal handled, in order
 
 
 _state = _State()
 
 
+def _interrupt(signum: int) -> Interrupted:
+    if _state.once:
+        _state.stopping = True
+    return Interrupted(signum)
+
+
 def _handler(signum: int, frame: Any) -> None:
     _state.received.append(signum)
+    if _state.stopping:
+        return
     if _state.protected > 0:
         if _state.pending is None:
             _state.pending = signum
         return
-    raise Interrupted(signum)
+    raise _interrupt(signum)
 
 
 def _in_main_thread() -> bool:
@@ -53,20 +66,29 @@ def _in_main_thread() -> bool:
 
 
 @contextlib.contextmanager
-def handle_termination() -> Iterator[None]:
+def handle_termination(once: bool = False) -> Iterator[None]:
     """Within the block, SIGINT and SIGTERM raise :class:`Interrupted` (deferred inside :func:`protected`).
 
     The previous handlers come back when the block ends (in a Ray worker: Ray's own SIGTERM handler).
+
+    :param once: only the first signal interrupts; later ones are recorded and ignored, so that the saves after
+        the interrupt run to their end (without it, a second signal interrupts what the first one's handling does,
+        e.g. the experiment runner's wait for its tasks' checkpoints)
     """
     if not _in_main_thread():
         yield
         return
     previous = {signum: signal.signal(signum, _handler) for signum in HANDLED}
+    outer = (_state.once, _state.stopping)
     _state.installed += 1
+    _state.once, _state.stopping = once, False
     try:
         yield
     finally:
         _state.installed -= 1
+        _state.once, _state.stopping = outer
+        if _state.installed == 0:
+            _state.pending = None
         for signum, handler in previous.items():
             signal.signal(signum, handler)
 
@@ -84,7 +106,7 @@ def release() -> None:
     _state.protected -= 1
     if _state.protected == 0 and _state.pending is not None:
         signum, _state.pending = _state.pending, None
-        raise Interrupted(signum)
+        raise _interrupt(signum)
 
 
 def holds() -> int:
