@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import torch as th
@@ -258,6 +260,46 @@ def test_a_replay_buffer_of_another_team_is_refused_and_the_current_one_kept(tmp
     other = small(COMIX, make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=1))
     other.load_replay_buffer(tmp_path / "predator_prey.pkl")
     np.testing.assert_array_equal(other.replay_buffer.observations, source.replay_buffer.observations)
+
+
+def test_a_failed_replay_buffer_save_keeps_the_previous_file(tmp_path, predator_prey, monkeypatch):
+    """SB3's save truncated the previous file (an interrupt mid-pickle left 7 bytes of an 800 KB buffer)."""
+    model = small(MADDPG, predator_prey)
+    model.learn(16)
+    path = tmp_path / "buffer.pkl"
+    model.save_replay_buffer(path)
+    before = path.read_bytes()
+    model.learn(16, reset_num_timesteps=False)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(pickle, "dump", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            model.save_replay_buffer(path)
+    model.replay_buffer.unpicklable = lambda: None  # a pickling error half-way through the buffer
+    with pytest.raises((pickle.PicklingError, AttributeError)):
+        model.save_replay_buffer(path)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["buffer.pkl"]
+    del model.replay_buffer.unpicklable
+    model.save_replay_buffer(tmp_path / "no_suffix")  # SB3's default suffix
+    with open(tmp_path / "no_suffix.pkl", "rb") as file:
+        assert pickle.load(file).size() == 32
+
+
+def test_a_failed_replay_buffer_load_keeps_the_current_buffer(tmp_path, predator_prey):
+    """A pickle that is not a replay buffer failed SB3's assert after replacing the model's buffer with it."""
+    model = small(MADDPG, predator_prey)
+    model.learn(16)
+    before = model.replay_buffer
+    with open(tmp_path / "not_a_buffer.pkl", "wb") as file:
+        pickle.dump({"observations": None}, file)
+    with pytest.raises(AssertionError):
+        model.load_replay_buffer(tmp_path / "not_a_buffer.pkl")
+    assert model.replay_buffer is before
+    model.learn(8, reset_num_timesteps=False)  # and it still trains
+    assert model.replay_buffer.size() == 24
 
 
 @pytest.mark.parametrize("cls", BASELINES)

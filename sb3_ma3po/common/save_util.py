@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -9,8 +10,8 @@ import pathlib
 import stat
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterable
-from typing import Any
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, BinaryIO
 
 from stable_baselines3.common.save_util import open_path
 
@@ -28,8 +29,11 @@ def _new_file_mode(path: pathlib.Path) -> int:
         return 0o666 & ~umask
 
 
-def write_atomically(path: str | os.PathLike, content: bytes) -> None:
-    """Put ``content`` into ``path`` with one ``os.replace``: a reader sees the old file or the new one, never a part.
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike) -> Iterator[BinaryIO]:
+    """A binary file to write that becomes ``path`` with one ``os.replace`` when the block ends without an error: a
+    reader sees the old file or the new one, never a part, and a block left by an exception (an interrupt, a
+    failed pickle) leaves the old file as it was and no temporary file behind.
 
     Like a plain write it follows symlinks (the link's target is replaced, the link stays) and keeps the mode of
     an existing file (a new one gets ``0o666`` minus the umask, as ``open`` gives).
@@ -40,7 +44,7 @@ def write_atomically(path: str | os.PathLike, content: bytes) -> None:
     handle, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(handle, "wb") as file:
-            file.write(content)
+            yield file
             file.flush()
             os.fsync(file.fileno())
         os.chmod(tmp_name, mode)
@@ -51,21 +55,28 @@ def write_atomically(path: str | os.PathLike, content: bytes) -> None:
         raise
 
 
-def save_atomically(write: Callable[[io.BytesIO], None], path: str | pathlib.Path | io.BufferedIOBase) -> None:
-    """Run ``write`` into memory, then move the bytes into ``path`` (:func:`write_atomically`).
+def write_atomically(path: str | os.PathLike, content: bytes) -> None:
+    """Put ``content`` into ``path`` atomically (:func:`atomic_file`)."""
+    with atomic_file(path) as file:
+        file.write(content)
 
-    If ``write`` fails, ``path`` keeps what it had. Like SB3, a path without a suffix gets ``.zip``.
-    File objects are written directly.
+
+def save_atomically(
+    write: Callable[[BinaryIO], None], path: str | pathlib.Path | io.BufferedIOBase, suffix: str = "zip"
+) -> None:
+    """Run ``write`` on a temporary file that then replaces ``path`` (:func:`atomic_file`).
+
+    If ``write`` fails, ``path`` keeps what it had. Like SB3, a path without a suffix gets ``suffix`` (``.zip`` for
+    models, ``.pkl`` for replay buffers). File objects are written directly.
     """
     if not isinstance(path, (str, os.PathLike)):
-        write(path)
+        write(path)  # type: ignore[arg-type]
         return
     path = pathlib.Path(path)
     if path.suffix == "":
-        path = path.with_suffix(".zip")
-    buffer = io.BytesIO()
-    write(buffer)
-    write_atomically(path, buffer.getvalue())
+        path = path.with_suffix(f".{suffix}")
+    with atomic_file(path) as file:
+        write(file)
 
 
 def _zip_data(file: io.IOBase) -> dict[str, Any] | None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
+import pickle
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -18,7 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
 from sb3_ma3po.common.off_policy.type_aliases import MultiAgentReplayBufferSamples
-from sb3_ma3po.common.save_util import SaveLoadMixin
+from sb3_ma3po.common.save_util import SaveLoadMixin, save_atomically
 from sb3_ma3po.common.utils import is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
@@ -161,12 +164,25 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         for name in self.aliases:  # e.g. self.actor is self.policy.actor
             setattr(self, name, getattr(self.policy, name))
 
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """SB3's (a pickle; a path without a suffix gets ``.pkl``), written atomically: a save that fails or is
+        interrupted leaves the previous file as it was (SB3's truncates it)."""
+        if self.replay_buffer is None:
+            raise ValueError("There is no replay buffer to save (the model has not been set up with an env).")
+        buffer = self.replay_buffer
+        save_atomically(lambda file: pickle.dump(buffer, file, protocol=pickle.HIGHEST_PROTOCOL), path, suffix="pkl")
+
     def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
         """SB3's, refusing a buffer of another team (agents, observation and action sizes, state size), which
-        would otherwise load and fail at the first gradient step with a numpy shape error; the current buffer
-        stays. A buffer of the same team from another of the package's algorithms loads (same format)."""
+        would otherwise load and fail at the first gradient step with a numpy shape error, and anything that is not
+        a replay buffer; the current buffer stays whenever loading fails. A buffer of the same team from another of
+        the package's algorithms loads (same format)."""
         current = self.replay_buffer
-        super().load_replay_buffer(path, truncate_last_traj)
+        try:
+            super().load_replay_buffer(path, truncate_last_traj)
+        except BaseException:
+            self.replay_buffer = current
+            raise
         loaded = self.replay_buffer
         expected = (self.n_agents, tuple(self.observation_space.shape), int(self.action_space.shape[0]), self.state_dim)
         found = None
