@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=ALGOS)
     parser.add_argument("--envs", nargs="+", default=["PredatorPrey-3a", "MaMuJoCo-Hopper-3x1"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--seeds", nargs="+", type=at_least(0), default=[0, 1, 2])
     parser.add_argument("--n-timesteps", type=positive, default=None, help="joint env steps per run (default: the YAML's)")
     parser.add_argument("--checkpoint-freq", type=positive, default=50_000, help="joint env steps between checkpoints")
     parser.add_argument(

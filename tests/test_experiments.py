@@ -203,6 +203,10 @@ def test_env_specs_give_env_variants_their_own_runs(tmp_path):
     assert parse_env_spec("MaMuJoCo-Hopper-3x1:reward_delay=20,observe_state=True") == (
         "MaMuJoCo-Hopper-3x1", {"reward_delay": 20, "observe_state": True}
     )  # fmt: skip
+    # a command line's lowercase false was kept as the string "false", which trained with the state observed
+    assert parse_env_spec("PredatorPrey-3a:observe_state=false,a=TRUE,b=text") == (
+        "PredatorPrey-3a", {"observe_state": False, "a": True, "b": "text"}
+    )  # fmt: skip
     small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
     for env in ("PredatorPrey-3a", "PredatorPrey-3a:reward_delay=5"):
         train_run(RunSpec("mappo", env, 0, n_timesteps=100, overrides=small), str(tmp_path))

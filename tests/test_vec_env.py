@@ -401,10 +401,18 @@ def test_bad_n_envs(n_envs):
         make_ma_vec_env("PredatorPrey-3a", n_envs=n_envs)
 
 
-@pytest.mark.parametrize("seed", ["a", 1.5, True])
+@pytest.mark.parametrize("seed", ["a", 1.5, True, -1, 2**32])
 def test_bad_seed(seed):
-    with pytest.raises(ValueError, match=f"seed must be None or an integer, got {seed!r}"):
+    """A negative seed failed at the first reset with gymnasium's message, which does not name the argument."""
+    with pytest.raises(ValueError, match=rf"seed must be None or an integer from 0 to 2\*\*32 - n_envs .*got {seed!r}"):
         make_ma_vec_env("PredatorPrey-3a", seed=seed)
+
+
+@pytest.mark.parametrize("value", ["False", "no", 0, None])
+def test_observe_state_must_be_a_bool(value):
+    """``observe_state="False"`` turned the state observation on (a non-empty string is true)."""
+    with pytest.raises(ValueError, match=f"observe_state must be True or False, got {value!r}"):
+        make_ma_vec_env("PredatorPrey-3a", observe_state=value)
 
 
 def test_bad_env_argument():

@@ -55,6 +55,7 @@ import numpy as np
 
 from sb3_ma3po.algorithms import ALGORITHMS, get_algorithm
 from sb3_ma3po.common.save_util import write_atomically
+from sb3_ma3po.common.utils import is_integer
 from sb3_ma3po.zoo import interrupts
 
 ALGOS = tuple(ALGORITHMS)  # the package's registry, variants included
@@ -76,13 +77,17 @@ CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpo
 
 def parse_env_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"MaMuJoCo-Hopper-3x1:reward_delay=20,observe_state=True"`` → the env id and the env keyword arguments
-    (values read as Python literals where they are ones), for grids over env variants."""
+    (values read as Python literals where they are ones, ``true`` / ``false`` in any case as booleans, else kept
+    as strings), for grids over env variants."""
     env_id, _, options = spec.partition(":")
     kwargs: dict[str, Any] = {}
     for option in filter(None, options.split(",")):
         key, sep, value = option.partition("=")
         if not sep or not key:
             raise ValueError(f"Env spec {spec!r}: options are key=value, separated by commas; got {option!r}.")
+        if value.lower() in ("true", "false"):  # a command line's false would otherwise be the string, which is true
+            kwargs[key] = value.lower() == "true"
+            continue
         try:
             kwargs[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
@@ -762,6 +767,9 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
             )
     for env_spec in env_ids:
         check_env_id(parse_env_spec(env_spec)[0])  # a malformed spec or an unknown id fails before anything runs
+    bad_seeds = [seed for seed in seeds if not is_integer(seed) or seed < 0]
+    if bad_seeds:  # gymnasium's refusal came from inside every task, after Ray started
+        raise ValueError(f"seeds must be integers >= 0, got {bad_seeds}.")
     specs: dict[str, RunSpec] = {}  # by run folder: a value given twice (--seeds 5 5) is one run, not two tasks on one folder
     for env_id in env_ids:
         for algo in algos:

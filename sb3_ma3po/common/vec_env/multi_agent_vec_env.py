@@ -12,7 +12,7 @@ from pettingzoo.utils.env import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
 
-from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.utils import check_bool, is_integer
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
@@ -278,8 +278,9 @@ def make_ma_vec_env(
         raise ValueError(f"n_envs must be a positive integer (the number of env copies), got {n_envs!r}.")
     if not is_integer(num_cpus) or num_cpus < 0:
         raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}.")
-    if seed is not None and not is_integer(seed):
-        raise ValueError(f"seed must be None or an integer, got {seed!r}.")
+    if seed is not None and (not is_integer(seed) or not 0 <= seed <= 2**32 - n_envs):
+        raise ValueError(f"seed must be None or an integer from 0 to 2**32 - n_envs (copy c gets seed + c), got {seed!r}.")
+    observe_state = check_bool("observe_state", observe_state)
     n_envs, num_cpus = int(n_envs), int(num_cpus)
     if isinstance(env, str):
         env_id: str | None = env
