@@ -313,11 +313,43 @@ def test_a_failed_replay_buffer_load_keeps_the_current_buffer(tmp_path, predator
         ({"buffer_size": 0}, r"buffer_size must be an integer >= 1, got 0"),
         ({"learning_starts": -1}, r"learning_starts must be an integer >= 0, got -1"),
         ({"policy_kwargs": {"net_arch": {"pi": [64], "qf": [64]}}}, r"net_arch of \w+Policy: expected a list"),
+        ({"batch_size": 16.5}, r"batch_size must be an integer >= 1, got 16.5"),
+        ({"tau": 2}, r"tau must be a finite number in \(0, 1\], got 2"),
+        ({"tau": -1}, r"tau must be a finite number in \(0, 1\]"),
+        ({"gamma": 1.5}, r"gamma must be a finite number in \[0, 1\]"),
+        ({"exploration_noise": float("nan")}, r"exploration_noise must be a finite number >= 0, got nan"),  # was: off
+        ({"exploration_noise": "0.1"}, r"exploration_noise must be a finite number >= 0, got '0.1'"),
+        ({"max_grad_norm": -1}, r"max_grad_norm must be a number > 0"),
+        ({"gradient_steps": -2}, r"gradient_steps must be an integer >= 0, or -1"),
+        ({"share_parameters": "no"}, r"share_parameters must be True or False, got 'no'"),
     ],
 )
 def test_bad_sizes_and_net_arch_are_rejected_naming_the_argument(cls, kwargs, message, predator_prey):
     with pytest.raises(ValueError, match=message):
         cls("MlpPolicy", predator_prey, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"cem_samples": 0}, r"cem_samples must be a positive integer, got 0"),
+        ({"cem_iterations": 1.5}, r"cem_iterations must be a positive integer"),
+        ({"cem_elites": 65}, r"cem_elites must be an integer from 1 to cem_samples \(64\), got 65"),
+    ],
+)
+def test_bad_cem_sizes_are_rejected_naming_them(kwargs, message, predator_prey):
+    with pytest.raises(ValueError, match=message):
+        COVDN("MlpPolicy", predator_prey, policy_kwargs=kwargs)
+
+
+def test_off_policy_load_overrides_are_checked(tmp_path, predator_prey):
+    small(MADDPG, predator_prey).save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="train_freq must be"):
+        MADDPG.load(tmp_path / "model.zip", env=predator_prey, train_freq=0)
+    with pytest.raises(ValueError, match="tau must be"):
+        MADDPG.load(tmp_path / "model.zip", env=predator_prey, custom_objects={"tau": 5.0})
+    loaded = MADDPG.load(tmp_path / "model.zip", env=predator_prey)  # the saved TrainFreq (an enum unit) passes
+    loaded.learn(8)
 
 
 @pytest.mark.parametrize("cls", BASELINES)

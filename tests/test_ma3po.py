@@ -13,7 +13,7 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from torch.func import functional_call
 
-from sb3_ma3po import MA3PO, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
+from sb3_ma3po import IPPO, MA3PO, MADDPG, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 from sb3_ma3po.mappo.mappo import clipped_surrogate
@@ -588,6 +588,10 @@ def test_predict_per_agent_dict_for_decentralised_execution():
         model.predict(wrong)
     with pytest.raises(ValueError, match="missing \\['agent_0'\\]"):
         model.predict({"agent_1": observations["agent_1"]})
+    with pytest.raises(
+        ValueError, match=r"agents the team does not have: \['agent_9'\]; its agents: \['agent_0', 'agent_1'\]"
+    ):
+        model.predict({**observations, "agent_9": observations["agent_1"]})
 
 
 def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
@@ -603,6 +607,20 @@ def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
     assert eval_callback.last_mean_reward == 10.0
     assert sorted(os.listdir(tmp_path / "ckpt")) == ["team_16_steps.zip", "team_32_steps.zip"]  # joint steps
     assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
+
+
+def test_eval_callback_and_evaluate_policy_check_their_arguments_before_training(predator_prey, hopper):
+    """Another team's eval env failed at the first evaluation (SB3's 'Unexpected observation shape', hours into a
+    run); n_eval_episodes=0 evaluated to (nan, nan)."""
+    model = MAPPO("MlpPolicy", predator_prey, n_steps=8, batch_size=8, device="cpu")
+    with pytest.raises(ValueError, match=r"EvalCallback's eval_env: The env does not fit this model"):
+        model.learn(16, callback=EvalCallback(hopper, eval_freq=4))
+    assert model.num_timesteps == 0  # refused before any step
+    with pytest.raises(ValueError, match="n_eval_episodes must be a positive integer, got 0"):
+        model.learn(16, callback=EvalCallback(make_ma_vec_env("PredatorPrey-3a"), n_eval_episodes=0))
+    for bad in (0, -1, 2.5, "3"):
+        with pytest.raises(ValueError, match=f"n_eval_episodes must be a positive integer, got {bad!r}"):
+            evaluate_policy(model, predator_prey, n_eval_episodes=bad)
 
 
 def test_vec_normalize(predator_prey):
@@ -651,9 +669,75 @@ def test_bad_arguments():
     for name, value in (("n_steps", 0), ("n_epochs", 0), ("n_epochs", 2.5)):
         with pytest.raises(ValueError, match=f"{name} must be a positive integer, got {value}"):
             MAPPO("MlpPolicy", env, batch_size=2, **{name: value})
-    for value in (-1, float("nan"), "0.1"):
-        with pytest.raises(ValueError, match=r"intrinsic_coef \(lambda\) must be a number >= 0"):
+    for value in (-1, float("nan"), "0.1", float("inf")):
+        with pytest.raises(ValueError, match=r"intrinsic_coef \(lambda\) must be a finite number >= 0"):
             MA3PO("MlpPolicy", env, intrinsic_coef=value)
+
+
+# Arguments SB3's PPO takes and then fails on obscurely (a TypeError deep in the buffer, a torch index error) or trains
+# on silently although they make no sense; strings for flags, which read as true.
+BAD_ARGUMENTS = [
+    ({"gamma": 1.5}, r"gamma must be a finite number in \[0, 1\], got 1.5"),
+    ({"gamma": "0.99"}, r"gamma must be a finite number in \[0, 1\], got '0.99'"),
+    ({"gae_lambda": -1}, r"gae_lambda must be a finite number in \[0, 1\]"),
+    ({"clip_range": 0}, r"clip_range must be a finite number > 0 or a schedule"),
+    ({"clip_range": float("nan")}, r"clip_range must be a finite number > 0"),
+    ({"clip_range_vf": -0.1}, r"clip_range_vf must be a finite number > 0 or a schedule \(a callable\) or None"),
+    ({"ent_coef": "x"}, r"ent_coef must be a finite number"),
+    ({"vf_coef": -1}, r"vf_coef must be a finite number >= 0"),
+    ({"max_grad_norm": -1}, r"max_grad_norm must be a number > 0"),
+    ({"target_kl": -1}, r"target_kl must be a finite number > 0 or None"),
+    ({"stats_window_size": 0}, r"stats_window_size must be a positive integer"),
+    ({"batch_size": 16.5}, r"batch_size must be an integer >= 2, got 16.5"),
+    ({"batch_size": "16"}, r"batch_size must be an integer >= 2, got '16'"),
+    ({"share_parameters": "False"}, r"share_parameters must be True or False, got 'False'"),
+    ({"normalize_advantage": "no"}, r"normalize_advantage must be True or False"),
+    ({"policy_kwargs": {"normalize_value": "yes"}}, r"normalize_value must be True or False"),
+    ({"policy_kwargs": {"layer_norm": 1}}, r"layer_norm must be True or False"),
+    ({"policy_kwargs": {"net_arch": "64"}}, r"net_arch of \w+: expected a list of positive hidden layer sizes"),
+    ({"policy_kwargs": {"net_arch": {"pi": "x"}}}, r"net_arch of \w+: expected a list"),
+    ({"policy_kwargs": {"log_std_init": float("nan")}}, r"log_std_init must be a finite number"),
+]
+MA3PO_BAD_ARGUMENTS = [
+    ({"intrinsic_lr": -1e-3}, r"intrinsic_lr must be a finite number > 0 or a schedule"),
+    ({"meta_unroll_steps": 2.0}, r"meta_unroll_steps must be a positive integer"),
+    ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), BAD_ARGUMENTS + [(k, m) for k, m in MA3PO_BAD_ARGUMENTS])
+def test_bad_on_policy_arguments_are_refused_naming_them(kwargs, message, predator_prey):
+    cls = MA3PO if any(kwargs == bad for bad, _ in MA3PO_BAD_ARGUMENTS) else MAPPO
+    with pytest.raises(ValueError, match=message):
+        cls("MlpPolicy", predator_prey, n_steps=8, batch_size=kwargs.pop("batch_size", 8), **kwargs)
+
+
+def test_numpy_scalars_are_accepted_as_arguments(predator_prey):
+    """They were refused as 'must be a number' (``isinstance(value, float)``)."""
+    model = MA3PO(
+        "MlpPolicy", predator_prey, n_steps=np.int64(8), batch_size=np.int64(8), intrinsic_coef=np.float32(0.1),
+        meta_unroll_steps=np.int64(4), gamma=np.float64(0.99), share_parameters=np.bool_(True),
+    )  # fmt: skip
+    model.learn(16)
+    assert model.num_timesteps == 16
+
+
+def test_load_overrides_are_checked_like_the_constructors(tmp_path, predator_prey):
+    """``load(..., n_steps=0)`` loaded and then failed in ``learn`` with an UnboundLocalError; ``n_epochs=0`` with
+    a torch stack error; a batch larger than the rollout trained silently."""
+    MAPPO("MlpPolicy", predator_prey, n_steps=8, batch_size=8).save(tmp_path / "model.zip")
+    for overrides, message in (
+        ({"n_steps": 0}, "n_steps must be a positive integer"),
+        ({"n_epochs": 0}, "n_epochs must be a positive integer"),
+        ({"batch_size": 10**6}, "batch_size=1000000 is larger than the rollout"),
+        ({"clip_range": -1.0}, "clip_range must be a finite number > 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            MAPPO.load(tmp_path / "model.zip", env=predator_prey, **overrides)
+        with pytest.raises(ValueError, match=message):
+            MAPPO.load(tmp_path / "model.zip", env=predator_prey, custom_objects=overrides)
+    loaded = MAPPO.load(tmp_path / "model.zip", env=predator_prey, n_epochs=2)  # a valid one still loads
+    assert loaded.n_epochs == 2
 
 
 # --- learning ---------------------------------------------------------------------------------------
@@ -713,6 +797,33 @@ def test_loading_with_the_wrong_class_names_the_saved_one(saver, loader, tmp_pat
     assert type(saver.load(tmp_path / "model")) is saver  # the suffix-less path SB3 accepts
     with open(tmp_path / "model.zip", "rb") as file:  # and a file object
         assert type(saver.load(file)) is saver
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO, IPPO, MADDPG])
+def test_learn_checks_its_arguments(cls, predator_prey, tmp_path):
+    """SB3 returned at once on learn(-5), divided by zero after the first rollout with log_interval=0 and asserted
+    bare without an env."""
+    kwargs = {"learning_starts": 4, "batch_size": 4} if cls is MADDPG else {"n_steps": 8, "batch_size": 8}
+    model = cls("MlpPolicy", predator_prey, device="cpu", **kwargs)
+    with pytest.raises(ValueError, match=r"total_timesteps must be an integer >= 0 .*got -5"):
+        model.learn(-5)
+    with pytest.raises(ValueError, match="log_interval must be a positive integer or None, got 0"):
+        model.learn(16, log_interval=0)
+    model.save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="no env to learn on"):
+        cls.load(tmp_path / "model.zip", device="cpu").learn(16)
+    assert model.learn(0).num_timesteps == 0 and model.learn(16, log_interval=None).num_timesteps >= 16
+
+
+def test_loading_a_stable_baselines3_zip_says_so(tmp_path):
+    """A zip of SB3's own PPO failed in SB3's load with a TypeError on None (the package's check needs its key)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, device="cpu").save(tmp_path / "ppo.zip")
+    for cls in (MAPPO, MA3PO):
+        with pytest.raises(ValueError, match=r"ppo.zip was not saved by sb3_ma3po \(its policy comes from stable_baselines3"):
+            cls.load(tmp_path / "ppo.zip", device="cpu")
 
 
 def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path, predator_prey):

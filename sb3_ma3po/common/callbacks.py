@@ -8,6 +8,7 @@ from collections.abc import Iterator
 from stable_baselines3.common import callbacks as sb3_callbacks
 
 from sb3_ma3po.common import evaluation
+from sb3_ma3po.common.utils import is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 
 
@@ -40,6 +41,14 @@ class EvalCallback(sb3_callbacks.EvalCallback):
 
     def _init_callback(self) -> None:
         find_ma_vec_env(self.eval_env)  # a clear error for a single-agent eval env
+        check_team = getattr(self.model, "_check_team", None)
+        if check_team is not None:  # another team's env failed only at the first evaluation, hours into a run
+            try:
+                check_team(self.eval_env)
+            except ValueError as error:
+                raise ValueError(f"EvalCallback's eval_env: {error}") from None
+        if not is_integer(self.n_eval_episodes) or self.n_eval_episodes < 1:
+            raise ValueError(f"n_eval_episodes must be a positive integer, got {self.n_eval_episodes!r}.")
         super()._init_callback()
 
     def _on_step(self) -> bool:

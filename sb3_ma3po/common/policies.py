@@ -12,6 +12,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
 from sb3_ma3po.common.torch_layers import AgentMLP
+from sb3_ma3po.common.utils import check_bool
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, rows_to_copies
 
 
@@ -66,7 +67,7 @@ class MultiAgentPolicy(BasePolicy):
         self.action_mask_array = (
             np.ones((n_agents, self.act_dim), bool) if action_mask is None else np.asarray(action_mask, bool)
         )
-        self.share_parameters = share_parameters
+        self.share_parameters = check_bool("share_parameters", share_parameters)
         self.net_arch = net_arch
         self.activation_fn = activation_fn
 

@@ -90,21 +90,18 @@ def _zip_data(file: io.IOBase) -> dict[str, Any] | None:
         return None
 
 
-def saved_algorithm_class(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
-    """The class name recorded in a model zip by :class:`SaveLoadMixin` (``None`` for zips saved otherwise)."""
+def _saved_data(path: str | pathlib.Path | io.BufferedIOBase) -> dict[str, Any] | None:
+    """The ``data`` JSON of the model zip at ``path`` (``None`` if it is not one)."""
     if isinstance(path, io.IOBase):  # a file object: read it where it stands, leave it open and rewound
         if not path.seekable():
             return None
         start = path.tell()
         try:
-            data = _zip_data(path)
+            return _zip_data(path)
         finally:
             path.seek(start)
-    else:
-        with open_path(path, "r", verbose=0, suffix="zip") as file:
-            data = _zip_data(file)
-    value = (data or {}).get(ALGORITHM_KEY)
-    return value if isinstance(value, str) else None
+    with open_path(path, "r", verbose=0, suffix="zip") as file:
+        return _zip_data(file)
 
 
 class SaveLoadMixin:
@@ -123,7 +120,16 @@ class SaveLoadMixin:
 
     @classmethod
     def load(cls, path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any) -> Any:
-        saved = saved_algorithm_class(path)
-        if saved is not None and saved != cls.__name__:
+        data = _saved_data(path) or {}
+        saved = data.get(ALGORITHM_KEY)
+        if isinstance(saved, str) and saved != cls.__name__:
             raise ValueError(f"{path} holds a {saved} model, not a {cls.__name__} one: load it with {saved}.load(...).")
+        policy_module = (data.get("policy_class") or {}).get("__module__", "")
+        own_policies = all(p.__module__.startswith("sb3_ma3po.") for p in cls.policy_aliases.values())  # type: ignore[attr-defined]
+        if saved is None and own_policies and policy_module and not policy_module.startswith("sb3_ma3po."):
+            # e.g. stable-baselines3's own PPO: SB3's load then failed on a missing attribute (a TypeError on None)
+            raise ValueError(
+                f"{path} was not saved by sb3_ma3po (its policy comes from {policy_module}): load it with the class "
+                f"that saved it, e.g. stable_baselines3.PPO.load(...)."
+            )
         return super().load(path, *args, **kwargs)  # type: ignore[misc]

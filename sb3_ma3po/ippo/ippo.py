@@ -8,6 +8,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_ma3po.common.save_util import SaveLoadMixin
+from sb3_ma3po.common.utils import check_learn_arguments
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 
 SelfIPPO = TypeVar("SelfIPPO", bound="IPPO")
@@ -32,6 +33,7 @@ class IPPO(SaveLoadMixin, PPO):
         progress_bar: bool = False,
     ) -> SelfIPPO:
         """Train for ``total_timesteps`` joint env steps (``total_timesteps * n_agents`` PPO timesteps)."""
+        check_learn_arguments(self.env, total_timesteps, log_interval)
         n_agents = find_ma_vec_env(self.env).n_agents  # type: ignore[arg-type]
         return super().learn(
             total_timesteps * n_agents, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -12,6 +13,7 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, up
 from torch import nn
 from torch.func import functional_call
 
+from sb3_ma3po.common.utils import check_number, is_integer, is_number
 from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
 from sb3_ma3po.ma3po.meta_gradient import (
     META_GRADIENTS,
@@ -101,23 +103,10 @@ class MA3PO(MAPPO):
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
-        choices = (  # the arguments with a fixed set of values, checked before anything is built
-            ("meta_samples", meta_samples, ("importance", "fresh")),
-            ("meta_gradient", meta_gradient, META_GRADIENTS),
-            ("intrinsic_scale", intrinsic_scale, INTRINSIC_SCALES),
-            ("proxy_critic", proxy_critic, PROXY_CRITICS),
-        )
-        for name, value, allowed in choices:
-            if value not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {value!r}.")
-        if isinstance(meta_unroll_steps, bool) or not isinstance(meta_unroll_steps, int) or meta_unroll_steps < 1:
-            raise ValueError(f"meta_unroll_steps must be a positive integer, got {meta_unroll_steps!r}.")
-        if not isinstance(intrinsic_coef, (int, float)) or isinstance(intrinsic_coef, bool) or not intrinsic_coef >= 0:
-            raise ValueError(f"intrinsic_coef (lambda) must be a number >= 0 (0: MAPPO's updates), got {intrinsic_coef!r}.")
         super().__init__(policy, env, _init_setup_model=False, **kwargs)
         self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
-        for name, value, _ in choices:
-            setattr(self, name, value)
+        self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
+        self.proxy_critic = proxy_critic
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -126,9 +115,29 @@ class MA3PO(MAPPO):
             self._setup_model()
 
     # --- setup ------------------------------------------------------------------------------------
+    def _check_arguments(self) -> None:
+        super()._check_arguments()
+        for name, allowed in (
+            ("meta_samples", ("importance", "fresh")),
+            ("meta_gradient", META_GRADIENTS),
+            ("intrinsic_scale", INTRINSIC_SCALES),
+            ("proxy_critic", PROXY_CRITICS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}.")
+        if not is_integer(self.meta_unroll_steps) or self.meta_unroll_steps < 1:
+            raise ValueError(f"meta_unroll_steps must be a positive integer, got {self.meta_unroll_steps!r}.")
+        self.meta_unroll_steps = int(self.meta_unroll_steps)
+        if not is_number(self.intrinsic_coef) or not 0 <= self.intrinsic_coef < math.inf:
+            raise ValueError(
+                f"intrinsic_coef (lambda) must be a finite number >= 0 (0: MAPPO's updates), got {self.intrinsic_coef!r}."
+            )
+        self.intrinsic_coef = float(self.intrinsic_coef)
+        self.intrinsic_lr = check_number("intrinsic_lr", self.intrinsic_lr, 0, open_low=True, schedule=True)
+
     def _setup_model(self) -> None:
-        self.intrinsic_lr_schedule = FloatSchedule(self.intrinsic_lr)
-        super()._setup_model()
+        super()._setup_model()  # checks the arguments first
+        self.intrinsic_lr_schedule = self.policy.intrinsic_lr_schedule
 
     def _rollout_buffer_kwargs(self) -> dict[str, Any]:
         return {**super()._rollout_buffer_kwargs(), "proxy_critic": self.proxy_critic}
@@ -136,7 +145,7 @@ class MA3PO(MAPPO):
     def _team_policy_kwargs(self) -> dict[str, Any]:
         return {
             **super()._team_policy_kwargs(),
-            "intrinsic_lr_schedule": self.intrinsic_lr_schedule,
+            "intrinsic_lr_schedule": FloatSchedule(self.intrinsic_lr),
             "proxy_critic": self.proxy_critic,
         }
 

@@ -11,6 +11,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_ma3po.common.torch_layers import AgentMLP, RunningNormalizer
+from sb3_ma3po.common.utils import check_number
 from sb3_ma3po.mappo.policies import MAPPOPolicy
 
 
@@ -85,6 +86,7 @@ class MA3POPolicy(MAPPOPolicy):
             raise ValueError(f"proxy_critic must be one of {PROXY_CRITICS}, got {proxy_critic!r}.")
         self.proxy_critic_kind = proxy_critic
         self.intrinsic_lr_schedule = intrinsic_lr_schedule
+        check_number("intrinsic_reward_bound", intrinsic_reward_bound, 0, open_low=True)
         self.intrinsic_reward_bound = intrinsic_reward_bound
         self.intrinsic_optimizer_class = intrinsic_optimizer_class
         self.intrinsic_optimizer_kwargs = intrinsic_optimizer_kwargs or {}

@@ -18,7 +18,7 @@ from torch.nn import functional as F
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.save_util import SaveLoadMixin
-from sb3_ma3po.common.utils import clip_grad_norms_, is_integer
+from sb3_ma3po.common.utils import check_bool, check_learn_arguments, check_number, clip_grad_norms_, is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
@@ -158,28 +158,49 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.target_kl = target_kl
         self.share_parameters = share_parameters
         self._set_team(ma_env)
-        for name, value in (("n_steps", n_steps), ("n_epochs", n_epochs)):  # SB3's PPO fails later, obscurely
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
-        if ma_env is not None:
-            rollout_size = n_steps * ma_env.n_envs
-            if batch_size < 1 or (normalize_advantage and batch_size < 2):
-                raise ValueError(f"batch_size must be at least {2 if normalize_advantage else 1}, got {batch_size}.")
-            if batch_size > rollout_size:
-                raise ValueError(
-                    f"batch_size={batch_size} is larger than the rollout: n_steps * n_envs = {n_steps} * {ma_env.n_envs} "
-                    f"= {rollout_size} joint transitions. Lower batch_size or raise n_steps / n_envs."
-                )
         if _init_setup_model:
             self._setup_model()
 
     # --- setup ------------------------------------------------------------------------------------
+    def _check_arguments(self) -> None:
+        """Raise a ``ValueError`` naming the first argument SB3's PPO would take and then fail on obscurely, or train
+        on silently although it makes no sense. Run by :meth:`_setup_model`, so that what ``load`` overrides
+        (``custom_objects``, keyword arguments) is checked too."""
+        for name, value in (
+            ("n_steps", self.n_steps),
+            ("n_epochs", self.n_epochs),
+            ("stats_window_size", self._stats_window_size),
+        ):
+            if not is_integer(value) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+        least = 2 if self.normalize_advantage else 1
+        if not is_integer(self.batch_size) or self.batch_size < least:
+            raise ValueError(f"batch_size must be an integer >= {least}, got {self.batch_size!r}.")
+        # Python numbers from here on: numpy scalars would turn the float32 arithmetic that uses them into float64
+        self.n_steps, self.n_epochs, self.batch_size = int(self.n_steps), int(self.n_epochs), int(self.batch_size)
+        self._stats_window_size = int(self._stats_window_size)
+        n_copies = self.n_envs // self.n_agents if self.n_envs else None
+        if n_copies and self.batch_size > self.n_steps * n_copies:
+            raise ValueError(
+                f"batch_size={self.batch_size} is larger than the rollout: n_steps * n_envs = {self.n_steps} * {n_copies} "
+                f"= {self.n_steps * n_copies} joint transitions. Lower batch_size or raise n_steps / n_envs."
+            )
+        self.gamma = check_number("gamma", self.gamma, 0, 1)
+        self.gae_lambda = check_number("gae_lambda", self.gae_lambda, 0, 1)
+        self.clip_range = check_number("clip_range", self.clip_range, 0, open_low=True, schedule=True)
+        self.clip_range_vf = check_number("clip_range_vf", self.clip_range_vf, 0, open_low=True, schedule=True, none=True)
+        self.ent_coef = check_number("ent_coef", self.ent_coef)
+        self.vf_coef = check_number("vf_coef", self.vf_coef, 0)
+        self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
+        self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
+        self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
+        self.share_parameters = check_bool("share_parameters", self.share_parameters)
+
     def _setup_model(self) -> None:
+        self._check_arguments()
         self._setup_team_model()
         self.clip_range = FloatSchedule(self.clip_range)
         if self.clip_range_vf is not None:
-            if isinstance(self.clip_range_vf, (float, int)) and self.clip_range_vf <= 0:
-                raise ValueError("clip_range_vf must be positive, pass None to deactivate value clipping.")
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
         buffer_class = self.rollout_buffer_class or self.default_rollout_buffer_class
         self.rollout_buffer = buffer_class(
@@ -449,6 +470,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> SelfMAPPO:
         """Train for ``total_timesteps`` **joint** env steps (one step of one env copy, all agents)."""
+        check_learn_arguments(self.env, total_timesteps, log_interval)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

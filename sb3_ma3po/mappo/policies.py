@@ -13,6 +13,7 @@ from torch import nn
 
 from sb3_ma3po.common.policies import MultiAgentPolicy
 from sb3_ma3po.common.torch_layers import AgentMLP, RunningNormalizer, mlp
+from sb3_ma3po.common.utils import check_bool, check_net_arch, check_number
 
 LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -191,9 +192,15 @@ class MAPPOPolicy(MultiAgentPolicy):
             optimizer_kwargs=optimizer_kwargs,
             **kwargs,
         )
+        check_number("log_std_init", log_std_init)
         self.log_std_init = log_std_init
+        normalize_state, normalize_value = (
+            check_bool("normalize_state", normalize_state),
+            check_bool("normalize_value", normalize_value),
+        )
         self.critic_input, self.normalize_state, self.normalize_value = critic_input, normalize_state, normalize_value
-        self.ortho_init, self.layer_norm = ortho_init, layer_norm
+        self.ortho_init, self.layer_norm = check_bool("ortho_init", ortho_init), check_bool("layer_norm", layer_norm)
+        check_net_arch(net_arch, type(self).__name__, self.networks)
         if isinstance(net_arch, dict):
             unknown = set(net_arch) - set(self.networks)
             if unknown:

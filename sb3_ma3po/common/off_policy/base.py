@@ -14,7 +14,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import polyak_update, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -22,7 +22,7 @@ from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
 from sb3_ma3po.common.off_policy.type_aliases import MultiAgentReplayBufferSamples
 from sb3_ma3po.common.save_util import SaveLoadMixin, save_atomically
-from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.utils import check_bool, check_learn_arguments, check_number, is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 
@@ -37,6 +37,7 @@ def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_
         if not is_integer(value) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
     frequency, unit = train_freq if isinstance(train_freq, tuple) else (train_freq, "step")
+    unit = unit.value if isinstance(unit, TrainFrequencyUnit) else unit  # as _setup_model converts it (and load finds)
     if not is_integer(frequency) or frequency < 1 or unit not in ("step", "episode"):
         raise ValueError(
             f"train_freq must be a positive integer of env steps or a tuple (n >= 1, 'step' | 'episode'), got {train_freq!r}."
@@ -107,7 +108,6 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        _check_sizes(buffer_size, learning_starts, batch_size, train_freq)
         env, ma_env = self._team_env(env, seed)
         super().__init__(
             policy,
@@ -131,8 +131,6 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             sde_support=False,
             supported_action_spaces=(spaces.Box,),
         )
-        if exploration_noise < 0:
-            raise ValueError(f"exploration_noise must be >= 0, got {exploration_noise}.")
         self.exploration_noise = exploration_noise
         self.max_grad_norm = max_grad_norm
         self.share_parameters = share_parameters
@@ -141,7 +139,32 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         if _init_setup_model:
             self._setup_model()
 
+    def _check_arguments(self) -> None:
+        """Raise a ``ValueError`` naming the first argument SB3 would take and then fail on (or loop forever with), or
+        train on silently although it makes no sense (a NaN noise switched exploration off). Run by
+        :meth:`_setup_model`, so that what ``load`` overrides is checked too."""
+        _check_sizes(self.buffer_size, self.learning_starts, self.batch_size, self.train_freq)
+        self.buffer_size, self.learning_starts, self.batch_size = (
+            int(self.buffer_size),
+            int(self.learning_starts),
+            int(self.batch_size),
+        )
+        if not is_integer(self.gradient_steps) or self.gradient_steps < -1:
+            raise ValueError(
+                f"gradient_steps must be an integer >= 0, or -1 (as many as env steps collected), got {self.gradient_steps!r}."
+            )
+        # Python numbers from here on: numpy scalars would turn the float32 arithmetic that uses them into float64
+        self.gradient_steps = int(self.gradient_steps)
+        self.tau = check_number("tau", self.tau, 0, 1, open_low=True)
+        self.gamma = check_number("gamma", self.gamma, 0, 1)
+        self.exploration_noise = check_number("exploration_noise", self.exploration_noise, 0)
+        self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
+        if not is_integer(self._stats_window_size) or self._stats_window_size < 1:
+            raise ValueError(f"stats_window_size must be a positive integer, got {self._stats_window_size!r}.")
+        self.share_parameters = check_bool("share_parameters", self.share_parameters)
+
     def _setup_model(self) -> None:
+        self._check_arguments()
         self._setup_team_model()
         self.replay_buffer = MultiAgentReplayBuffer(
             self.buffer_size,
@@ -306,6 +329,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         progress_bar: bool = False,
     ) -> SelfMultiAgentOffPolicy:
         """Train for ``total_timesteps`` **joint** env steps; ``log_interval`` counts team episodes."""
+        check_learn_arguments(self.env, total_timesteps, log_interval)
         return super().learn(
             total_timesteps, callback, log_interval, tb_log_name or type(self).__name__, reset_num_timesteps, progress_bar
         )

@@ -190,6 +190,11 @@ class AgentPadding:
         missing = set(self.agent_names) - set(observations)
         if missing:
             raise ValueError(f"Need an observation for every agent; missing {sorted(missing)}.")
+        unknown = set(observations) - set(self.agent_names)
+        if unknown:  # a misspelt or another env's agent was ignored silently
+            raise ValueError(
+                f"Observations of agents the team does not have: {sorted(unknown)}; its agents: {list(self.agent_names)}."
+            )
         for name, dim in zip(self.agent_names, self.obs_dims):  # the slow path only: predict on a dict
             shape = np.shape(observations[name])
             if shape != (dim,):
