@@ -179,3 +179,40 @@ def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path)
     assert after[: len(before)] == before
     # The resumed run starts new episodes: 250 steps of each of the 2 copies = 10 episodes each.
     assert len(after) == len(before) + 20 and all(int(e["joint_steps"]) > steps for e in after[len(before) :])
+
+
+HOLD_LOCK = (
+    "import sys, time\n"
+    "from pathlib import Path\n"
+    "from sb3_ma3po.experiments.runner import run_lock\n"
+    "with run_lock(Path(sys.argv[1])):\n"
+    "    print('held', flush=True)\n"
+    "    time.sleep(float(sys.argv[2]))\n"
+    "print('released', flush=True)\n"
+)
+
+
+def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
+    """A kill -9 of the runner left its Ray task training into the folder for seconds, beside a rerun's task: the
+    second waits for the folder's lock, which the kernel releases however its holder ends (here, SIGKILL too)."""
+    from sb3_ma3po.experiments.runner import run_lock
+
+    def holder(seconds: float) -> subprocess.Popen:
+        process = subprocess.Popen(
+            [sys.executable, "-c", HOLD_LOCK, str(tmp_path), str(seconds)], stdout=subprocess.PIPE, text=True
+        )
+        assert process.stdout.readline().strip() == "held"
+        return process
+
+    first = holder(1.0)
+    in_use = r"is in use by another process \(it holds \.run\.lock\) after waiting 0\.2 s"
+    with pytest.raises(RuntimeError, match=in_use), run_lock(tmp_path, timeout=0.2):
+        pass
+    with run_lock(tmp_path, timeout=120):  # a hang guard: the holder lets go after 1 s
+        assert first.stdout.readline().strip() == "released"  # it had to: this block runs only after
+    first.wait(timeout=60)
+    killed = holder(600.0)
+    killed.kill()
+    killed.wait(timeout=60)
+    with run_lock(tmp_path, timeout=120):
+        pass

@@ -455,8 +455,51 @@ def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str
     return manager, hyperparams, saved_hyperparams
 
 
+RUN_LOCK = ".run.lock"
+
+
+@contextlib.contextmanager
+def run_lock(folder: Path, timeout: float = 300.0) -> Any:
+    """Hold the run folder's lock (an exclusive ``flock`` on ``folder/.run.lock``) for the block, waiting up to
+    ``timeout`` seconds for another process to release it.
+
+    Two processes must not train into one folder. That happens when a runner is killed with ``kill -9``: its Ray
+    task goes on training and checkpointing for the seconds Ray takes to notice, and a rerun started meanwhile would
+    resume the same run beside it. The lock makes the rerun's task wait for the orphan's end, then resume from the
+    checkpoint it left. The kernel releases the lock when its holder dies, however it dies. (Across machines the
+    lock holds only on filesystems whose ``flock`` does: local ones, NFSv4.)
+    """
+    import fcntl
+
+    with open(folder / RUN_LOCK, "a") as handle:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(
+                        f"The run folder {folder} is in use by another process (it holds {RUN_LOCK}) after waiting "
+                        f"{timeout:g} s: is another grid training this run?"
+                    ) from None
+                time.sleep(0.2)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
-    """Train (or resume, or skip) one run; returns its ``done.json`` content and how it went."""
+    """Train (or resume, or skip) one run, holding its folder's lock (:func:`run_lock`); returns its ``done.json``
+    content and how it went."""
+    folder = Path(results) / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    with run_lock(folder):
+        return _train_run(spec, results)
+
+
+def _train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
 
