@@ -76,6 +76,13 @@ def test_enjoy_evaluates_the_team_and_records_a_video(trained):
         enjoy([*common, "--load-checkpoint", "1500"])
     with pytest.raises(SystemExit, match=r"--exp-id 5: no run folder .*PredatorPrey-3a_5"):
         enjoy([*common, "--exp-id", "5"])
+    # a run that failed after rl_zoo3 made its folder: the latest folder is empty; enjoy says so and which have models
+    (trained / "ma3po" / "PredatorPrey-3a_2").mkdir()
+    try:
+        with pytest.raises(SystemExit, match=r"latest run folder .*PredatorPrey-3a_2 holds no model .*--exp-id: 1"):
+            enjoy(common)
+    finally:  # the fixture's folder is shared with other tests
+        (trained / "ma3po" / "PredatorPrey-3a_2").rmdir()
 
 
 def test_default_arguments():

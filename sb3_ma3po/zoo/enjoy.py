@@ -159,6 +159,11 @@ def run_steps(model: Any, env: VecEnv, n_timesteps: int, deterministic: bool) ->
     return returns, lengths
 
 
+def _has_model(folder: str) -> bool:
+    """Whether a run folder holds any model zip (final, best or checkpoint)."""
+    return os.path.isdir(folder) and any(name.endswith(".zip") for name in os.listdir(folder))
+
+
 def _check_run(args: argparse.Namespace, env_name: EnvironmentName) -> None:
     """The run folder ``--exp-id`` names, and with ``--load-checkpoint`` that checkpoint, exist; else fail naming the
     flag and what is there (rl_zoo3 asserts, or says only that no model was found)."""
@@ -169,6 +174,14 @@ def _check_run(args: argparse.Namespace, env_name: EnvironmentName) -> None:
     if not os.path.isdir(log_path):
         raise SystemExit(
             f"-f {args.folder} --algo {args.algo} --env {env_name} --exp-id {args.exp_id}: no run folder {log_path}"
+        )
+    if args.exp_id == 0 and exp_id > 0 and not _has_model(log_path):  # rl_zoo3 makes the folder before training
+        algo_folder = os.path.join(args.folder, args.algo)
+        earlier = [i for i in range(exp_id - 1, 0, -1) if _has_model(os.path.join(algo_folder, f"{env_name}_{i}"))]
+        raise SystemExit(
+            f"-f {args.folder} --algo {args.algo} --env {env_name}: the latest run folder {log_path} holds no model (a "
+            f"run that failed before saving?); "
+            + (f"pick one that does with --exp-id: {', '.join(map(str, earlier))}" if earlier else "no earlier run has one")
         )
     if args.load_checkpoint is not None and not os.path.isfile(
         os.path.join(log_path, f"rl_model_{args.load_checkpoint}_steps.zip")
