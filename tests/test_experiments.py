@@ -157,6 +157,57 @@ def test_compare_agrees_with_scipys_welch_test_and_mann_whitney_u():
         compare(np.array([1.0]), np.array([1.0, 2.0]))
 
 
+def test_undefined_statistics_are_nan_not_results():
+    """A NaN evaluation gave p = 0.00 and a ±0 interval; two groups without variance p = 0 (Welch is undefined);
+    one seed a zero-width interval in summary.csv."""
+    from sb3_ma3po.experiments.plots import compare, iqm_with_ci, mean_and_ci
+
+    assert all(np.isnan(v) for v in compare(np.array([1.0, np.nan, 2.0]), np.array([1.5, 2.5, 3.0])).values())
+    flat = compare(np.array([1.0, 1.0]), np.array([2.0, 2.0]))
+    assert flat["difference"] == -1.0 and np.isnan(flat["welch_p"]) and np.isnan(flat["difference_ci95"])
+    assert flat["prob_improvement"] == 0.0  # still defined
+    assert np.isnan(mean_and_ci(np.array([3.0]))[1]) and np.isnan(iqm_with_ci(np.array([3.0]))[1])
+
+
+def test_bootstrap_bounds_are_those_of_the_exact_enumeration():
+    """With 2,000 draws the bound of P(A > B) on the delayed Walker2d study read 0.12 where enumerating every
+    resample (5^5 x 5^5) gives 0.08. Here 4 + 4 seeds, every one of the 256 x 256 resamples enumerated: exact
+    bounds [0.0, 0.5]; 2,000 draws gave an upper bound 0.125 away."""
+    import itertools
+
+    from sb3_ma3po.experiments.plots import compare
+
+    a, b = np.array([-2.71, -1.89, -0.17, -0.42]), np.array([0.71, 0.72, 2.62, -0.61])
+    index = np.array(list(itertools.product(range(4), repeat=4)))
+    resampled_a, resampled_b = a[index][:, None, :, None], b[index][None, :, None, :]
+    exact = ((resampled_a > resampled_b) + 0.5 * (resampled_a == resampled_b)).mean(axis=(-2, -1)).ravel()
+    low, high = np.percentile(exact, [2.5, 97.5])
+    result = compare(a, b)
+    assert (low, high) == (0.0, 0.5)
+    assert result["prob_improvement_low"] == pytest.approx(low, abs=0.01)
+    assert result["prob_improvement_high"] == pytest.approx(high, abs=0.01)
+
+
+def test_a_half_written_last_line_and_unfinished_runs(tmp_path):
+    """Plotting a grid while it runs: the runner's half-written last CSV line crashed the read; an unfinished seed
+    entered the tables unflagged (its 'final' return is wherever it stopped)."""
+    from sb3_ma3po.experiments.plots import _read_csv, make_report, markdown_comparisons, markdown_table
+
+    for algo, seed, finished in [("mappo", 0, True), ("mappo", 1, True), ("ma3po", 0, True), ("ma3po", 1, False)]:
+        folder = tmp_path / f"{algo}__PredatorPrey-3a__seed{seed}"
+        folder.mkdir()
+        (folder / "config.json").write_text(json.dumps({"env_id": "PredatorPrey-3a", "algo": algo, "seed": seed}))
+        lines = ["joint_steps,wall_time,return,length"] + [f"{25 * i},{i},{i % 7 + seed},25" for i in range(1, 130)]
+        (folder / "episodes.csv").write_text("\n".join(lines) + ("\n" if finished else "\n3250,130,"))  # cut mid-row
+        if finished:
+            (folder / "done.json").write_text(json.dumps({"eval_return_mean": 1.0}))
+    unfinished = tmp_path / "ma3po__PredatorPrey-3a__seed1" / "episodes.csv"
+    assert len(_read_csv(unfinished)["return"]) == 129
+    report = make_report(str(tmp_path), str(tmp_path / "out"))
+    assert "| MA3PO | 2 (1 unfinished) |" in markdown_table(report["rows"])
+    assert "| 2 / 2 (1 unfinished) |" in markdown_comparisons(report["comparisons"])
+
+
 def test_comparison_rows_of_a_committed_grid():
     """The delayed-Hopper study's data (docs/results/): one MA3PO-vs-MAPPO row over its 5 + 5 seeds."""
     from sb3_ma3po.experiments.plots import comparison_rows, final_returns, load_results
@@ -435,8 +486,10 @@ def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     assert default_row["lambda"] == 0.1 and default_row["running_std"] == pytest.approx(3.0)  # λ 0.1, reward_std
     assert row["lambda"] == 0.5 and row["running_std"] == pytest.approx(3.0)  # the override's λ, not the YAML's
     assert row["rollout_std"] == pytest.approx(team.std()) and row["ratio"] == pytest.approx(3.0 / team.std())
-    assert row["intrinsic_std"] == pytest.approx(intrinsic.std(axis=0).mean())
-    assert row["share"] == pytest.approx(1.5 * intrinsic.std(axis=0).mean() / team.std())
+    # over samples and agents together, as MA3PO logs train/intrinsic_reward_share (it averaged per-agent stds,
+    # which differ here: 0.1 and 0.3)
+    assert row["intrinsic_std"] == pytest.approx(intrinsic.std()) and intrinsic.std() > 1.1 * intrinsic.std(axis=0).mean()
+    assert row["share"] == pytest.approx(1.5 * intrinsic.std() / team.std())
     with pytest.raises(SystemExit):
         script("intrinsic_diagnostics").main([str(tmp_path / "data" / "mappo__X__seed0")])  # no MA3PO run there
     # two results folders of one parent: a row each (they were keyed by the parent's name, the second replaced the first)

@@ -31,8 +31,12 @@ class NoRunsError(ValueError):
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    """A run's CSV as columns; a last line the runner is still writing (a field missing or empty) is left out, as
+    the runner itself does on resume."""
     with open(path) as file:
         rows = list(csv.DictReader(file))
+    if rows and any(value in (None, "") for value in rows[-1].values()):
+        rows = rows[:-1]
     keys = rows[0].keys() if rows else []
     return {key: np.array([float(row[key]) for row in rows]) for key in keys}
 
@@ -82,11 +86,12 @@ def file_stem(env_spec: str) -> str:
 
 
 def mean_and_ci(values: np.ndarray, axis: int = 0, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and half-width of the Student-t confidence interval over ``axis`` (0 half-width for one value)."""
+    """Mean and half-width of the Student-t confidence interval over ``axis`` (NaN half-width for one value: there
+    is no interval, not a zero-width one)."""
     n = values.shape[axis]
     mean = values.mean(axis=axis)
     if n < 2:
-        return mean, np.zeros_like(mean)
+        return mean, np.full_like(mean, np.nan, dtype=float)
     half = stats.t.ppf(0.5 + confidence / 2, n - 1) * values.std(axis=axis, ddof=1) / np.sqrt(n)
     return mean, half
 
@@ -105,11 +110,20 @@ def final_returns(runs: list[dict]) -> np.ndarray:
     return np.array([run["episodes"]["return"][-100:].mean() for run in runs])
 
 
-def iqm_with_ci(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+# Bootstrap resamples: with 3-5 seeds the resampling distributions are discrete, with atoms near the 2.5% / 97.5%
+# points, and 2,000 draws moved the interval bounds by up to 0.04 (P(A > B)) or 90 (an IQM on Walker2d) from the
+# values many draws converge to; 100,000 put them within ~0.005 of the exact (enumerated) bounds.
+BOOTSTRAP_REPS = 100_000
+
+
+def iqm_with_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> tuple[float, float, float]:
     """Interquartile mean over seeds (the 25% trimmed mean, rliable's ``aggregate_iqm``) and its 95%
-    percentile-bootstrap interval over seeds (rliable's stratified bootstrap, for one task). Computed here:
-    rliable 1.2 imports ``arch``, which breaks with pandas 3."""
+    percentile-bootstrap interval over seeds (rliable's stratified bootstrap, for one task; NaN for one seed).
+    Computed here: rliable 1.2 imports ``arch``, which breaks with pandas 3. With fewer than 4 seeds the trimmed
+    mean trims nothing: the IQM is the mean."""
     point = float(stats.trim_mean(scores, 0.25))
+    if len(scores) < 2:
+        return point, float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     resampled = scores[rng.integers(0, len(scores), size=(reps, len(scores)))]
     boots = stats.trim_mean(resampled, 0.25, axis=1)
@@ -117,7 +131,7 @@ def iqm_with_ci(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[fl
     return point, float(low), float(high)
 
 
-def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, float]:
+def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, float]:
     """How algorithm A's final returns compare with B's, over seeds (independent runs of each):
 
     - ``difference``: mean(A) - mean(B), with the 95% Welch interval (``difference_ci95``: its half-width;
@@ -130,10 +144,15 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = 2000, seed: 
 
     The difference's interval excluding 0 is a weaker requirement than the two algorithms' own intervals not
     overlapping (which the issue's targets ask for): both are given so neither is mistaken for the other.
+
+    Where a statistic is undefined it is NaN, not a number that looks like a result: every value when a score is
+    NaN (a NaN evaluation), the interval and p when every seed of both ended alike (Welch's test has no variance).
     """
     a, b = np.asarray(scores_a, dtype=float), np.asarray(scores_b, dtype=float)
     if len(a) < 2 or len(b) < 2:
         raise ValueError(f"compare needs at least 2 seeds of each algorithm, got {len(a)} and {len(b)}")
+    if np.isnan(a).any() or np.isnan(b).any():
+        return dict.fromkeys(COMPARISON_KEYS, float("nan"))
     var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     difference = float(a.mean() - b.mean())
     se = float(np.sqrt(var_a + var_b))
@@ -141,8 +160,8 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = 2000, seed: 
         dof = (var_a + var_b) ** 2 / (var_a**2 / (len(a) - 1) + var_b**2 / (len(b) - 1))
         half = float(stats.t.ppf(0.975, dof) * se)
         p_value = float(2 * stats.t.sf(abs(difference) / se, dof))
-    else:  # every seed of each algorithm ended alike
-        half, p_value = 0.0, 1.0 if difference == 0 else 0.0
+    else:  # every seed of each algorithm ended alike: no variance to test against
+        half, p_value = float("nan"), float("nan")
 
     def improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:  # x: (..., n), y: (..., m)
         greater = (x[..., :, None] > y[..., None, :]).mean(axis=(-2, -1))
@@ -162,6 +181,17 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = 2000, seed: 
     }
 
 
+COMPARISON_KEYS = (
+    "difference",
+    "difference_ci95",
+    "welch_p",
+    "prob_improvement",
+    "prob_improvement_low",
+    "prob_improvement_high",
+)
+BAND = "shaded: 95% t-interval over seeds"
+
+
 def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
     for algo, runs in runs_by_algo.items():
         grid, curves = _curves(runs, x_key)
@@ -170,7 +200,7 @@ def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
         axes.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)  # also a cycle colour
     axes.set_xlabel({"joint_steps": "sampled joint env steps", "wall_time": "wall time (s)"}[x_key])
     axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
-    axes.legend(loc="best", fontsize=8)
+    axes.legend(loc="best", fontsize=8, title=BAND, title_fontsize=7)
 
 
 def _figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]], x_keys: tuple[str, ...]) -> str:
@@ -190,8 +220,9 @@ def _figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]], x_keys:
 
 
 def _eval_figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]]) -> str:
-    """The deterministic evaluations during training (``evaluations.csv``): mean over seeds with a 95% band, at
-    the evaluation points all seeds of an algorithm share."""
+    """The deterministic evaluations during training (``evaluations.csv``): mean over seeds with a 95% band, by
+    joint step: every seed's evaluations interpolated at the evaluation steps of its algorithm's seed with the
+    fewest, up to the earliest last evaluation (a resume or another ``eval_freq`` shifts a seed's steps)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -199,16 +230,21 @@ def _eval_figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]]) ->
 
     figure, axes = plt.subplots(figsize=(6, 4))
     for algo, runs in runs_by_algo.items():
-        n_points = min(len(r["evaluations"]["joint_steps"]) for r in runs)
-        steps = runs[0]["evaluations"]["joint_steps"][:n_points]
-        mean, half = mean_and_ci(np.stack([r["evaluations"]["return_mean"][:n_points] for r in runs]))
+        fewest = min(runs, key=lambda r: len(r["evaluations"]["joint_steps"]))["evaluations"]["joint_steps"]
+        first = max(r["evaluations"]["joint_steps"][0] for r in runs)
+        last = min(r["evaluations"]["joint_steps"][-1] for r in runs)
+        steps = fewest[(fewest >= first) & (fewest <= last)]
+        if len(steps) == 0:
+            continue
+        values = [np.interp(steps, r["evaluations"]["joint_steps"], r["evaluations"]["return_mean"]) for r in runs]
+        mean, half = mean_and_ci(np.stack(values))
         label = f"{LABELS.get(algo, algo)} ({len(runs)} seeds)"
         (line,) = axes.plot(steps, mean, marker=".", color=COLORS.get(algo), label=label)
         axes.fill_between(steps, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     axes.set_xlabel("sampled joint env steps")
     axes.set_ylabel("deterministic evaluation (team return)")
     axes.set_title(title)
-    axes.legend(loc="best", fontsize=8)
+    axes.legend(loc="best", fontsize=8, title=BAND, title_fontsize=7)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
@@ -387,7 +423,13 @@ def comparison_rows(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
             runs_a, runs_b = runs.get((env_id, a), []), runs.get((env_id, b), [])
             if len(runs_a) >= 2 and len(runs_b) >= 2:
                 result = compare(final_returns(runs_a), final_returns(runs_b))
-                rows.append({"env_id": env_id, "a": a, "b": b, "seeds_a": len(runs_a), "seeds_b": len(runs_b), **result})
+                unfinished = sum(not run["done"] for run in [*runs_a, *runs_b])
+                rows.append(
+                    {
+                        "env_id": env_id, "a": a, "b": b, "seeds_a": len(runs_a), "seeds_b": len(runs_b),
+                        "unfinished": unfinished, **result,
+                    }
+                )  # fmt: skip
     return rows
 
 
@@ -397,9 +439,10 @@ def markdown_comparisons(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|",
     ]
     for row in rows:
+        unfinished = f" ({row['unfinished']} unfinished)" if row.get("unfinished") else ""
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['a'], row['a'])} vs {LABELS.get(row['b'], row['b'])} "
-            f"| {row['seeds_a']} / {row['seeds_b']} | {row['difference']:.2f} ± {row['difference_ci95']:.2f} "
+            f"| {row['seeds_a']} / {row['seeds_b']}{unfinished} | {row['difference']:.2f} ± {row['difference_ci95']:.2f} "
             f"| {row['welch_p']:.2f} | {row['prob_improvement']:.2f} "
             f"[{row['prob_improvement_low']:.2f}, {row['prob_improvement_high']:.2f}] |"
         )
@@ -442,8 +485,10 @@ def markdown_table(rows: list[dict]) -> str:
     ]
     for row in rows:
         iqm = f"{row['iqm']:.2f}" + (f" [{row['iqm_ci95_low']:.2f}, {row['iqm_ci95_high']:.2f}]" if row["seeds"] > 1 else "")
+        unfinished = row["seeds"] - row["finished"]
+        seeds = f"{row['seeds']} ({unfinished} unfinished)" if unfinished else f"{row['seeds']}"
         lines.append(
-            f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['seeds']} | {row['joint_steps']} "
+            f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {seeds} | {row['joint_steps']} "
             f"| {row['wall_time_s']:.0f} | {row['per_seed']} "
             f"| {_mean_cell(row['final_return_mean'], row['final_return_ci95'], row['seeds'])} | {iqm} "
             f"| {_evaluation_cell(row, 'eval')} | {_evaluation_cell(row, 'eval_stochastic')} |"
