@@ -39,7 +39,7 @@ def diagnose(folder: Path) -> dict[str, float] | None:
     samples = np.load(samples_path)
     weight = float(samples["intrinsic_weight"])
     team_std = float(samples["team_rewards"].std())
-    intrinsic_std = float(samples["intrinsic_rewards"].std(axis=0).mean())
+    intrinsic_std = float(samples["intrinsic_rewards"].std())  # over samples and agents together, as training logs it
     running_std = weight / float(coef) if scale == "reward_std" else float("nan")
     return {
         "lambda": float(coef),
