@@ -213,6 +213,24 @@ def test_every_gradient_step_moves_every_target_network_by_tau(cls, predator_pre
             assert not th.equal(new, old)
 
 
+def test_soft_update_is_sb3s_polyak_update_bit_for_bit(predator_prey):
+    """The two-kernel Polyak step against SB3's per-parameter one, on the critic of MADDPG (8 parameters)."""
+    import copy
+
+    from stable_baselines3.common.utils import polyak_update
+
+    model = small(MADDPG, predator_prey, tau=0.013)
+    online, target = model.critic, model.critic_target
+    for p in target.parameters():
+        p.data.normal_()
+    reference = copy.deepcopy(target)
+    polyak_update(online.parameters(), reference.parameters(), 0.013)
+    model._soft_update(online, target)
+    assert len(list(target.parameters())) >= 4
+    for ours, sb3 in zip(target.parameters(), reference.parameters()):
+        assert th.equal(ours, sb3)
+
+
 @pytest.mark.parametrize("cls", BASELINES)
 def test_joint_step_counting_training_and_logging(cls, predator_prey):
     env = predator_prey

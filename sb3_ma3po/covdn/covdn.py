@@ -5,11 +5,11 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_ma3po.common.utils import clip_grad_norms_
 from sb3_ma3po.covdn.policies import CEMQPolicy, MlpPolicy
 
 
@@ -44,7 +44,7 @@ class COVDN(MultiAgentOffPolicyAlgorithm):
             loss = F.mse_loss(policy.q_total(data.observations, data.actions, data.states), self._td_target(data))
             policy.optimizer.zero_grad()
             loss.backward()
-            th.nn.utils.clip_grad_norm_([*self.q_net.parameters(), *self.mixer.parameters()], self.max_grad_norm)
+            clip_grad_norms_([[*self.q_net.parameters(), *self.mixer.parameters()]], self.max_grad_norm)
             policy.optimizer.step()
             self._soft_update(self.q_net, self.q_net_target)
             self._soft_update(self.mixer, self.mixer_target)

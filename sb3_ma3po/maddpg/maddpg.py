@@ -10,6 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_ma3po.common.utils import clip_grad_norms_
 from sb3_ma3po.maddpg.policies import MADDPGPolicy, MlpPolicy
 
 
@@ -41,7 +42,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
     def _step(self, optimizer: th.optim.Optimizer, loss: th.Tensor, module: th.nn.Module) -> None:
         optimizer.zero_grad()
         loss.backward()
-        th.nn.utils.clip_grad_norm_(module.parameters(), self.max_grad_norm)
+        clip_grad_norms_([list(module.parameters())], self.max_grad_norm)  # torch's, bit for bit, in fewer kernels
         optimizer.step()
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:

@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
-from stable_baselines3.common.utils import polyak_update, should_collect_more_steps
+from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
@@ -316,8 +316,17 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             next_q = policy.q_total(data.next_observations, next_actions, data.next_states, target=True)
             return data.rewards + (1.0 - data.dones) * self.gamma * next_q
 
+    @th.no_grad()
     def _soft_update(self, online: th.nn.Module, target: th.nn.Module) -> None:
-        polyak_update(online.parameters(), target.parameters(), self.tau)
+        """SB3's ``polyak_update`` (``target = (1 - tau) target + tau online``, bit for bit), in two kernels for all
+        the parameters instead of two per parameter."""
+        targets, params = list(target.parameters()), list(online.parameters())
+        if len(targets) != len(params):
+            raise ValueError(f"The target network has {len(targets)} parameters, the online one {len(params)}.")
+        if not targets:  # e.g. VDN's mixer, a sum
+            return
+        th._foreach_mul_(targets, 1 - self.tau)
+        th._foreach_add_(targets, params, alpha=self.tau)
 
     def learn(
         self: SelfMultiAgentOffPolicy,

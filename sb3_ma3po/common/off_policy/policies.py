@@ -56,6 +56,10 @@ class OffPolicyTeamPolicy(MultiAgentPolicy):
                 f"and critic (e.g. [64, 64]), got {net_arch!r}; SB3's per-network dict (pi=..., qf=...) is not supported."
             )
         hidden = [64, 64] if net_arch is None else list(net_arch)
+        if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
+            # as MAPPO's: the fused kernel instead of Adam's per-tensor loop, which is what a small net's step costs on a
+            # CPU (0.64 -> 0.29 ms per step of COVDN's Q-network here; the same update, rounded differently)
+            kwargs["optimizer_kwargs"] = {"fused": True}
         super().__init__(observation_space, action_space, net_arch=hidden, squash_output=True, **kwargs)
         self.register_buffer("action_mask", th.as_tensor(self.action_mask_array, dtype=th.float32))
         self.mixer_kwargs = dict(mixer_kwargs or {})
