@@ -9,6 +9,9 @@ folder with the first — the difference of the means with its 95% Welch interva
 first) (:func:`sb3_ma3po.experiments.plots.compare`), of the training returns and of the evaluations. With
 ``--out``, one figure per (env, algorithm) with every folder's learning curve (mean over seeds, 95% band)
 against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``.
+
+By default each folder contributes every seed it has. ``--common-seeds`` keeps, for each comparison, only the
+seeds both folders ran (a baseline of 5 seeds against a variant of 3 is then 3 against 3, seed for seed).
 """
 
 from __future__ import annotations
@@ -21,8 +24,9 @@ import numpy as np
 from sb3_ma3po.experiments.plots import LABELS, _figure, compare, eval_scores, file_stem, final_returns, load_results
 
 
-def compare_folders(folders: list[str], labels: list[str], out: str | None = None) -> list[dict]:
-    """One row per (env, algorithm) of the first folder and per other folder that has it too."""
+def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
+    """One row per (env, algorithm) of the first folder and per other folder that has it too (with
+    ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them)."""
     loaded = [load_results(folder) for folder in folders]
     rows = []
     for env_id, algo in sorted(loaded[0]):
@@ -32,7 +36,14 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
                 continue
             groups[label] = other = runs[(env_id, algo)]
             base = groups[labels[0]]
-            row: dict = {"env_id": env_id, "algo": algo, "base": labels[0], "other": label}
+            if common_seeds:
+                shared = {run["seed"] for run in other} & {run["seed"] for run in base}
+                other = [run for run in other if run["seed"] in shared]
+                base = [run for run in base if run["seed"] in shared]
+            row: dict = {
+                "env_id": env_id, "algo": algo, "base": labels[0], "other": label,
+                "seeds": sorted({run["seed"] for run in other} | {run["seed"] for run in base}),
+            }  # fmt: skip
             for kind, scores in (("return", final_returns), ("eval", eval_scores)):
                 a, b = scores(other), scores(base)
                 row[f"{kind}_other"], row[f"{kind}_base"] = a, b
@@ -64,6 +75,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--results", nargs="+", required=True, help="results folders; the first is the baseline")
     parser.add_argument("--labels", nargs="+", default=None, help="one per folder (default: the folders' names)")
     parser.add_argument("--out", default=None, help="a folder for the figures (default: none)")
+    parser.add_argument(
+        "--common-seeds", action="store_true", help="compare only the seeds both folders ran (default: every seed)"
+    )
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
@@ -75,7 +89,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for folder in args.results:
         if not Path(folder).is_dir():
             parser.error(f"--results {folder}: not a folder")
-    rows = compare_folders(args.results, labels, args.out)
+    rows = compare_folders(args.results, labels, args.out, args.common_seeds)
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
     print(

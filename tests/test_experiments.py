@@ -522,3 +522,17 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
         with pytest.raises(SystemExit):
             compare_results.main(argv)
         assert message in capsys.readouterr().err
+
+
+def test_compare_results_on_the_seeds_both_ran():
+    """The local proxy critic (seeds 0-2) against the centralised one (seeds 0-4): every seed of each folder by
+    default (the committed -654, p = 0.40), only seeds 0-2 of both with --common-seeds (-800, p = 0.39)."""
+    base, other = (str(ROOT / "docs" / "results" / name / "data") for name in ("walker-1m", "walker-1m-local-proxy"))
+    compare_results = script("compare_results")
+    (every,) = [r for r in compare_results.main(["--results", base, other]) if r["algo"] == "ma3po"]
+    (common,) = [r for r in compare_results.main(["--results", base, other, "--common-seeds"]) if r["algo"] == "ma3po"]
+    assert (len(every["return_base"]), len(every["return_other"])) == (5, 3) and every["seeds"] == [0, 1, 2, 3, 4]
+    assert (len(common["return_base"]), len(common["return_other"])) == (3, 3) and common["seeds"] == [0, 1, 2]
+    assert every["return"]["difference"] == pytest.approx(-654.0, abs=0.1)
+    assert common["return"]["difference"] == pytest.approx(-799.7, abs=0.1)
+    assert common["eval"]["welch_p"] == pytest.approx(0.193, abs=0.001)
