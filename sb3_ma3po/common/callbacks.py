@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from stable_baselines3.common import callbacks as sb3_callbacks
 
 from sb3_ma3po.common import evaluation
-from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.utils import check_positive_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 
 
@@ -47,8 +47,7 @@ class EvalCallback(sb3_callbacks.EvalCallback):
                 check_team(self.eval_env)
             except ValueError as error:
                 raise ValueError(f"EvalCallback's eval_env: {error}") from None
-        if not is_integer(self.n_eval_episodes) or self.n_eval_episodes < 1:
-            raise ValueError(f"n_eval_episodes must be a positive integer, got {self.n_eval_episodes!r}.")
+        check_positive_integer("n_eval_episodes", self.n_eval_episodes)
         super()._init_callback()
 
     def _on_step(self) -> bool:

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from stable_baselines3.common import type_aliases
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.utils import check_positive_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import first_row_of_copy
 
@@ -35,8 +35,7 @@ def evaluate_policy(
     and reports team returns. Same arguments and return values as SB3's; ``callback`` is called once per
     env copy and step with ``locals()`` holding that copy's ``info`` and ``done``.
     """
-    if not is_integer(n_eval_episodes) or n_eval_episodes < 1:  # 0 returned (nan, nan); 2.5 ran 2 or 3 episodes
-        raise ValueError(f"n_eval_episodes must be a positive integer, got {n_eval_episodes!r}.")
+    check_positive_integer("n_eval_episodes", n_eval_episodes)  # 0 returned (nan, nan); 2.5 ran 2 or 3 episodes
     ma_env = find_ma_vec_env(env)
     n_envs = ma_env.n_envs
     episode_rewards: list[float] = []

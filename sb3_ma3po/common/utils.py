@@ -16,6 +16,14 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
+def check_positive_integer(name: str, value: Any, meaning: str = "") -> int:
+    """``value`` as a Python ``int``, or a ``ValueError`` naming ``name`` (and what it counts, ``meaning``) unless it is
+    a Python or numpy integer >= 1."""
+    if not is_integer(value) or value < 1:
+        raise ValueError(f"{name} must be a positive integer{f' ({meaning})' if meaning else ''}, got {value!r}.")
+    return int(value)
+
+
 def is_number(value: Any) -> bool:
     """Whether ``value`` is a Python or numpy real number (not a bool, not a string)."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))

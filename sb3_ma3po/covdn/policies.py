@@ -14,7 +14,7 @@ from sb3_ma3po.common.off_policy.cem import _cem_argmax_reference, cem_argmax, c
 from sb3_ma3po.common.off_policy.mixers import VDNMixer
 from sb3_ma3po.common.off_policy.policies import OffPolicyTeamPolicy, frozen_copy
 from sb3_ma3po.common.torch_layers import AgentLinear, AgentMLP
-from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.utils import check_positive_integer, is_integer
 
 
 class CEMQPolicy(OffPolicyTeamPolicy):
@@ -51,9 +51,8 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         optimizer_class = self.optimizer_class
         if mixer not in ("vdn", "qmix"):
             raise ValueError(f"mixer must be 'vdn' or 'qmix', got {mixer!r}.")
-        for name, value in (("cem_samples", cem_samples), ("cem_iterations", cem_iterations)):
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+        check_positive_integer("cem_samples", cem_samples)
+        check_positive_integer("cem_iterations", cem_iterations)
         if not is_integer(cem_elites) or not 1 <= cem_elites <= cem_samples:
             raise ValueError(f"cem_elites must be an integer from 1 to cem_samples ({cem_samples}), got {cem_elites!r}.")
         self.mixer_kind = mixer

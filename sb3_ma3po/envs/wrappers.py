@@ -10,6 +10,8 @@ from gymnasium import spaces
 from pettingzoo.utils.env import ParallelEnv
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from sb3_ma3po.common.utils import check_positive_integer
+
 
 class StateObservation(BaseParallelWrapper):
     """Every agent observes the global state and its one-hot id, ``s ⊕ onehot(a)``: HARL's setting on MaMuJoCo
@@ -58,10 +60,9 @@ class DelayedReward(BaseParallelWrapper):
     """
 
     def __init__(self, env: ParallelEnv, delay: int):
-        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 1:
-            raise ValueError(f"reward_delay must be a positive integer (steps between payments), got {delay!r}.")
+        delay = check_positive_integer("reward_delay", delay, "steps between payments")
         super().__init__(env)
-        self.delay = int(delay)
+        self.delay = delay
         self._owed: dict[Any, float] = {}
         self._steps = 0
 

@@ -131,6 +131,17 @@ def iqm_with_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -
     return point, float(low), float(high)
 
 
+# what compare returns
+COMPARISON_KEYS = (
+    "difference",
+    "difference_ci95",
+    "welch_p",
+    "prob_improvement",
+    "prob_improvement_low",
+    "prob_improvement_high",
+)
+
+
 def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, float]:
     """How algorithm A's final returns compare with B's, over seeds (independent runs of each):
 
@@ -181,14 +192,6 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_RE
     }
 
 
-COMPARISON_KEYS = (
-    "difference",
-    "difference_ci95",
-    "welch_p",
-    "prob_improvement",
-    "prob_improvement_low",
-    "prob_improvement_high",
-)
 BAND = "shaded: 95% t-interval over seeds"
 
 

@@ -496,10 +496,10 @@ def train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     folder = Path(results) / spec.name
     folder.mkdir(parents=True, exist_ok=True)
     with run_lock(folder):
-        return _train_run(spec, results)
+        return _train_run(spec, folder)
 
 
-def _train_run(spec: RunSpec, results: str) -> dict[str, Any]:
+def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -507,8 +507,6 @@ def _train_run(spec: RunSpec, results: str) -> dict[str, Any]:
     from sb3_ma3po.ippo import IPPO
 
     th.set_num_threads(1)  # one CPU per run
-    folder = Path(results) / spec.name
-    folder.mkdir(parents=True, exist_ok=True)
     check_same_run(folder, spec)
     if is_finished(folder, spec):
         return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -13,7 +12,7 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, up
 from torch import nn
 from torch.func import functional_call
 
-from sb3_ma3po.common.utils import check_number, is_integer, is_number
+from sb3_ma3po.common.utils import check_number, check_positive_integer
 from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
 from sb3_ma3po.ma3po.meta_gradient import (
     META_GRADIENTS,
@@ -125,14 +124,8 @@ class MA3PO(MAPPO):
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}.")
-        if not is_integer(self.meta_unroll_steps) or self.meta_unroll_steps < 1:
-            raise ValueError(f"meta_unroll_steps must be a positive integer, got {self.meta_unroll_steps!r}.")
-        self.meta_unroll_steps = int(self.meta_unroll_steps)
-        if not is_number(self.intrinsic_coef) or not 0 <= self.intrinsic_coef < math.inf:
-            raise ValueError(
-                f"intrinsic_coef (lambda) must be a finite number >= 0 (0: MAPPO's updates), got {self.intrinsic_coef!r}."
-            )
-        self.intrinsic_coef = float(self.intrinsic_coef)
+        self.meta_unroll_steps = check_positive_integer("meta_unroll_steps", self.meta_unroll_steps)
+        self.intrinsic_coef = check_number("intrinsic_coef (lambda)", self.intrinsic_coef, 0)
         self.intrinsic_lr = check_number("intrinsic_lr", self.intrinsic_lr, 0, open_low=True, schedule=True)
 
     def _setup_model(self) -> None:

@@ -86,8 +86,7 @@ class MA3POPolicy(MAPPOPolicy):
             raise ValueError(f"proxy_critic must be one of {PROXY_CRITICS}, got {proxy_critic!r}.")
         self.proxy_critic_kind = proxy_critic
         self.intrinsic_lr_schedule = intrinsic_lr_schedule
-        check_number("intrinsic_reward_bound", intrinsic_reward_bound, 0, open_low=True)
-        self.intrinsic_reward_bound = intrinsic_reward_bound
+        self.intrinsic_reward_bound = check_number("intrinsic_reward_bound", intrinsic_reward_bound, 0, open_low=True)
         self.intrinsic_optimizer_class = intrinsic_optimizer_class
         self.intrinsic_optimizer_kwargs = intrinsic_optimizer_kwargs or {}
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)

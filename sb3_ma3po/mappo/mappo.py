@@ -18,7 +18,14 @@ from torch.nn import functional as F
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.save_util import SaveLoadMixin
-from sb3_ma3po.common.utils import check_bool, check_learn_arguments, check_number, clip_grad_norms_, is_integer
+from sb3_ma3po.common.utils import (
+    check_bool,
+    check_learn_arguments,
+    check_number,
+    check_positive_integer,
+    clip_grad_norms_,
+    is_integer,
+)
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
@@ -166,19 +173,14 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         """Raise a ``ValueError`` naming the first argument SB3's PPO would take and then fail on obscurely, or train
         on silently although it makes no sense. Run by :meth:`_setup_model`, so that what ``load`` overrides
         (``custom_objects``, keyword arguments) is checked too."""
-        for name, value in (
-            ("n_steps", self.n_steps),
-            ("n_epochs", self.n_epochs),
-            ("stats_window_size", self._stats_window_size),
-        ):
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+        # Python numbers from here on: numpy scalars would turn the float32 arithmetic that uses them into float64
+        self.n_steps = check_positive_integer("n_steps", self.n_steps)
+        self.n_epochs = check_positive_integer("n_epochs", self.n_epochs)
+        self._stats_window_size = check_positive_integer("stats_window_size", self._stats_window_size)
         least = 2 if self.normalize_advantage else 1
         if not is_integer(self.batch_size) or self.batch_size < least:
             raise ValueError(f"batch_size must be an integer >= {least}, got {self.batch_size!r}.")
-        # Python numbers from here on: numpy scalars would turn the float32 arithmetic that uses them into float64
-        self.n_steps, self.n_epochs, self.batch_size = int(self.n_steps), int(self.n_epochs), int(self.batch_size)
-        self._stats_window_size = int(self._stats_window_size)
+        self.batch_size = int(self.batch_size)
         n_copies = self.n_envs // self.n_agents if self.n_envs else None
         if n_copies and self.batch_size > self.n_steps * n_copies:
             raise ValueError(
@@ -194,7 +196,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
         self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
         self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
-        self.share_parameters = check_bool("share_parameters", self.share_parameters)
+        # share_parameters: checked by the policy it is passed to (MultiAgentPolicy)
 
     def _setup_model(self) -> None:
         self._check_arguments()

@@ -192,13 +192,10 @@ class MAPPOPolicy(MultiAgentPolicy):
             optimizer_kwargs=optimizer_kwargs,
             **kwargs,
         )
-        check_number("log_std_init", log_std_init)
-        self.log_std_init = log_std_init
-        normalize_state, normalize_value = (
-            check_bool("normalize_state", normalize_state),
-            check_bool("normalize_value", normalize_value),
-        )
-        self.critic_input, self.normalize_state, self.normalize_value = critic_input, normalize_state, normalize_value
+        self.log_std_init = check_number("log_std_init", log_std_init)
+        self.critic_input = critic_input
+        self.normalize_state = check_bool("normalize_state", normalize_state)
+        self.normalize_value = check_bool("normalize_value", normalize_value)
         self.ortho_init, self.layer_norm = check_bool("ortho_init", ortho_init), check_bool("layer_norm", layer_norm)
         check_net_arch(net_arch, type(self).__name__, self.networks)
         if isinstance(net_arch, dict):

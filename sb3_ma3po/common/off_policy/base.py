@@ -22,7 +22,7 @@ from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
 from sb3_ma3po.common.off_policy.type_aliases import MultiAgentReplayBufferSamples
 from sb3_ma3po.common.save_util import SaveLoadMixin, save_atomically
-from sb3_ma3po.common.utils import check_bool, check_learn_arguments, check_number, is_integer
+from sb3_ma3po.common.utils import check_learn_arguments, check_number, check_positive_integer, is_integer
 from sb3_ma3po.common.vec_env import find_ma_vec_env
 from sb3_ma3po.common.vec_env.indexing import copies_to_rows, first_rows, rows_to_copies
 
@@ -159,9 +159,8 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         self.gamma = check_number("gamma", self.gamma, 0, 1)
         self.exploration_noise = check_number("exploration_noise", self.exploration_noise, 0)
         self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
-        if not is_integer(self._stats_window_size) or self._stats_window_size < 1:
-            raise ValueError(f"stats_window_size must be a positive integer, got {self._stats_window_size!r}.")
-        self.share_parameters = check_bool("share_parameters", self.share_parameters)
+        self._stats_window_size = check_positive_integer("stats_window_size", self._stats_window_size)
+        # share_parameters: checked by the policy it is passed to (MultiAgentPolicy)
 
     def _setup_model(self) -> None:
         self._check_arguments()

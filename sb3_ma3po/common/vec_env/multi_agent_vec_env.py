@@ -12,7 +12,7 @@ from pettingzoo.utils.env import ParallelEnv
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn, tile_images
 
-from sb3_ma3po.common.utils import check_bool, is_integer
+from sb3_ma3po.common.utils import check_bool, check_positive_integer, is_integer
 from sb3_ma3po.common.vec_env.indexing import copy_of_row, first_row_of_copy, rows_to_copies
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
@@ -274,8 +274,7 @@ def make_ma_vec_env(
     """
     from sb3_ma3po.envs.registry import make_parallel_env
 
-    if not is_integer(n_envs) or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive integer (the number of env copies), got {n_envs!r}.")
+    check_positive_integer("n_envs", n_envs, "the number of env copies")
     if not is_integer(num_cpus) or num_cpus < 0:
         raise ValueError(f"num_cpus must be a non-negative integer, got {num_cpus!r}.")
     if seed is not None and (not is_integer(seed) or not 0 <= seed <= 2**32 - n_envs):
