@@ -5,7 +5,7 @@
 For every MA3PO run folder (``intrinsic_samples.npz``: the last rollout's team rewards, as the algorithm saw them,
 i.e. after VecNormalize, and the final η's intrinsic rewards) it prints the weight ``w = λ·σ_r`` (σ_r: the running
 std of the team reward the weight is relative to), σ_r itself, the rollout's own team-reward std, their ratio, the
-std of ``r_in`` over the rollout's samples (mean over agents), and the resulting share
+std of ``r_in`` over the rollout's samples and agents together (as training logs it), and the resulting share
 ``w·std(r_in)/std(r)`` of that rollout — so one can tell whether a small share comes from η (a flat ``r_in``) or
 from the reward's scale (a rollout std far from the running one).
 """
