@@ -133,12 +133,15 @@ def test_batched_cem_greedy_actions_are_the_old_computations(cls, env_id, share_
     relative) and one elite tie (gap 6e-8). The test allows a difference only as such a tie, in at most 1% of the
     problems."""
     model, obs = cem_model(cls, env_id, share_parameters)
+    if env_id is MultiAgentTestEnv:  # its observations count steps (hundreds): every greedy action would saturate alike
+        obs = obs / obs.abs().amax(dim=(0, 1)).clamp_min(1.0)
     policy = model.policy
     n_elites, first = policy.cem["n_elites"], th.tanh(policy.cem_noise[0])  # the first iteration's candidates
     for target in (False, True):
         new = policy.greedy_scaled_actions(obs, target)
         old = policy._greedy_scaled_actions_reference(obs, target)
         assert new.shape == old.shape == (*obs.shape[:-1], policy.act_dim)
+        assert new.std(dim=0).amax() > 0.05  # the answers differ between observations: a comparison of something
         differ = (new - old).abs().amax(-1) > 1e-5  # (n_obs, n_agents)
         assert differ.float().mean() <= 0.01, differ.sum()
         with th.no_grad():

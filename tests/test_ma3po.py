@@ -362,7 +362,9 @@ def test_the_float64_replay_reproduces_the_policy_phase(hopper):
     assert record.n_steps == 3 * 4 and len(record.snapshots) == record.n_steps
     assert fidelity.replay_error(model, record) < 1e-5
     result = fidelity.measure(model, unroll_steps=4)
-    assert result["unrolled"]["cosine"] > 0.5 and -1 <= result["linear"]["cosine"] <= 1
+    # measured here: unrolled (the last 4 of the 12 steps) 0.9987, preconditioned 0.995, linear 0.61
+    assert result["unrolled"]["cosine"] > 0.99 and result["preconditioned"]["cosine"] > 0.95
+    assert np.isfinite(result["linear"]["cosine"])
 
 
 def test_zero_intrinsic_coef_gives_eta_no_gradient():
@@ -457,6 +459,11 @@ def test_logged_keys_and_joint_timestep_counting():
     ):
         assert key in capture.values, key
     assert len(model.ep_info_buffer) == 2 * 4  # 50 steps per copy = 2 team episodes per copy
+    # the last iteration's diagnostics (recorded, not yet dumped) are those of the rollout still in the buffer
+    logged, buffer = model.logger.name_to_value, model.rollout_buffer
+    expected = np.corrcoef(buffer.proxy_advantages.ravel(), buffer.advantages.ravel())[0, 1]
+    # (a fresh eta's rewards barely vary: the correlation is 1 - 8e-8 here, not the 1 of a correlation with itself)
+    assert logged["train/proxy_extrinsic_adv_corr"] == pytest.approx(expected, abs=1e-12) and expected < 1 - 1e-9
 
 
 @pytest.mark.parametrize("episode_length, defined", [(1, False), (5, True)])
@@ -470,6 +477,10 @@ def test_the_intrinsic_share_is_undefined_for_a_constant_team_reward(episode_len
     share = capture.values["train/intrinsic_reward_share"][-1]
     assert capture.values["train/intrinsic_reward_std"][-1] > 0
     assert (np.isfinite(share) and 0 < share < 10) if defined else np.isnan(share)
+    if defined:  # the last iteration's, recorded, not yet dumped: of the rollout still in the buffer
+        logged = model.logger.name_to_value
+        expected = logged["train/intrinsic_weight"] * logged["train/intrinsic_reward_std"] / model.rollout_buffer.rewards.std()
+        assert logged["train/intrinsic_reward_share"] == pytest.approx(expected, rel=1e-6)
 
 
 def test_share_parameters_false_stacks_one_network_per_agent(hopper):
@@ -571,6 +582,28 @@ def test_seeded_runs_are_identical():
     assert all(th.equal(first[k], second[k]) for k in first)
 
 
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_stochastic_actions_sample_the_policy_gaussian(cls):
+    """``predict(deterministic=False)`` (what the stochastic evaluations and ``enjoy --stochastic`` use) samples
+    N(mean, exp(log_std)) per agent and dimension; ``deterministic=True`` is the mean. Predator-prey's fresh policy
+    acts near 0 and the std is small, so the action bounds clip nothing."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0)
+    model = cls("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu", seed=0)
+    with th.no_grad():
+        model.policy.actor.log_std.copy_(th.tensor([-2.5, -3.0]))  # the two action dimensions apart
+    copies = 4000
+    obs = np.tile(env.reset(), (copies, 1))  # (copies * 3 agents, obs_dim)
+    mean, _ = model.predict(obs, deterministic=True)
+    sampled, _ = model.predict(obs, deterministic=False)
+    mean, sampled = mean.reshape(copies, 3, 2), sampled.reshape(copies, 3, 2)
+    assert (mean == mean[:1]).all() and (np.abs(mean) < 0.8).all()  # one action per agent, none near the bounds
+    deviation = sampled - mean
+    std = np.exp([-2.5, -3.0])
+    np.testing.assert_allclose(deviation.std(0), np.broadcast_to(std, (3, 2)), rtol=0.05)  # standard error 1.1%
+    assert (np.abs(deviation.mean(0)) < 4 * std / np.sqrt(copies)).all()
+    assert not np.allclose(sampled[:, 0], sampled[:, 1])  # every agent draws its own noise
+
+
 def test_predict_per_agent_dict_for_decentralised_execution():
     env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0)
     model = MA3PO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
@@ -609,6 +642,27 @@ def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
     assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
 
 
+class CopyLengthEnv(MultiAgentTestEnv):
+    """Copy ``c`` of a ``make_ma_vec_env(..., seed=s)`` has episodes of ``2 + (s + c) % 3`` steps, so a team return
+    (1 + 2 + ... + length) tells which copy an episode came from."""
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self.episode_length = 2 + seed % 3
+        return super().reset(seed=seed, options=options)
+
+
+def test_evaluate_policy_counts_episodes_per_copy():
+    """SB3's rule, episodes per copy: copy ``c`` of ``n`` contributes ``(n_eval_episodes + c) // n``, so a copy with
+    short episodes cannot fill the count alone. 5 episodes of 3 copies (lengths 2, 3, 4: returns 3, 6, 10): 1, 2
+    and 2, in the order they end (steps 2, 3, 4, 6, 8)."""
+    env = make_ma_vec_env(CopyLengthEnv, n_envs=3, seed=0)
+    model = MAPPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
+    returns, lengths = evaluate_policy(model, env, n_eval_episodes=5, return_episode_rewards=True)
+    assert returns == [3.0, 6.0, 10.0, 6.0, 10.0] and lengths == [2, 3, 4, 3, 4]
+    assert evaluate_policy(model, env, n_eval_episodes=5) == pytest.approx((7.0, np.std([3, 6, 10, 6, 10])))
+
+
 def test_eval_callback_and_evaluate_policy_check_their_arguments_before_training(predator_prey, hopper):
     """Another team's eval env failed at the first evaluation (SB3's 'Unexpected observation shape', hours into a
     run); n_eval_episodes=0 evaluated to (nan, nan)."""
@@ -627,7 +681,8 @@ def test_vec_normalize(predator_prey):
     env = VecNormalize(predator_prey)
     model = MAPPO("MlpPolicy", env, n_steps=16, batch_size=16, device="cpu")
     model.learn(64)
-    assert model.get_vec_normalize_env() is env and env.obs_rms.count > 1
+    # every step's 2 copies x 3 agents rows went through the statistics: the reset's and those of 32 steps
+    assert model.get_vec_normalize_env() is env and env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
 
 
 def test_env_id_string():

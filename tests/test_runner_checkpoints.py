@@ -3,6 +3,7 @@ SIGTERM (what ``kill``, schedulers and container runtimes send) stops a grid wit
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import os
@@ -13,7 +14,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch as th
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma3po.experiments import runner
@@ -90,9 +93,32 @@ def test_a_kill_at_any_point_of_a_checkpoint_resumes_exactly(point, resumed_from
         with pytest.raises(Killed):
             runner.train_run(spec, str(tmp_path))
     assert not (folder / "done.json").exists()
+    # What the resume must start from: the checkpoint checkpoint.json names (the policy and its optimizer, the
+    # normalisation's statistics).
+    files = folder / json.loads((folder / "checkpoint.json").read_text())["files"]
+    expected = MAPPO.load(files / "checkpoint.zip", device="cpu")
+    with open(files / "vecnormalize.pkl", "rb") as file:
+        expected_rms = pickle.load(file).obs_rms
+    started = {}
 
+    def learn(self, *args, **kwargs):  # records the model the resumed run trains
+        started["policy"] = {k: v.clone() for k, v in self.policy.state_dict().items()}
+        started["optimizer"] = copy.deepcopy(self.policy.optimizer.state_dict())
+        started["obs_rms"] = (self.get_vec_normalize_env().obs_rms.mean.copy(), self.get_vec_normalize_env().obs_rms.count)
+        return real_learn(self, *args, **kwargs)
+
+    real_learn = MAPPO.learn
+    monkeypatch.setattr(MAPPO, "learn", learn)
     outcome = runner.train_run(spec, str(tmp_path))
     assert outcome["status"] == "resumed" and outcome["resumed_from"] == resumed_from
+    for key, value in expected.policy.state_dict().items():
+        assert th.equal(started["policy"][key], value), key
+    expected_state = expected.policy.optimizer.state_dict()["state"]
+    assert expected_state and started["optimizer"]["state"].keys() == expected_state.keys()
+    for index, state in expected_state.items():
+        assert all(th.equal(started["optimizer"]["state"][index][k], v) for k, v in state.items())
+    np.testing.assert_array_equal(started["obs_rms"][0], expected_rms.mean)
+    assert started["obs_rms"][1] == expected_rms.count > resumed_from  # carried on, not started afresh
     done = json.loads((folder / "done.json").read_text())
     assert done["joint_steps"] == BUDGET and done["resumed_from"] == resumed_from
     episodes = rows(folder / "episodes.csv")
@@ -105,7 +131,10 @@ def test_a_kill_at_any_point_of_a_checkpoint_resumes_exactly(point, resumed_from
     assert [p.name for p in folder.glob(f"{runner.CHECKPOINT_PREFIX}*")] == [state["files"]]
     assert state["joint_steps"] == BUDGET and not list(folder.glob(".*.tmp"))
     with open(folder / state["files"] / "vecnormalize.pkl", "rb") as file:
-        assert isinstance(pickle.load(file), VecNormalize)
+        stats = pickle.load(file)
+    # the statistics count every observation row of the whole run (3 agents' rows per joint step, plus the 2 x 3
+    # rows of each of the two resets, at the start and at the resume), not only the resumed part's
+    assert isinstance(stats, VecNormalize) and stats.obs_rms.count == pytest.approx(3 * BUDGET + 2 * 6 + 1e-4)
     assert MAPPO.load(folder / state["files"] / "checkpoint.zip").num_timesteps == BUDGET
 
 
@@ -216,3 +245,20 @@ def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
     killed.wait(timeout=60)
     with run_lock(tmp_path, timeout=120):
         pass
+
+
+def test_ippo_runs_count_joint_steps_not_agent_rows(tmp_path):
+    """SB3's PPO on the agents' rows counts n_agents rows per joint step; the runner's budget, episode rows and
+    checkpoint count joint steps (3 predators: 600 rows are 200 joint steps, 8 team episodes of 25 steps)."""
+    from stable_baselines3 import PPO
+
+    overrides = {"n_envs": 2, "n_steps": 50, "batch_size": 150, "n_epochs": 1}
+    spec = runner.RunSpec("ppo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=overrides)
+    runner.train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    done = json.loads((folder / "done.json").read_text())
+    assert done["joint_steps"] == 200 and done["n_episodes"] == 8
+    assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(200)
+    state = json.loads((folder / "checkpoint.json").read_text())
+    assert state["joint_steps"] == 200
+    assert PPO.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 3 * 200

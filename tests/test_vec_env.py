@@ -8,6 +8,7 @@ import re
 import gymnasium
 import numpy as np
 import pytest
+import torch as th
 from gymnasium_robotics import mamujoco_v1
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -482,7 +483,9 @@ def test_multiwalker_walkers_leaving_mid_episode_and_global_state_observations()
             )
 
 
-def test_ma3po_learns_on_multiwalker_through_falls():
+def test_ma3po_trains_on_multiwalker_through_falls():
+    """A smoke test of training through walkers falling (the env's state() breaks): it runs, counts joint steps,
+    records the team episodes, and every parameter and loss stays finite."""
     from sb3_ma3po import MA3PO
 
     env = make_ma_vec_env(multiwalker, n_envs=2, seed=0)
@@ -490,6 +493,9 @@ def test_ma3po_learns_on_multiwalker_through_falls():
     with pytest.warns(UserWarning, match="state\\(\\) raised"):
         model.learn(512)
     assert model.num_timesteps == 512 and len(model.ep_info_buffer) > 0
+    assert all(th.isfinite(p).all() for p in model.policy.parameters())
+    losses = {k: v for k, v in model.logger.name_to_value.items() if k.startswith("train/") and k.endswith("loss")}
+    assert "train/policy_gradient_loss" in losses and all(np.isfinite(v) for v in losses.values())
 
 
 def test_bad_global_state_argument():
@@ -595,6 +601,37 @@ def failing_env(fail_at: int = 3, failing_seeds: tuple[int, ...] | None = None):
 
     env.reset, env.step = reset, step
     return env
+
+
+@pytest.mark.parametrize(
+    "env, kwargs",
+    [(supersuit_wrapped_predator_prey, {}), ("MaMuJoCo-Hopper-3x1", {"max_episode_steps": 20}), ("MaMuJoCo-Humanoid-9_8", {})],
+    ids=["supersuit-wrapped-predator-prey", "hopper", "humanoid"],
+)
+def test_subprocess_mode_equals_in_process_for_wrapped_and_mamujoco_envs(env, kwargs):
+    """Observations, rewards, dones, global states and the episode-end infos of subprocess mode (copy 0 in this
+    process, copies 1-2 in a worker) equal in-process mode's step for step: SuperSuit's wrappers on the env (frame
+    stacking, action clipping), MaMuJoCo with time limits (Hopper) and with padding (Humanoid 9|8)."""
+    envs = [make_ma_vec_env(env, n_envs=3, seed=5, num_cpus=cpus, **kwargs) for cpus in (0, 2)]
+    if env is supersuit_wrapped_predator_prey:
+        assert envs[0].observation_space.shape == (32,)  # the frames are stacked
+    rng = np.random.default_rng(3)
+    first = [vec.reset() for vec in envs]
+    np.testing.assert_array_equal(first[0], first[1])
+    ended = 0
+    for _ in range(40):
+        actions = random_actions(envs[0], rng) * 3  # beyond the bounds: the clipping wrapper / the layer clips
+        outs = [vec.step(actions) for vec in envs]
+        for a, b in zip(outs[0][:3], outs[1][:3]):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(envs[0].states, envs[1].states)
+        for row in np.flatnonzero(outs[0][2]):
+            ended += 1
+            for key in ("terminal_observation", "terminal_state", "TimeLimit.truncated"):
+                np.testing.assert_array_equal(outs[0][3][row][key], outs[1][3][row][key])
+    assert ended > 0
+    for vec in envs:
+        vec.close()
 
 
 def test_a_failing_env_in_a_worker_raises_in_the_main_process_with_its_message():

@@ -13,14 +13,16 @@ from typing import Any
 import numpy as np
 import optuna
 import pytest
+import torch as th
 import yaml
 from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_ma3po import THESIS_ENV_IDS, MultiAgentVecEnv, find_ma_vec_env
+from sb3_ma3po import MA3PO, THESIS_ENV_IDS, MultiAgentVecEnv, evaluate_policy, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
 from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, hyperparams_folder, register
 from sb3_ma3po.zoo.__main__ import train, train_argv
+from sb3_ma3po.zoo import enjoy as enjoy_module
 from sb3_ma3po.zoo.enjoy import enjoy
 
 SMALL = ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:2"]
@@ -58,11 +60,26 @@ def test_train_writes_model_monitor_curve_tensorboard_and_joint_step_checkpoints
     assert saved["intrinsic_coef"] == shipped["intrinsic_coef"]
 
 
-def test_enjoy_evaluates_the_team_and_records_a_video(trained):
+def test_enjoy_evaluates_the_team_and_records_a_video(trained, monkeypatch):
+    evaluated = []
+
+    def spy(model, env, **kwargs):  # what enjoy evaluates
+        evaluated.append((model, env))
+        return evaluate_policy(model, env, **kwargs)
+
+    monkeypatch.setattr(enjoy_module, "evaluate_policy", spy)
     result = enjoy(
         ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained), "--load-best", "--n-eval-episodes", "6"]
     )
     assert len(result["returns"]) == 6 and set(result["lengths"]) == {25}
+    # the best model, on the run's env (its view radius) seeded with enjoy's default seed 0
+    (model, env), = evaluated
+    best = MA3PO.load(trained / "ma3po" / "PredatorPrey-3a_1" / "best_model.zip")
+    assert isinstance(model, MA3PO) and model.policy.state_dict().keys() == best.policy.state_dict().keys()
+    assert all(th.equal(value, best.policy.state_dict()[key]) for key, value in model.policy.state_dict().items())
+    reference = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0, view_radius=1.5)
+    env.reset()
+    np.testing.assert_array_equal(env.reset(seed=0), reference.reset())
     result = enjoy(
         ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained), "--load-checkpoint", "256",
          "--n-eval-episodes", "2", "--record", "--video-length", "30"]
@@ -345,7 +362,8 @@ def test_enjoy_runs_n_joint_steps_writes_the_reward_log_and_sets_threads(trained
     # 100 joint steps = 50 steps of each of the 2 copies = 2 episodes of 25 steps each.
     assert len(result["returns"]) == 4 and result["lengths"] == [25] * 4
     logged = read_monitor(str(tmp_path / "rewards" / MONITOR_FILE))
-    np.testing.assert_allclose(logged["r"], result["returns"]) and np.testing.assert_array_equal(logged["l"], [25] * 4)
+    np.testing.assert_allclose(logged["r"], result["returns"])
+    np.testing.assert_array_equal(logged["l"], [25] * 4)
 
 
 @pytest.mark.parametrize(
