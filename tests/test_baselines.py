@@ -457,3 +457,21 @@ def test_learns_predator_prey_beyond_random(cls):
     trained, _ = evaluate_policy(model, eval_env, n_eval_episodes=400, deterministic=True)
     random, _ = evaluate_policy(RandomMultiAgentPolicy(eval_env.action_space, seed=0), eval_env, n_eval_episodes=400)
     assert trained > random + 1.2, (trained, random)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_exploring_actions_are_the_greedy_ones_plus_gaussian_noise_of_the_set_std(noise):
+    """After ``learning_starts`` every exploring action is the greedy one plus N(0, exploration_noise) on the [-1, 1]
+    scale, drawn per agent and dimension (clipped to the box; predator-prey's fresh greedy actions lie well inside)."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = MADDPG("MlpPolicy", env, learning_starts=0, exploration_noise=noise, seed=0, device="cpu")
+    model._last_obs = env.reset()
+    with th.no_grad():
+        greedy = model.policy.greedy_scaled_actions(th.as_tensor(model._last_obs).reshape(2, 3, -1)).reshape(6, 2).numpy()
+    assert (np.abs(greedy) < 0.8).all()
+    deviations = np.stack([model._exploring_actions(6) - greedy for _ in range(2000)])  # (draws, rows, dims)
+    if noise == 0:
+        np.testing.assert_allclose(deviations, 0.0, atol=1e-6)
+    else:
+        np.testing.assert_allclose(deviations.std(0), noise, rtol=0.1)  # the std's standard error: 1.6%
+        assert np.abs(np.corrcoef(deviations[:, :, 0].T)[np.triu_indices(6, 1)]).max() < 0.1  # independent per row
