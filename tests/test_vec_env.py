@@ -272,11 +272,34 @@ def test_agents_whose_action_bounds_differ_act_within_their_own():
     assert find_ma_vec_env(same).padding.action_rescale is None
 
 
+def echo_env(**kwargs) -> MultiAgentTestEnv:
+    """A MultiAgentTestEnv whose observations after a step repeat the action each agent received (what the worker
+    env got, readable from the main process)."""
+    env = MultiAgentTestEnv(**kwargs)
+    original = env.step
+
+    def step(actions):
+        observations, *rest = original(actions)
+        shapes = {agent: env.observation_space(agent).shape for agent in observations}
+        return ({a: np.resize(np.asarray(actions[a], np.float32), shapes[a]) for a in observations}, *rest)
+
+    env.step = step
+    return env
+
+
 def test_subprocess_workers_map_unequal_action_bounds_too():
-    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=0, num_cpus=2, **UNEQUAL_BOUNDS)
+    """Copy 0 steps in this process, copies 1 and 2 in a worker: each agent receives its action mapped onto its own
+    bounds in both (agent_1's position 0 onto [0, 10], agent_2's onto [-5, 5])."""
+    env = make_ma_vec_env(functools.partial(echo_env, **UNEQUAL_BOUNDS), n_envs=3, seed=0, num_cpus=2)
     env.reset()
-    for value in (-1.0, 1.0):  # unmapped, agent_1's -1 would be outside [0, 10]: the env in its worker would raise
-        env.step(np.full((9, 2), value, dtype=np.float32))
+    actions = np.tile(np.array([[-1, 0.5], [0.5, -0.2], [0.4, 0]], dtype=np.float32), (3, 1))
+    actions[3:] *= -1  # the worker's copies get other actions than copy 0
+    obs, *_ = env.step(actions)
+    for c in range(3):
+        u = actions[3 * c : 3 * c + 3]
+        np.testing.assert_allclose(obs[3 * c, :2], u[0], atol=1e-6)  # agent_0: [-1, 1]^2, unmapped
+        np.testing.assert_allclose(obs[3 * c + 1, :2], [5 * (u[1, 0] + 1), u[1, 1]], atol=1e-6)  # [0, 10] x [-1, 1]
+        np.testing.assert_allclose(obs[3 * c + 2, :2], 5 * u[2, 0], atol=1e-6)  # [-5, 5]
     env.close()
 
 
