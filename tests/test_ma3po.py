@@ -685,6 +685,68 @@ def test_vec_normalize(predator_prey):
     assert model.get_vec_normalize_env() is env and env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
 
 
+@pytest.mark.parametrize("critic_input", ["state", "agent_specific"])
+def test_the_critic_reads_the_state_or_the_agent_specific_state(hopper, critic_input):
+    """``critic_input="state"``: one value per copy, the agents' observations unread; ``"agent_specific"`` (s ⊕ z^a ⊕
+    a's id): an agent's value depends on its own observation and id, not on the other agents'."""
+    model = MAPPO("MlpPolicy", hopper, n_steps=8, batch_size=8, seed=0, device="cpu",
+                  policy_kwargs=dict(critic_input=critic_input))  # fmt: skip
+    critic = model.policy.centralized_critic
+    if critic_input == "agent_specific":  # the id's weights (the first layer's agent bias) start at 0
+        with th.no_grad():
+            critic.net.net[0].agent_bias.normal_()
+    states, obs = th.randn(5, 11), th.randn(5, 3, 9)
+    changed = obs.clone()
+    changed[:, 1] += 1.0  # agent 1's observation only
+    with th.no_grad():
+        before, after = critic.values(states, obs), critic.values(states, changed)
+        same_obs = critic.values(states, obs[:, :1].expand(5, 3, 9))  # every agent sees agent 0's observation
+    if critic_input == "state":
+        assert th.equal(before, after) and th.equal(before, before[:, :1].expand(5, 3))
+    else:
+        assert th.equal(before[:, [0, 2]], after[:, [0, 2]]) and not th.allclose(before[:, 1], after[:, 1])
+        assert not th.allclose(same_obs[:, 0], same_obs[:, 1])  # the same input but the agent's id: other values
+
+
+def test_target_kl_stops_the_policy_phase_at_the_first_step_past_it(predator_prey):
+    """SB3's rule: a minibatch whose approximate KL to the rollout's policy is above 1.5 x target_kl stops the phase
+    before its step. The first minibatch's KL is 0 (nothing has moved), the second's is not: with a tiny target_kl
+    every iteration makes one optimizer step, without it n_epochs x minibatches (4 x 2)."""
+    steps = {}
+    for target_kl in (None, 1e-12):
+        model = MAPPO("MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=4, target_kl=target_kl, seed=0, device="cpu")
+        model.learn(64)  # 2 iterations of 16 steps x 2 copies: 32 joint transitions, 2 minibatches
+        steps[target_kl] = {int(state["step"]) for state in model.policy.optimizer.state.values()}
+    assert steps == {None: {2 * 4 * 2}, 1e-12: {2}}
+
+
+def test_value_normalisation_tracks_every_rollouts_returns(predator_prey):
+    """``normalize_value`` (ValueNorm): the running statistics are those of every rollout's returns so far, and the
+    critic's values are the network's output mapped back into reward units by them."""
+    returns = []
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            returns.append(self.model.rollout_buffer.returns.copy())
+
+    model = MAPPO("MlpPolicy", predator_prey, n_steps=16, batch_size=16, seed=0, device="cpu",
+                  policy_kwargs=dict(normalize_value=True))  # fmt: skip
+    model.learn(96, callback=Record())
+    seen = np.concatenate([r.ravel() for r in returns])
+    assert len(returns) == 3 and seen.std() > 0
+    normalizer = model.policy.centralized_critic.value_normalizer
+    assert float(normalizer.mean) == pytest.approx(seen.mean(), rel=1e-6, abs=1e-9)
+    assert float(normalizer.var) == pytest.approx(seen.var(), rel=1e-4)
+    critic = model.policy.centralized_critic
+    states, obs = th.randn(4, predator_prey.state_space.shape[0]), th.randn(4, 3, predator_prey.observation_space.shape[0])
+    with th.no_grad():
+        raw, values = critic(states, obs), critic.values(states, obs)
+    th.testing.assert_close(values, raw * th.sqrt(normalizer.var + normalizer.epsilon).float() + normalizer.mean.float())
+
+
 def test_env_id_string():
     model = MA3PO("MlpPolicy", "PredatorPrey-3a", n_steps=16, batch_size=16, device="cpu")
     assert model.n_agents == 3 and model.rollout_buffer.n_envs == 1
