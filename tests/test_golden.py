@@ -6,8 +6,11 @@ regenerates the file in the same commit and says why:
 
     SB3_MA3PO_WRITE_GOLDEN=1 python -m pytest tests/test_golden.py
 
-The comparison allows float rounding only (rtol 1e-5): any change of what the algorithms compute moves
-these parameters by orders of magnitude more.
+The comparison allows float rounding only: every parameter tensor within 1e-5 of its golden value in relative
+(Frobenius) norm. Measured: another machine's rounding (an AMD EPYC against the one that wrote the file) moved
+them by at most 7e-7, while a learning rate 0.1% higher moves them by 1.2e-3 (MA3PO, Humanoid 9|8, unshared).
+An element-wise rtol of 1e-5 failed on that machine: an element near 0 differed by 2e-5 of itself (4e-7) after
+amplification through training, a tensor-wise bound does not care which element the rounding lands on.
 """
 
 from __future__ import annotations
@@ -80,4 +83,5 @@ def test_learned_parameters_equal_the_golden_ones(name):
     actual = learned_parameters(name)
     assert sorted(actual) == sorted(expected)
     for key, value in expected.items():
-        np.testing.assert_allclose(actual[key], value, rtol=1e-5, atol=1e-7, err_msg=key)
+        error = np.linalg.norm(actual[key] - value)
+        assert error <= 1e-5 * np.linalg.norm(value) + 1e-7 * np.sqrt(value.size), (key, error / np.linalg.norm(value))
