@@ -48,6 +48,9 @@ MaMuJoCo-HumanoidStandup-9_8:
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco                   # n_timesteps 4e6: thesis
+  learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.03-0.75 per
+                                  # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
+                                  # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
