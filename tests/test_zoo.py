@@ -72,13 +72,12 @@ def test_enjoy_evaluates_the_team_and_records_a_video(trained, monkeypatch):
         ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained), "--load-best", "--n-eval-episodes", "6"]
     )
     assert len(result["returns"]) == 6 and set(result["lengths"]) == {25}
-    # the best model, on the run's env (its view radius) seeded with enjoy's default seed 0
+    # the best model, on an env seeded with enjoy's default seed 0
     (model, env), = evaluated
     best = MA3PO.load(trained / "ma3po" / "PredatorPrey-3a_1" / "best_model.zip")
     assert isinstance(model, MA3PO) and model.policy.state_dict().keys() == best.policy.state_dict().keys()
     assert all(th.equal(value, best.policy.state_dict()[key]) for key, value in model.policy.state_dict().items())
     reference = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0, view_radius=1.5)
-    env.reset()
     np.testing.assert_array_equal(env.reset(seed=0), reference.reset())
     result = enjoy(
         ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained), "--load-checkpoint", "256",
