@@ -39,6 +39,9 @@ MaMuJoCo-HumanoidStandup-9_8:
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco
   batch_size: 1024                # 256 joint transitions x 4 agents
+  learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.02-9.6 per
+                                  # iteration, 19-35% of the samples clipped); 3 seeds at 1M: 1668 vs 1446
+                                  # (docs/results/README.md, Ant 4x2)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco                   # 2 agents
