@@ -714,7 +714,9 @@ def test_target_kl_stops_the_policy_phase_at_the_first_step_past_it(predator_pre
     every iteration makes one optimizer step, without it n_epochs x minibatches (4 x 2)."""
     steps = {}
     for target_kl in (None, 1e-12):
-        model = MAPPO("MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=4, target_kl=target_kl, seed=0, device="cpu")
+        model = MAPPO(
+            "MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=4, target_kl=target_kl, seed=0, device="cpu"
+        )
         model.learn(64)  # 2 iterations of 16 steps x 2 copies: 32 joint transitions, 2 minibatches
         steps[target_kl] = {int(state["step"]) for state in model.policy.optimizer.state.values()}
     assert steps == {None: {2 * 4 * 2}, 1e-12: {2}}

@@ -21,8 +21,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_ma3po import MA3PO, THESIS_ENV_IDS, MultiAgentVecEnv, evaluate_policy, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
 from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, hyperparams_folder, register
-from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo import enjoy as enjoy_module
+from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
 
 SMALL = ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:2"]
@@ -73,7 +73,7 @@ def test_enjoy_evaluates_the_team_and_records_a_video(trained, monkeypatch):
     )
     assert len(result["returns"]) == 6 and set(result["lengths"]) == {25}
     # the best model, on an env seeded with enjoy's default seed 0
-    (model, env), = evaluated
+    ((model, env),) = evaluated
     best = MA3PO.load(trained / "ma3po" / "PredatorPrey-3a_1" / "best_model.zip")
     assert isinstance(model, MA3PO) and model.policy.state_dict().keys() == best.policy.state_dict().keys()
     assert all(th.equal(value, best.policy.state_dict()[key]) for key, value in model.policy.state_dict().items())
