@@ -262,3 +262,26 @@ def test_ippo_runs_count_joint_steps_not_agent_rows(tmp_path):
     state = json.loads((folder / "checkpoint.json").read_text())
     assert state["joint_steps"] == 200
     assert PPO.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 3 * 200
+
+
+def test_off_policy_runs_count_joint_steps_checkpoint_and_resume(tmp_path):
+    """The runner with an off-policy algorithm (MADDPG): a budget of joint steps (not agent rows), episode rows, a
+    checkpoint at the budget, and a resume from it (the replay buffer is not checkpointed, so it refills)."""
+    from sb3_ma3po import MADDPG
+
+    overrides = {"n_envs": 2, "learning_starts": 50, "batch_size": 16, "buffer_size": 1000, "train_freq": 2}
+    spec = runner.RunSpec("maddpg", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=overrides)
+    runner.train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    done = json.loads((folder / "done.json").read_text())
+    assert done["joint_steps"] == 200 and done["n_episodes"] == 8
+    assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(200)
+    state = json.loads((folder / "checkpoint.json").read_text())
+    assert state["joint_steps"] == 200 and MADDPG.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 200
+    (folder / "done.json").unlink()
+    spec.n_timesteps = 300
+    assert runner.train_run(spec, str(tmp_path))["resumed_from"] == 200
+    assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(300)
+    state = json.loads((folder / "checkpoint.json").read_text())
+    assert MADDPG.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 300
+    assert not list((folder / state["files"]).glob("*replay*"))
