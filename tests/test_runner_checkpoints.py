@@ -104,7 +104,8 @@ def test_a_kill_at_any_point_of_a_checkpoint_resumes_exactly(point, resumed_from
     def learn(self, *args, **kwargs):  # records the model the resumed run trains
         started["policy"] = {k: v.clone() for k, v in self.policy.state_dict().items()}
         started["optimizer"] = copy.deepcopy(self.policy.optimizer.state_dict())
-        started["obs_rms"] = (self.get_vec_normalize_env().obs_rms.mean.copy(), self.get_vec_normalize_env().obs_rms.count)
+        rms = self.get_vec_normalize_env().obs_rms
+        started["obs_rms"] = (rms.mean.copy(), rms.count)
         return real_learn(self, *args, **kwargs)
 
     real_learn = MAPPO.learn
@@ -247,13 +248,10 @@ def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
         pass
 
 
-def test_ippo_runs_count_joint_steps_not_agent_rows(tmp_path):
-    """SB3's PPO on the agents' rows counts n_agents rows per joint step; the runner's budget, episode rows and
-    checkpoint count joint steps (3 predators: 600 rows are 200 joint steps, 8 team episodes of 25 steps)."""
-    from stable_baselines3 import PPO
-
-    overrides = {"n_envs": 2, "n_steps": 50, "batch_size": 150, "n_epochs": 1}
-    spec = runner.RunSpec("ppo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=overrides)
+def run_200_joint_steps(algo: str, overrides: dict, tmp_path: Path) -> tuple[runner.RunSpec, Path, Path]:
+    """A 200-joint-step predator-prey run of ``algo``: it ends with the runner's joint-step counts (done.json, 8 team
+    episode rows, a checkpoint at 200). Returns the spec, the run folder and the checkpoint's model zip."""
+    spec = runner.RunSpec(algo, "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=overrides)
     runner.train_run(spec, str(tmp_path))
     folder = tmp_path / spec.name
     done = json.loads((folder / "done.json").read_text())
@@ -261,7 +259,16 @@ def test_ippo_runs_count_joint_steps_not_agent_rows(tmp_path):
     assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(200)
     state = json.loads((folder / "checkpoint.json").read_text())
     assert state["joint_steps"] == 200
-    assert PPO.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 3 * 200
+    return spec, folder, folder / state["files"] / "checkpoint.zip"
+
+
+def test_ippo_runs_count_joint_steps_not_agent_rows(tmp_path):
+    """SB3's PPO on the agents' rows counts n_agents rows per joint step; the runner's budget, episode rows and
+    checkpoint count joint steps (3 predators: 600 rows are 200 joint steps, 8 team episodes of 25 steps)."""
+    from stable_baselines3 import PPO
+
+    _, _, checkpoint = run_200_joint_steps("ppo", {"n_envs": 2, "n_steps": 50, "batch_size": 150, "n_epochs": 1}, tmp_path)
+    assert PPO.load(checkpoint).num_timesteps == 3 * 200
 
 
 def test_off_policy_runs_count_joint_steps_checkpoint_and_resume(tmp_path):
@@ -270,14 +277,8 @@ def test_off_policy_runs_count_joint_steps_checkpoint_and_resume(tmp_path):
     from sb3_ma3po import MADDPG
 
     overrides = {"n_envs": 2, "learning_starts": 50, "batch_size": 16, "buffer_size": 1000, "train_freq": 2}
-    spec = runner.RunSpec("maddpg", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=overrides)
-    runner.train_run(spec, str(tmp_path))
-    folder = tmp_path / spec.name
-    done = json.loads((folder / "done.json").read_text())
-    assert done["joint_steps"] == 200 and done["n_episodes"] == 8
-    assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(200)
-    state = json.loads((folder / "checkpoint.json").read_text())
-    assert state["joint_steps"] == 200 and MADDPG.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 200
+    spec, folder, checkpoint = run_200_joint_steps("maddpg", overrides, tmp_path)
+    assert MADDPG.load(checkpoint).num_timesteps == 200
     (folder / "done.json").unlink()
     spec.n_timesteps = 300
     assert runner.train_run(spec, str(tmp_path))["resumed_from"] == 200
