@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from torch.func import functional_call
 from sb3_ma3po import IPPO, MA3PO, MADDPG, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
-from sb3_ma3po.mappo.mappo import clipped_surrogate
+from sb3_ma3po.mappo.mappo import clipped_surrogate, value_loss
 
 
 class Capture(KVWriter):
@@ -529,16 +530,19 @@ def test_padded_action_dims_do_not_enter_log_probs_or_entropy():
     assert th.equal(reward(obs, actions), reward(obs, th.where(th.arange(9) == 8, 0.0, actions)))
 
 
-def test_save_load_restores_every_tensor_and_optimizer_and_resumes(tmp_path, predator_prey):
+@pytest.mark.parametrize("cls", [MA3PO, MAPPO, IPPO])
+def test_save_load_restores_every_tensor_and_optimizer_and_resumes(cls, tmp_path, predator_prey):
     env = predator_prey
-    model = MA3PO("MlpPolicy", env, n_steps=16, batch_size=16, n_epochs=2, seed=0, device="cpu")
+    rows = 3 if cls is IPPO else 1  # IPPO's num_timesteps counts agent rows (PPO's), the others joint steps
+    model = cls("MlpPolicy", env, n_steps=16, batch_size=16 * rows, n_epochs=2, seed=0, device="cpu")
     model.learn(64)
     path = tmp_path / "model.zip"
     model.save(path)
-    loaded = MA3PO.load(path, env=env, device="cpu")
-    for (name, a), (_, b) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items()):
+    loaded = cls.load(path, env=env, device="cpu")
+    assert type(loaded) is cls
+    for (name, a), (_, b) in zip(model.policy.state_dict().items(), loaded.policy.state_dict().items(), strict=True):
         assert th.equal(a, b), name
-    for optimizer in ("optimizer", "intrinsic_optimizer"):
+    for optimizer in ("optimizer", "intrinsic_optimizer") if cls is MA3PO else ("optimizer",):
         saved = getattr(model.policy, optimizer).state_dict()
         restored = getattr(loaded.policy, optimizer).state_dict()
         assert saved["param_groups"] == restored["param_groups"]
@@ -548,9 +552,16 @@ def test_save_load_restores_every_tensor_and_optimizer_and_resumes(tmp_path, pre
                 assert th.equal(th.as_tensor(value), th.as_tensor(restored["state"][key][field])), (optimizer, field)
     obs = env.reset()
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
-    assert loaded.num_timesteps == 64 and loaded.n_agents == 3
+    # stochastic actions too: the same seed gives the same samples from the saved and the loaded std
+    model.set_random_seed(5)
+    sampled = model.predict(obs)[0]
+    loaded.set_random_seed(5)
+    np.testing.assert_array_equal(loaded.predict(obs)[0], sampled)
+    assert loaded.num_timesteps == 64 * rows
+    if cls is not IPPO:
+        assert loaded.n_agents == 3
     loaded.learn(32, reset_num_timesteps=False)
-    assert loaded.num_timesteps == 96
+    assert loaded.num_timesteps == 96 * rows
 
 
 def test_failed_save_keeps_the_previous_file(tmp_path):
@@ -663,6 +674,33 @@ def test_evaluate_policy_counts_episodes_per_copy():
     assert evaluate_policy(model, env, n_eval_episodes=5) == pytest.approx((7.0, np.std([3, 6, 10, 6, 10])))
 
 
+def test_evaluate_policy_callback_render_threshold_and_warning():
+    """SB3's remaining arguments, per env copy: ``callback`` once per copy and step until that copy's episodes are
+    counted, with the copy's own ``done``; ``render`` once per step; ``reward_threshold`` checks the mean; ``warn``
+    when there are fewer episodes than copies. Same env as above: copies with 1, 2, 2 episodes of 2, 3, 4 steps."""
+    env = make_ma_vec_env(CopyLengthEnv, n_envs=3, seed=0)
+    model = MAPPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
+    seen: dict[int, list[bool]] = {0: [], 1: [], 2: []}
+
+    def callback(local_vars, global_vars):
+        seen[local_vars["c"]].append(local_vars["done"])
+
+    renders = []
+    env.render = lambda *args, **kwargs: renders.append(1)
+    evaluate_policy(model, env, n_eval_episodes=5, callback=callback, render=True)
+    assert seen == {0: [False, True], 1: [False, False, True] * 2, 2: [False, False, False, True] * 2}
+    assert len(renders) == 8  # the last episode (copy 2's second) ends at step 8
+    assert evaluate_policy(model, env, n_eval_episodes=5, reward_threshold=6.9)[0] == 7.0
+    with pytest.raises(AssertionError, match=r"Mean reward below threshold: 7\.00 < 7\.00"):
+        evaluate_policy(model, env, n_eval_episodes=5, reward_threshold=7.0)
+    with pytest.warns(UserWarning, match="Evaluated 2 episodes on 3 env copies: some copies were not used"):
+        evaluate_policy(model, env, n_eval_episodes=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        evaluate_policy(model, env, n_eval_episodes=2, warn=False)
+        evaluate_policy(model, env, n_eval_episodes=3)
+
+
 def test_eval_callback_and_evaluate_policy_check_their_arguments_before_training(predator_prey, hopper):
     """Another team's eval env failed at the first evaluation (SB3's 'Unexpected observation shape', hours into a
     run); n_eval_episodes=0 evaluated to (nan, nan)."""
@@ -683,6 +721,37 @@ def test_vec_normalize(predator_prey):
     model.learn(64)
     # every step's 2 copies x 3 agents rows went through the statistics: the reset's and those of 32 steps
     assert model.get_vec_normalize_env() is env and env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
+
+
+def test_value_clipping_bounds_the_critics_move_from_the_rollouts_values():
+    """SB3's ``clip_range_vf``: the prediction is clipped to ``old ± clip`` before the squared error, and a clipped
+    prediction gets no gradient."""
+    values = th.tensor([3.0, 1.2, -2.0], requires_grad=True)
+    old, returns = th.tensor([1.0, 1.0, 0.0]), th.tensor([0.0, 2.0, 1.0])
+    loss = value_loss(values, old, returns, clip_range_vf=0.5)  # clipped to 1.5, 1.2, -0.5
+    assert loss.item() == pytest.approx((1.5**2 + 0.8**2 + 1.5**2) / 3)
+    loss.backward()
+    np.testing.assert_allclose(values.grad.numpy(), [0.0, 2 * (1.2 - 2.0) / 3, 0.0], rtol=1e-6)
+    assert value_loss(values, old, returns, None).item() == pytest.approx((9 + 0.64 + 9) / 3)
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_value_clipping_acts_from_the_second_step_of_a_phase(cls, hopper):
+    """Within the policy phase the critic starts at the rollout's values, so the first step is the same with and
+    without ``clip_range_vf``; a tiny clip range then stops the critic's loss from pulling it further (MA3PO's proxy
+    critic too), so the phase ends elsewhere."""
+
+    def phase(n_epochs, clip_range_vf):
+        model = cls("MlpPolicy", hopper, n_steps=16, batch_size=32, n_epochs=n_epochs, seed=0, device="cpu",
+                    clip_range_vf=clip_range_vf)  # fmt: skip
+        model.learn(16)  # one rollout of 16 steps x 2 copies, one minibatch per epoch
+        return th.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+    # measured: equal to the bit here; a tiny clip moves the second step's parameters by 1.2e-4 (MAPPO) and 7e-4
+    # (MA3PO) at most. 1e-6 leaves room for another machine's rounding of ``old + (values - old)``.
+    th.testing.assert_close(phase(1, 1e-6), phase(1, None), rtol=0, atol=1e-6)
+    assert (phase(2, 1e-6) - phase(2, None)).abs().max() > 1e-5
+    th.testing.assert_close(phase(2, 1e6), phase(2, None), rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("critic_input", ["state", "agent_specific"])

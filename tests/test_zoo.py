@@ -101,6 +101,44 @@ def test_enjoy_evaluates_the_team_and_records_a_video(trained, monkeypatch):
         (trained / "ma3po" / "PredatorPrey-3a_2").rmdir()
 
 
+def test_enjoy_stochastic_and_exp_id(trained, monkeypatch, capsys):
+    """``--stochastic`` samples actions in both evaluation modes (episodes and ``-n`` steps); ``--exp-id N`` loads run
+    ``N``, ``0`` (the default) the latest run with a model."""
+    import shutil
+
+    modes = []
+
+    def spy_episodes(model, env, **kwargs):
+        modes.append(("episodes", kwargs["deterministic"]))
+        return evaluate_policy(model, env, **kwargs)
+
+    def spy_steps(model, env, n_timesteps, deterministic):
+        modes.append(("steps", deterministic))
+        return run_steps(model, env, n_timesteps, deterministic)
+
+    run_steps = enjoy_module.run_steps
+    monkeypatch.setattr(enjoy_module, "evaluate_policy", spy_episodes)
+    monkeypatch.setattr(enjoy_module, "run_steps", spy_steps)
+    common = ["--algo", "ma3po", "--env", "PredatorPrey-3a", "-f", str(trained)]
+    for flags in ([], ["--stochastic"], ["-n", "50"], ["-n", "50", "--stochastic"], ["--deterministic"]):
+        enjoy([*common, "--n-eval-episodes", "1", *flags] if "-n" not in flags else [*common, *flags])
+    assert modes == [("episodes", True), ("episodes", False), ("steps", True), ("steps", False), ("episodes", True)]
+    # stochastic evaluations are seeded by --seed: the same seed gives the same returns
+    first = enjoy([*common, "--stochastic", "--n-eval-episodes", "3", "--seed", "4"])["returns"]
+    assert enjoy([*common, "--stochastic", "--n-eval-episodes", "3", "--seed", "4"])["returns"] == first
+
+    algo_folder = trained / "ma3po"
+    shutil.copytree(algo_folder / "PredatorPrey-3a_1", algo_folder / "PredatorPrey-3a_2")
+    try:
+        capsys.readouterr()
+        enjoy([*common, "--n-eval-episodes", "1"])
+        assert f"Loading {algo_folder / 'PredatorPrey-3a_2' / 'PredatorPrey-3a.zip'}" in capsys.readouterr().out
+        enjoy([*common, "--n-eval-episodes", "1", "--exp-id", "1"])
+        assert f"Loading {algo_folder / 'PredatorPrey-3a_1' / 'PredatorPrey-3a.zip'}" in capsys.readouterr().out
+    finally:  # the fixture's folder is shared with other tests
+        shutil.rmtree(algo_folder / "PredatorPrey-3a_2")
+
+
 def test_default_arguments():
     argv = train_argv([])
     assert argv[argv.index("--algo") + 1] == "ma3po" and argv[argv.index("--env") + 1] == "PredatorPrey-3a"

@@ -131,6 +131,32 @@ def test_enjoy_a_checkpoint_uses_its_own_statistics_not_the_final_ones(checkpoin
     np.testing.assert_array_equal(result["obs_rms"].mean, _stats(run / "best_model_vecnormalize.pkl").obs_rms.mean)
 
 
+def test_enjoy_norm_reward_normalises_the_envs_rewards_not_the_reported_returns(checkpointed, monkeypatch):
+    """``--norm-reward`` (rl_zoo3's): the evaluation env scales its rewards with the saved statistics, in test mode
+    (they do not update); the team returns reported are the raw ones either way."""
+    import sb3_ma3po.zoo.enjoy as enjoy_module
+
+    real = enjoy_module.evaluate_policy
+    seen = []
+
+    def spy(model, env, **kwargs):  # the env's rewards on its first step, then the real evaluation
+        rewards = env.step(model.predict(env.reset(), deterministic=True)[0])[1].copy()
+        seen.append((env.norm_reward, env.training, rewards))
+        return real(model, env, **kwargs)
+
+    monkeypatch.setattr(enjoy_module, "evaluate_policy", spy)
+    common = ["--algo", "mappo", "--env", ENV, "-f", str(checkpointed), "--n-eval-episodes", "2", "--verbose", "0"]
+    raw = enjoy(common)
+    normalised = enjoy([*common, "--norm-reward"])
+    (off, training_off, reward_off), (on, training_on, reward_on) = seen
+    assert (off, on) == (False, True) and not training_off and not training_on
+    stats = _stats(checkpointed / "mappo" / f"{ENV}_1" / ENV / "vecnormalize.pkl")
+    expected = np.clip(reward_off / np.sqrt(stats.ret_rms.var + stats.epsilon), -stats.clip_reward, stats.clip_reward)
+    np.testing.assert_allclose(reward_on, expected, rtol=1e-5)
+    assert not np.allclose(reward_on, reward_off)
+    assert raw["returns"] == normalised["returns"]
+
+
 def test_continuing_from_a_checkpoint_starts_from_its_statistics(checkpointed, tmp_path):
     run = checkpointed / "mappo" / f"{ENV}_1"
     logs = tmp_path / "logs"
