@@ -844,6 +844,41 @@ def test_loading_onto_a_different_team_names_both(tmp_path):
         ValueError, match=r"model has .* = \(2, \(3, 5\), \(2, 1\), 2\), the env has \(3, \(5, 5, 5\), \(2, 2, 2\), 2\)"
     ):
         MA3PO.load(tmp_path / "m.zip", env=other)
+    # the same sizes, other action bounds: both sides' bounds, per agent
+    env_kwargs = dict(obs_dims=(3, 5), act_dims=(1, 1))
+    model = MAPPO("MlpPolicy", make_ma_vec_env(MultiAgentTestEnv, action_bounds=[(-1, 1), (0, 10)], **env_kwargs),
+                  n_steps=8, batch_size=8)  # fmt: skip
+    narrower = make_ma_vec_env(MultiAgentTestEnv, action_bounds=[(-1, 1), (0, 5)], **env_kwargs)
+    with pytest.raises(
+        ValueError,
+        match=r"The model's: agent_0 low=\[-1.0\], high=\[1.0\], agent_1 low=\[0.0\], high=\[10.0\]; "
+        r"the env's: agent_0 low=\[-1.0\], high=\[1.0\], agent_1 low=\[0.0\], high=\[5.0\]\.",
+    ):
+        model.set_env(narrower)
+    with pytest.raises(ValueError, match=r"the env's: every agent low=\[-1.0\], high=\[1.0\]\."):
+        model.set_env(make_ma_vec_env(MultiAgentTestEnv, **env_kwargs))
+
+
+def test_a_model_loads_onto_fewer_copies_to_evaluate_and_trains_there_with_a_batch_that_fits(tmp_path):
+    """``enjoy`` evaluates on one env copy: a model trained on 4 with a batch larger than one copy's rollout
+    failed to load. It loads, predicts, and ``learn`` refuses until ``batch_size`` fits; ``set_env`` refuses
+    another number of copies naming both (SB3 asserts on the agent rows)."""
+    four = make_ma_vec_env("PredatorPrey-3a", n_envs=4, seed=0)
+    model = MAPPO("MlpPolicy", four, n_steps=8, batch_size=32, seed=0, device="cpu")
+    model.learn(32)
+    model.save(tmp_path / "m.zip")
+    one = make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0)
+    loaded = MAPPO.load(tmp_path / "m.zip", env=one, device="cpu")
+    obs = one.reset()
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    assert evaluate_policy(loaded, one, n_eval_episodes=1)[0] >= 0
+    with pytest.raises(ValueError, match=r"batch_size=32 is larger than the rollout: n_steps \* n_envs = 8 \* 1 = 8 .*"
+                                         r"load\(\.\.\., batch_size=\.\.\.\)"):  # fmt: skip
+        loaded.learn(8)
+    assert loaded.num_timesteps == 32  # refused before any step
+    MAPPO.load(tmp_path / "m.zip", env=one, batch_size=8, device="cpu").learn(8)
+    with pytest.raises(ValueError, match=r"set_env: the env has 1 env copies, the model was made for 4"):
+        model.set_env(one)
 
 
 def test_bad_arguments():
@@ -872,6 +907,7 @@ BAD_ARGUMENTS = [
     ({"clip_range": float("nan")}, r"clip_range must be a finite number > 0"),
     ({"clip_range_vf": -0.1}, r"clip_range_vf must be a finite number > 0 or a schedule \(a callable\) or None"),
     ({"ent_coef": "x"}, r"ent_coef must be a finite number"),
+    ({"ent_coef": float("inf")}, r"ent_coef must be a finite number, got inf\."),  # was 'a finite number <= inf'
     ({"vf_coef": -1}, r"vf_coef must be a finite number >= 0"),
     ({"max_grad_norm": -1}, r"max_grad_norm must be a number > 0"),
     ({"target_kl": -1}, r"target_kl must be a finite number > 0 or None"),
@@ -901,23 +937,30 @@ def test_bad_on_policy_arguments_are_refused_naming_them(kwargs, message, predat
 
 
 def test_numpy_scalars_are_accepted_as_arguments(predator_prey):
-    """They were refused as 'must be a number' (``isinstance(value, float)``)."""
+    """They were refused as 'must be a number' (``isinstance(value, float)``); a float32 ``learning_rate`` by SB3's
+    schedule, a numpy ``train_freq`` by SB3's 'must be an integer and not 2'. They are kept as Python numbers."""
     model = MA3PO(
         "MlpPolicy", predator_prey, n_steps=np.int64(8), batch_size=np.int64(8), intrinsic_coef=np.float32(0.1),
         meta_unroll_steps=np.int64(4), gamma=np.float64(0.99), share_parameters=np.bool_(True),
+        learning_rate=np.float32(1e-3),
     )  # fmt: skip
     model.learn(16)
-    assert model.num_timesteps == 16
+    assert model.num_timesteps == 16 and type(model.learning_rate) is float
+    for train_freq in (np.int64(2), (np.int64(1), "episode")):
+        off_policy = MADDPG("MlpPolicy", predator_prey, learning_starts=np.int64(0), batch_size=np.int64(8),
+                            train_freq=train_freq, learning_rate=np.float32(1e-3))  # fmt: skip
+        off_policy.learn(50)
+        assert type(off_policy.train_freq.frequency) is int and type(off_policy.learning_rate) is float
+    assert off_policy.train_freq.unit.value == "episode" and off_policy._n_updates > 0
 
 
 def test_load_overrides_are_checked_like_the_constructors(tmp_path, predator_prey):
     """``load(..., n_steps=0)`` loaded and then failed in ``learn`` with an UnboundLocalError; ``n_epochs=0`` with
-    a torch stack error; a batch larger than the rollout trained silently."""
+    a torch stack error; a batch larger than the rollout trained silently (now ``learn`` refuses it)."""
     MAPPO("MlpPolicy", predator_prey, n_steps=8, batch_size=8).save(tmp_path / "model.zip")
     for overrides, message in (
         ({"n_steps": 0}, "n_steps must be a positive integer"),
         ({"n_epochs": 0}, "n_epochs must be a positive integer"),
-        ({"batch_size": 10**6}, "batch_size=1000000 is larger than the rollout"),
         ({"clip_range": -1.0}, "clip_range must be a finite number > 0"),
     ):
         with pytest.raises(ValueError, match=message):
@@ -926,6 +969,10 @@ def test_load_overrides_are_checked_like_the_constructors(tmp_path, predator_pre
             MAPPO.load(tmp_path / "model.zip", env=predator_prey, custom_objects=overrides)
     loaded = MAPPO.load(tmp_path / "model.zip", env=predator_prey, n_epochs=2)  # a valid one still loads
     assert loaded.n_epochs == 2
+    # a batch larger than the rollout loads (a model evaluates on fewer copies) and refuses to train
+    loaded = MAPPO.load(tmp_path / "model.zip", env=predator_prey, batch_size=10**6)
+    with pytest.raises(ValueError, match="batch_size=1000000 is larger than the rollout"):
+        loaded.learn(8)
 
 
 # --- learning ---------------------------------------------------------------------------------------

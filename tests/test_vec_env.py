@@ -702,6 +702,45 @@ def test_a_worker_that_dies_without_a_word_raises_naming_its_exit_code():
     vec_env.close()
 
 
+def test_subprocess_mode_takes_lambdas_and_closures_as_env_factories():
+    """Factories travel to the workers with cloudpickle (as in SB3's SubprocVecEnv): pickle refused a lambda and
+    PettingZoo's own ``parallel_env`` with a keyword (a closure), the natural way to pass an MPE env."""
+    from mpe2 import simple_spread_v4
+
+    for factory in (
+        lambda: MultiAgentTestEnv(obs_dims=(3, 4), act_dims=(2, 2)),
+        functools.partial(simple_spread_v4.parallel_env, continuous_actions=True, max_cycles=5),
+    ):
+        envs = [make_ma_vec_env(factory, n_envs=2, seed=3, num_cpus=cpus) for cpus in (0, 2)]
+        first = [env.reset() for env in envs]
+        np.testing.assert_array_equal(first[0], first[1])
+        rng = np.random.default_rng(0)
+        for _ in range(6):  # across an episode end (5 cycles)
+            actions = random_actions(envs[0], rng)
+            (obs_a, rew_a, done_a, _), (obs_b, rew_b, done_b, _) = (env.step(actions) for env in envs)
+            np.testing.assert_array_equal(obs_a, obs_b)
+            np.testing.assert_array_equal(rew_a, rew_b)
+            np.testing.assert_array_equal(done_a, done_b)
+        assert envs[1]._vec._processes and all(p.is_alive() for p in envs[1]._vec._processes)
+        for env in envs:
+            env.close()
+
+
+def test_a_factory_that_cannot_be_sent_leaves_no_workers_or_shared_memory():
+    import os
+    import threading
+
+    lock = threading.Lock()
+
+    def shared_memory_blocks():
+        return {name for name in os.listdir("/dev/shm") if name.startswith("psm_")}
+
+    before = shared_memory_blocks()
+    with pytest.raises(TypeError, match="cannot pickle '_thread.lock' object"):
+        make_ma_vec_env(lambda: (lock, MultiAgentTestEnv())[1], n_envs=2, num_cpus=2)
+    assert shared_memory_blocks() == before  # they were left for the resource tracker to warn about at exit
+
+
 def test_closing_stops_the_workers():
     vec_env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0, num_cpus=2)
     vec_env.reset()

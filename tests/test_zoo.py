@@ -25,7 +25,8 @@ from sb3_ma3po.zoo import enjoy as enjoy_module
 from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
 
-SMALL = ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:2"]
+# batch_size above one copy's rollout (as the shipped PredatorPrey-3a settings): enjoy's one copy must still load it
+SMALL = ["-params", "n_envs:2", "n_steps:32", "batch_size:64", "n_epochs:2"]
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_ma3po.common.callbacks import JointProgressBarCallback
+from sb3_ma3po.common.utils import check_number
 from sb3_ma3po.common.vec_env import MultiAgentVecEnv, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.vec_env.padding import AgentPadding
 
@@ -68,14 +69,18 @@ class MultiAgentMixin:
         # models saved before agents' own action bounds were kept have no attribute: they had equal bounds or none
         saved_rescale = getattr(self, "agent_action_rescale", None)
         if saved_rescale is not None and _as_tuples(saved_rescale) != ma_env.padding.action_rescale:
+            model_bounds = _describe_bounds(saved_rescale, self.action_space, self.agent_names)  # type: ignore[attr-defined]
+            env_bounds = _describe_bounds(ma_env.padding.action_rescale, ma_env.action_space, ma_env.agent_names)
             raise ValueError(
                 "The env does not fit this model: its agents' action bounds differ from those the model was made with "
-                "(the model maps its [-1, 1] actions onto those)."
+                f"(the model maps its [-1, 1] actions onto those). The model's: {model_bounds}; the env's: {env_bounds}."
             )
         return ma_env
 
     def _setup_team_model(self) -> None:
         """The first steps of every ``_setup_model``: learning-rate schedule, seeding, the env's team checked."""
+        # a numpy float32 failed SB3's schedule ("must be a float or a callable, not 0.0010000000474974513")
+        self.learning_rate = check_number("learning_rate", self.learning_rate, 0, schedule=True)
         self._setup_lr_schedule()  # type: ignore[attr-defined]
         self.set_random_seed(self.seed)  # type: ignore[attr-defined]
         if self.env is not None:  # type: ignore[attr-defined]
@@ -86,7 +91,14 @@ class MultiAgentMixin:
         return {"n_agents": self.n_agents, "state_dim": self.state_dim, "action_mask": self.action_mask}
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        self._check_team(env)
+        ma_env = self._check_team(env)
+        n_copies = self.n_envs // ma_env.n_agents if self.n_envs else None  # type: ignore[attr-defined]
+        if n_copies is not None and ma_env.n_envs != n_copies:  # SB3 asserts on the rows (3 != 6)
+            raise ValueError(
+                f"set_env: the env has {ma_env.n_envs} env copies, the model was made for {n_copies} (its buffers are "
+                f"sized for them). To change the number of copies, load the model onto the env: "
+                f"{type(self).__name__}.load(path, env=env)."
+            )
         super().set_env(env, force_reset)  # type: ignore[misc]
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
@@ -126,6 +138,14 @@ class MultiAgentMixin:
             action_space=self.action_space,  # type: ignore[attr-defined]
             action_rescale=_as_tuples(getattr(self, "agent_action_rescale", None)),
         )
+
+
+def _describe_bounds(rescale: Any, action_space: Any, agent_names: Any) -> str:
+    """Each agent's action bounds, from an ``action_rescale`` (or the common space's, if it is ``None``)."""
+    if rescale is None:
+        return f"every agent low={np.asarray(action_space.low).tolist()}, high={np.asarray(action_space.high).tolist()}"
+    _, _, low, high = rescale
+    return ", ".join(f"{name} low={list(lo)}, high={list(hi)}" for name, lo, hi in zip(agent_names, low, high))
 
 
 def _as_tuples(value: Any) -> Any:

@@ -91,14 +91,16 @@ def check_number(
         and (math.isfinite(value) or not finite)
     )
     if not ok:
-        if low > -math.inf and high < math.inf:
+        if low == -math.inf and high == math.inf:
+            interval = ""
+        elif low > -math.inf and high < math.inf:
             interval = f"in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
         elif low > -math.inf:
             interval = f"{'>' if open_low else '>='} {low:g}"
         else:
             interval = f"{'<' if open_high else '<='} {high:g}"
         kinds = " or a schedule (a callable)" * schedule + " or None" * none
-        raise ValueError(f"{name} must be a {'finite ' * finite}number {interval}{kinds}, got {value!r}.")
+        raise ValueError(f"{name} must be a {'finite ' * finite}number{' ' * bool(interval)}{interval}{kinds}, got {value!r}.")
     return float(value)
 
 

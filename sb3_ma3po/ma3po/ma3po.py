@@ -112,6 +112,7 @@ class MA3PO(MAPPO):
         self.record_full_phase = False  # keep a snapshot before every step (for scripts/meta_gradient_fidelity.py)
         if _init_setup_model:
             self._setup_model()
+            self._check_batch_fits_rollout()
 
     # --- setup ------------------------------------------------------------------------------------
     def _check_arguments(self) -> None:

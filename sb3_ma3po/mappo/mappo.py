@@ -167,6 +167,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self._set_team(ma_env)
         if _init_setup_model:
             self._setup_model()
+            self._check_batch_fits_rollout()
 
     # --- setup ------------------------------------------------------------------------------------
     def _check_arguments(self) -> None:
@@ -181,12 +182,6 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         if not is_integer(self.batch_size) or self.batch_size < least:
             raise ValueError(f"batch_size must be an integer >= {least}, got {self.batch_size!r}.")
         self.batch_size = int(self.batch_size)
-        n_copies = self.n_envs // self.n_agents if self.n_envs else None
-        if n_copies and self.batch_size > self.n_steps * n_copies:
-            raise ValueError(
-                f"batch_size={self.batch_size} is larger than the rollout: n_steps * n_envs = {self.n_steps} * {n_copies} "
-                f"= {self.n_steps * n_copies} joint transitions. Lower batch_size or raise n_steps / n_envs."
-            )
         self.gamma = check_number("gamma", self.gamma, 0, 1)
         self.gae_lambda = check_number("gae_lambda", self.gae_lambda, 0, 1)
         self.clip_range = check_number("clip_range", self.clip_range, 0, open_low=True, schedule=True)
@@ -197,6 +192,18 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
         self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
         # share_parameters: checked by the policy it is passed to (MultiAgentPolicy)
+
+    def _check_batch_fits_rollout(self) -> None:
+        """``batch_size`` at most the rollout's joint transitions: checked by the constructor and by :meth:`learn`, not
+        by ``load``, so that a model loads onto fewer env copies than it trained on (to evaluate it, as ``enjoy``
+        does with one copy), and refuses only to train there."""
+        n_copies = self.n_envs // self.n_agents if self.n_envs else None
+        if n_copies and self.batch_size > self.n_steps * n_copies:
+            raise ValueError(
+                f"batch_size={self.batch_size} is larger than the rollout: n_steps * n_envs = {self.n_steps} * {n_copies} "
+                f"= {self.n_steps * n_copies} joint transitions. Lower batch_size or raise n_steps / n_envs (a model "
+                "loaded onto fewer env copies trains there with load(..., batch_size=...))."
+            )
 
     def _setup_model(self) -> None:
         self._check_arguments()
@@ -473,6 +480,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
     ) -> SelfMAPPO:
         """Train for ``total_timesteps`` **joint** env steps (one step of one env copy, all agents)."""
         check_learn_arguments(self.env, total_timesteps, log_interval)
+        self._check_batch_fits_rollout()
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

@@ -144,6 +144,9 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         train on silently although it makes no sense (a NaN noise switched exploration off). Run by
         :meth:`_setup_model`, so that what ``load`` overrides is checked too."""
         _check_sizes(self.buffer_size, self.learning_starts, self.batch_size, self.train_freq)
+        if not isinstance(self.train_freq, TrainFreq):  # a numpy integer: SB3 refuses it ("must be an integer and not 2")
+            frequency, *unit = self.train_freq if isinstance(self.train_freq, tuple) else (self.train_freq,)
+            self.train_freq = (int(frequency), *unit) if unit else int(frequency)  # type: ignore[assignment]
         self.buffer_size, self.learning_starts, self.batch_size = (
             int(self.buffer_size),
             int(self.learning_starts),

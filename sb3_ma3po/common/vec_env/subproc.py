@@ -13,8 +13,10 @@ at once: the main process would otherwise only wait, and waking it up after the 
 on a virtual machine) would sit on every step's critical path. On 2 cores this took Humanoid 9|8 from 1.22x
 to 1.47x of in-process stepping (``scripts/bench_subproc.py``).
 
-Workers are started with ``forkserver`` (no copy of the parent's threads); the env factory must be picklable
-(a registered id, or a module-level callable / ``functools.partial`` of one).
+Workers are started with ``forkserver`` (no copy of the parent's threads); the env factory travels to them with
+cloudpickle, as in SB3's ``SubprocVecEnv``: a registered id, a module-level function, a lambda, a
+``functools.partial`` or a closure (PettingZoo's ``parallel_env`` itself is one), also from a notebook or a script
+read from stdin.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 from pettingzoo.utils.env import ParallelEnv
+from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
 
 from sb3_ma3po.common.vec_env.parallel_env_copies import ParallelEnvCopies
 
@@ -91,7 +94,7 @@ class _Share:
 
 
 def _worker(
-    factory: Callable[[], ParallelEnv],
+    wrapped_factory: CloudpickleWrapper,
     n_envs: int,
     global_state: str,
     row_start: int,
@@ -101,7 +104,7 @@ def _worker(
     pipe: Any,
 ) -> None:
     blocks, arrays = _shared_arrays(shapes, names)
-    share = _Share(ParallelEnvCopies(factory, n_envs, global_state=global_state), arrays, row_start, copy_start)
+    share = _Share(ParallelEnvCopies(wrapped_factory.var, n_envs, global_state=global_state), arrays, row_start, copy_start)
     try:
         while True:
             command, payload = pipe.recv()
@@ -129,7 +132,7 @@ def _worker(
 class SubprocessCopies:
     """``n_envs`` env copies spread over worker processes, with :class:`ParallelEnvCopies`' interface.
 
-    :param factory: builds one PettingZoo ``ParallelEnv`` (picklable)
+    :param factory: builds one PettingZoo ``ParallelEnv`` (serialised with cloudpickle)
     :param sizes: env copies per worker
     :param template: a :class:`ParallelEnvCopies` of the same env (for the spaces)
     :param global_state: passed to every worker's :class:`ParallelEnvCopies`
@@ -164,30 +167,35 @@ class SubprocessCopies:
         context = mp.get_context(start_method)
         self._pipes, self._processes, self._copy_starts = [], [], []
         self._local: _Share | None = None
-        if in_process:
-            self._local = _Share(ParallelEnvCopies(factory, sizes[0], global_state=global_state), self._arrays, 0, 0)
-        row_start = copy_start = 0
-        for index, size in enumerate(sizes):
-            if index == 0 and self._local is not None:
-                row_start, copy_start = size * n_agents, size
-                continue
-            parent, child = context.Pipe()
-            process = context.Process(
-                target=_worker,
-                args=(factory, size, global_state, row_start, copy_start, names, shapes, child),
-                daemon=True,
-            )
-            process.start()
-            child.close()
-            self._pipes.append(parent)
-            self._processes.append(process)
-            self._copy_starts.append(copy_start)
-            row_start += size * n_agents
-            copy_start += size
+        self._closed = False
+        try:
+            if in_process:
+                self._local = _Share(ParallelEnvCopies(factory, sizes[0], global_state=global_state), self._arrays, 0, 0)
+            wrapped_factory = CloudpickleWrapper(factory)
+            row_start = copy_start = 0
+            for index, size in enumerate(sizes):
+                if index == 0 and self._local is not None:
+                    row_start, copy_start = size * n_agents, size
+                    continue
+                parent, child = context.Pipe()
+                process = context.Process(
+                    target=_worker,
+                    args=(wrapped_factory, size, global_state, row_start, copy_start, names, shapes, child),
+                    daemon=True,
+                )
+                process.start()
+                child.close()
+                self._pipes.append(parent)
+                self._processes.append(process)
+                self._copy_starts.append(copy_start)
+                row_start += size * n_agents
+                copy_start += size
+        except BaseException:  # e.g. a factory cloudpickle cannot serialise: no workers or shared memory left behind
+            self.close()
+            raise
         self.sizes = list(sizes)
         self._worker_sizes = self.sizes[1:] if self._local is not None else self.sizes
         self.reset_infos: list[dict] = [{} for _ in range(rows)]
-        self._closed = False
 
     def _receive(self) -> list[Any]:
         answers = []
@@ -198,8 +206,8 @@ class SubprocessCopies:
                 process.join(timeout=1)
                 raise RuntimeError(
                     f"An env worker (pid {process.pid}) exited with code {process.exitcode} before answering. "
-                    "Its env factory must be importable in a fresh process (a module-level function or a "
-                    "registered id; not one defined in a script run from stdin or in a notebook cell)."
+                    "Its env factory has to build the env in a fresh process: what it uses must be importable "
+                    "there (the worker's traceback, if any, is above)."
                 ) from error
         for answer in answers:
             if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
