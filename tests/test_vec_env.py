@@ -736,7 +736,7 @@ def test_a_factory_that_cannot_be_sent_leaves_no_workers_or_shared_memory():
         return {name for name in os.listdir("/dev/shm") if name.startswith("psm_")}
 
     before = shared_memory_blocks()
-    with pytest.raises(TypeError, match="cannot pickle '_thread.lock' object"):
+    with pytest.raises(TypeError, match=r"cannot pickle '_thread\.lock' object"):
         make_ma_vec_env(lambda: (lock, MultiAgentTestEnv())[1], n_envs=2, num_cpus=2)
     assert shared_memory_blocks() == before  # they were left for the resource tracker to warn about at exit
 
