@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import warnings
 
 import numpy as np
@@ -623,10 +624,15 @@ def test_predict_per_agent_dict_for_decentralised_execution():
     actions, _ = model.predict(observations, deterministic=True)
     assert set(actions) == {"agent_0", "agent_1"} and actions["agent_0"].shape == (2,) and actions["agent_1"].shape == (1,)
     pz_env.step(actions)  # the env accepts them as they are
+    # arrays are VecEnv rows, a whole number of teams: SB3's own message offered a single row, '(5,)'
+    for shape in ((3, 5), (5,), (2, 4), (2, 1, 5)):
+        with pytest.raises(
+            ValueError, match=rf"observation: expected VecEnv rows of shape \(n_envs \* 2, 5\) .* got shape {re.escape(str(shape))}\."
+        ):
+            model.predict(np.zeros(shape, dtype=np.float32))
+    assert model.predict(np.zeros((4, 5), dtype=np.float32))[0].shape == (4, 2)
     rows, _ = model.predict(env.reset(), deterministic=True)
     np.testing.assert_allclose(rows[1, :1], actions["agent_1"], rtol=1e-6)
-    with pytest.raises(ValueError, match="all 2 agents"):
-        model.predict(np.zeros((3, 5), dtype=np.float32))
     wrong = {**observations, "agent_1": np.zeros((2, len(observations["agent_1"])))}  # a batch, not one copy's
     with pytest.raises(ValueError, match=r"observation of agent 'agent_1': expected shape \(\d+,\) .*got \(2, \d+\)"):
         model.predict(wrong)

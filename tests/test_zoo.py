@@ -61,6 +61,14 @@ def test_train_writes_model_monitor_curve_tensorboard_and_joint_step_checkpoints
     assert saved["intrinsic_coef"] == shipped["intrinsic_coef"]
 
 
+def test_rl_zoo3s_plot_script_reads_the_team_monitor(trained):
+    """The README says rl_zoo3's plots read ``team.monitor.csv``: ``plot_train`` (its seaborn is in the zoo extra)."""
+    command = [sys.executable, "-m", "rl_zoo3.plots.plot_train", "-a", "ma3po", "-e", "PredatorPrey-3a", "-f",
+               str(trained), "-w", "4"]  # fmt: skip
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr[-3000:]
+
+
 def test_enjoy_evaluates_the_team_and_records_a_video(trained, monkeypatch):
     evaluated = []
 
@@ -161,8 +169,23 @@ def test_unknown_yaml_key_fails_clearly(tmp_path):
 
 
 def test_unknown_env_id_fails_clearly(tmp_path):
-    with pytest.raises(ValueError, match=r"Unknown env id 'Nope-v0'.*PredatorPrey-3a.*MaMuJoCo-<scenario>-<agent_conf>"):
-        train(["--algo", "ma3po", "--env", "Nope-v0", "-f", str(tmp_path / "logs")])
+    logs = tmp_path / "logs"
+    with pytest.raises(
+        SystemExit, match=r"argument --env: Unknown env id 'Nope-v0'.*PredatorPrey-3a.*MaMuJoCo-<scenario>-<agent_conf>"
+    ):
+        train(["--algo", "ma3po", "--env", "Nope-v0", "-f", str(logs)])
+    # a MaMuJoCo partition that does not exist: Gymnasium-Robotics' partitions (rl_zoo3: 'Hyperparameters not found')
+    with pytest.raises(SystemExit, match=r"argument --env: .*no partition '2x1' of Hopper\. Known partitions: .*Hopper: 3x1"):
+        train(["--algo", "ma3po", "--env", "MaMuJoCo-Hopper-2x1", "-f", str(logs)])
+    # one that exists, without an entry in the YAML: the file and its entries
+    with pytest.raises(
+        SystemExit, match=r"argument --env: .*mappo\.yml has no entry 'MaMuJoCo-Swimmer-2x1'; its entries: PredatorPrey-3a, "
+    ):
+        train(["--algo", "mappo", "--env", "MaMuJoCo-Swimmer-2x1", "-f", str(logs)])
+    for flag in ("--n-eval-envs", "--eval-episodes"):  # was 'n_envs must be a positive integer', from the eval env
+        with pytest.raises(SystemExit, match=f"argument {flag}: must be an integer >= 1, got 0"):
+            train(["--algo", "mappo", flag, "0", "-f", str(logs)])
+    assert not logs.exists()  # refused before rl_zoo3 made a run folder
 
 
 @pytest.mark.parametrize(
@@ -204,7 +227,7 @@ def test_gym_packages_may_register_the_trained_env_id(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     logs = tmp_path / "logs"
     common = ["--algo", "mappo", "--env", "MyPredatorPrey-v0", "-conf", str(conf), "-f", str(logs), "--eval-freq", "-1"]
-    with pytest.raises(ValueError, match="Unknown env id 'MyPredatorPrey-v0'"):
+    with pytest.raises(SystemExit, match="argument --env: Unknown env id 'MyPredatorPrey-v0'"):
         train(common)  # without the module, the id is unknown
     train([*common, "--gym-packages", "my_team_envs"])
     assert (logs / "mappo" / "MyPredatorPrey-v0_1" / "MyPredatorPrey-v0.zip").is_file()

@@ -106,6 +106,25 @@ class MultiAgentPolicy(BasePolicy):
         """``(..., n_agents, act_dim)`` actions for ``(..., n_agents, obs_dim)`` observations."""
         raise NotImplementedError
 
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict`` on VecEnv rows, whose shape is checked first: SB3's message ('please use (16,) or
+        (n_env, 16)') offers a single row, which is not a team."""
+        shape = np.shape(observation) if not isinstance(observation, dict) else None
+        if shape is not None and (len(shape) != 2 or shape[1] != self.obs_dim or shape[0] % self.n_agents):
+            n = self.n_agents
+            raise ValueError(
+                f"observation: expected VecEnv rows of shape (n_envs * {n}, {self.obs_dim}) (row i = env copy i // {n}, "
+                f"agent i % {n}; every agent's observation padded to {self.obs_dim}), or, for the model's predict, a "
+                f"dict {{agent: observation}} of one env; got shape {shape}."
+            )
+        return super().predict(observation, state, episode_start, deterministic)  # type: ignore[return-value]
+
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         obs = rows_to_copies(observation.float(), self.n_agents)  # type: ignore[union-attr]
         return copies_to_rows(self.team_actions(obs, deterministic))

@@ -41,7 +41,7 @@ from sb3_ma3po.common.monitor import MONITOR_FILE, MultiAgentMonitor
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.common.vec_env import make_ma_vec_env
-from sb3_ma3po.envs.registry import is_registered, make_parallel_env, registered_env_ids
+from sb3_ma3po.envs.registry import MAMUJOCO_PREFIX, is_registered, make_parallel_env, registered_env_ids
 from sb3_ma3po.mappo import MAPPO
 from sb3_ma3po.zoo import interrupts
 from sb3_ma3po.zoo.samplers import (
@@ -103,9 +103,12 @@ def register_gym_id(env_id: str) -> None:
 
 
 def check_env_id(env_id: str) -> None:
-    """Fail early, with the list of known ids, for an id our registry cannot build."""
+    """Fail early, with the list of known ids, for an id our registry cannot build; a MaMuJoCo id is built once
+    (and closed), so that a scenario or partition Gymnasium-Robotics does not have fails here, naming those it has."""
     if not is_registered(env_id):
         make_parallel_env(env_id)  # raises the registry's error listing the known ids and the MaMuJoCo pattern
+    elif env_id.startswith(MAMUJOCO_PREFIX):
+        make_parallel_env(env_id).close()
 
 
 def accepted_arguments(algo: str) -> set[str]:

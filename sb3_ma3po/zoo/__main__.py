@@ -13,10 +13,12 @@ enjoy   evaluate the team return of a trained model, optionally ``--record`` a v
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 
 import rl_zoo3.train
+import yaml
 
 from sb3_ma3po.zoo import (
     ALGORITHMS,
@@ -70,6 +72,29 @@ def _check_budget(argv: list[str]) -> None:
         raise SystemExit(f"argument -n/--n-timesteps: must be >= 1 (or -1: the YAML's budget), got {value}")
 
 
+def _check_eval_sizes(argv: list[str]) -> None:
+    """``--n-eval-envs`` and ``--eval-episodes`` below 1 fail naming the flag (not the env's ``n_envs``, later)."""
+    for flag in ("--n-eval-envs", "--eval-episodes"):
+        value = _value(argv, flag)
+        if value is not None and not (value.lstrip("-").isdigit() and int(value) >= 1):
+            raise SystemExit(f"argument {flag}: must be an integer >= 1, got {value}")
+
+
+def _check_yaml_entry(argv: list[str], env_id: str) -> None:
+    """The hyperparameter file has an entry for the env: rl_zoo3 says only 'Hyperparameters not found for
+    ma3po-<id>' after setting up the run."""
+    conf = _value(argv, "-conf", "--conf-file")
+    if conf is None or not conf.endswith((".yml", ".yaml")) or not os.path.isfile(conf):
+        return  # rl_zoo3 reports a missing file or reads a Python module
+    with open(conf) as file:
+        entries = list(yaml.safe_load(file) or {})
+    if env_id not in entries:
+        raise SystemExit(
+            f"argument --env: {conf} has no entry {env_id!r}; its entries: {', '.join(map(str, entries))}. "
+            "Pass -conf FILE with an entry for it (a copy of an entry of the same family is a start)."
+        )
+
+
 def train_argv(argv: list[str]) -> list[str]:
     """rl_zoo3 arguments with our defaults filled in."""
     argv = list(argv)
@@ -101,9 +126,14 @@ def train(argv: list[str]) -> None:
     env_id = _value(argv, "--env")
     assert env_id is not None
     _check_budget(argv)
+    _check_eval_sizes(argv)
     for module in _values(argv, "--gym-packages"):  # before the id check: they may register_env the id
         importlib.import_module(module)
-    check_env_id(env_id)
+    try:
+        check_env_id(env_id)
+    except ValueError as error:  # an unknown id, or a MaMuJoCo scenario / partition that does not exist
+        raise SystemExit(f"argument --env: {error}") from None
+    _check_yaml_entry(argv, env_id)
     register()
     register_gym_id(env_id)
     rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # rl_zoo3.train builds this class by name
