@@ -229,6 +229,10 @@ def test_unknown_algorithm_and_bad_env_spec():
         grid(["mappo"], ["PredatorPrey-3a:reward_delay"], [0])
     with pytest.raises(ValueError, match=r"Unknown env id 'PredatorPrey-9a'\. Known ids: .*PredatorPrey-3a"):
         grid(["mappo"], ["PredatorPrey-9a:reward_delay=5"], [0])  # before Ray starts, not inside a task
+    with pytest.raises(ValueError, match=r"Env spec 'PredatorPrey-3a:foo=1': .*unexpected keyword argument 'foo'"):
+        grid(["mappo"], ["PredatorPrey-3a:foo=1"], [0])  # it failed in the task, leaving the run's folder behind
+    with pytest.raises(ValueError, match=r"reward_delay must be"):
+        grid(["mappo"], ["PredatorPrey-3a:reward_delay=0"], [0])
     names = [spec.name for spec in grid(["mappo", "mappo"], ["PredatorPrey-3a"], [5, 5, 1])]
     assert names == ["mappo__PredatorPrey-3a__seed5", "mappo__PredatorPrey-3a__seed1"]  # one run per folder
 

@@ -626,9 +626,8 @@ def test_predict_per_agent_dict_for_decentralised_execution():
     pz_env.step(actions)  # the env accepts them as they are
     # arrays are VecEnv rows, a whole number of teams: SB3's own message offered a single row, '(5,)'
     for shape in ((3, 5), (5,), (2, 4), (2, 1, 5)):
-        with pytest.raises(
-            ValueError, match=rf"observation: expected VecEnv rows of shape \(n_envs \* 2, 5\) .* got shape {re.escape(str(shape))}\."
-        ):
+        expected = rf"observation: expected VecEnv rows of shape \(n_envs \* 2, 5\) .* got shape {re.escape(str(shape))}\."
+        with pytest.raises(ValueError, match=expected):
             model.predict(np.zeros(shape, dtype=np.float32))
     assert model.predict(np.zeros((4, 5), dtype=np.float32))[0].shape == (4, 2)
     rows, _ = model.predict(env.reset(), deterministic=True)

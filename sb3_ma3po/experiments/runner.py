@@ -56,6 +56,7 @@ import numpy as np
 from sb3_ma3po.algorithms import ALGORITHMS, get_algorithm
 from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.common.utils import is_integer
+from sb3_ma3po.common.vec_env import make_ma_vec_env
 from sb3_ma3po.zoo import interrupts
 
 ALGOS = tuple(ALGORITHMS)  # the package's registry, variants included
@@ -807,7 +808,13 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
                 f"-params: unknown hyperparameter(s) {sorted(set(overrides) - valid)} for {algo}; valid: {sorted(valid)}."
             )
     for env_spec in env_ids:
-        check_env_id(parse_env_spec(env_spec)[0])  # a malformed spec or an unknown id fails before anything runs
+        env_id, env_kwargs = parse_env_spec(env_spec)
+        check_env_id(env_id)  # a malformed spec or an unknown id fails before anything runs
+        if env_kwargs:  # and an option the env does not take (it failed in every task, leaving their folders)
+            try:
+                make_ma_vec_env(env_id, **env_kwargs).close()
+            except TypeError as error:
+                raise ValueError(f"Env spec {env_spec!r}: {error}") from None
     bad_seeds = [seed for seed in seeds if not is_integer(seed) or seed < 0]
     if bad_seeds:  # gymnasium's refusal came from inside every task, after Ray started
         raise ValueError(f"seeds must be integers >= 0, got {bad_seeds}.")
