@@ -658,6 +658,27 @@ def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
     assert evaluate_policy(model, eval_env, n_eval_episodes=3) == (10.0, 0.0)
 
 
+def test_sb3s_own_eval_callback_gets_a_warning_naming_ours():
+    """SB3's EvalCallback is accepted (it runs) but counts each team episode once per agent row: ``learn`` says so,
+    also inside a CallbackList; ours, and the zoo's Optuna callback, do not warn."""
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.callbacks import EvalCallback as SB3EvalCallback
+
+    from sb3_ma3po.zoo import MultiAgentTrialEvalCallback
+
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, episode_length=4)
+    model = MAPPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu")
+    eval_env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=1, episode_length=4)
+    ours = "use sb3_ma3po.EvalCallback"
+    with pytest.warns(UserWarning, match=ours):
+        model.learn(8, callback=CallbackList([CheckpointCallback(100, "/tmp/unused"), SB3EvalCallback(eval_env, eval_freq=1000)]))
+    for callback in (EvalCallback(eval_env, eval_freq=1000), MultiAgentTrialEvalCallback(eval_env, trial=None)):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model.learn(8, callback=callback)
+        assert not [w for w in caught if ours in str(w.message)]
+
+
 class CopyLengthEnv(MultiAgentTestEnv):
     """Copy ``c`` of a ``make_ma_vec_env(..., seed=s)`` has episodes of ``2 + (s + c) % 3`` steps, so a team return
     (1 + 2 + ... + length) tells which copy an episode came from."""

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common import callbacks as sb3_callbacks
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
@@ -103,6 +106,12 @@ class MultiAgentMixin:
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         callback = super()._init_callback(callback, progress_bar=False)  # type: ignore[misc]
+        if any(_sb3_eval_callbacks(callback)):
+            warnings.warn(
+                "SB3's EvalCallback counts every team episode once per agent row, and spreads n_eval_episodes over "
+                "the rows: use sb3_ma3po.EvalCallback (same arguments), which counts team episodes per env copy.",
+                stacklevel=5,  # the user's learn()
+            )
         if progress_bar:  # SB3's bar counts rows; ours counts joint env steps
             callback = CallbackList([callback, JointProgressBarCallback()])
             callback.init_callback(self)  # type: ignore[arg-type]
@@ -138,6 +147,16 @@ class MultiAgentMixin:
             action_space=self.action_space,  # type: ignore[attr-defined]
             action_rescale=_as_tuples(getattr(self, "agent_action_rescale", None)),
         )
+
+
+def _sb3_eval_callbacks(callback: BaseCallback) -> Iterator[BaseCallback]:
+    """The instances of SB3's ``EvalCallback`` in ``callback`` and its lists that do not count team episodes per env
+    copy (:class:`sb3_ma3po.EvalCallback` and the zoo's Optuna callback do)."""
+    if isinstance(callback, CallbackList):
+        for child in callback.callbacks:
+            yield from _sb3_eval_callbacks(child)
+    elif isinstance(callback, sb3_callbacks.EvalCallback) and not getattr(callback, "counts_team_episodes", False):
+        yield callback
 
 
 def _describe_bounds(rescale: Any, action_space: Any, agent_names: Any) -> str:

@@ -39,6 +39,8 @@ class EvalCallback(sb3_callbacks.EvalCallback):
     ``eval_freq`` counts calls, i.e. ``eval_freq * n_envs`` joint env steps, as in SB3.
     """
 
+    counts_team_episodes = True  # SB3's own EvalCallback, which does not, gets a warning from learn()
+
     def _init_callback(self) -> None:
         find_ma_vec_env(self.eval_env)  # a clear error for a single-agent eval env
         check_team = getattr(self.model, "_check_team", None)

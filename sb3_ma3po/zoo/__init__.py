@@ -219,6 +219,8 @@ def prepare_storage(url: str, attempts: int = 8) -> None:
 class MultiAgentTrialEvalCallback(TrialEvalCallback):
     """rl_zoo3's Optuna evaluation callback, counting team episodes per env copy."""
 
+    counts_team_episodes = True
+
     def _on_step(self) -> bool:
         with _team_evaluation():
             return super()._on_step()
