@@ -671,7 +671,8 @@ def test_sb3s_own_eval_callback_gets_a_warning_naming_ours():
     eval_env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=1, episode_length=4)
     ours = "use sb3_ma3po.EvalCallback"
     with pytest.warns(UserWarning, match=ours):
-        model.learn(8, callback=CallbackList([CheckpointCallback(100, "/tmp/unused"), SB3EvalCallback(eval_env, eval_freq=1000)]))
+        callbacks = [CheckpointCallback(100, "/tmp/unused"), SB3EvalCallback(eval_env, eval_freq=1000)]
+        model.learn(8, callback=CallbackList(callbacks))
     for callback in (EvalCallback(eval_env, eval_freq=1000), MultiAgentTrialEvalCallback(eval_env, trial=None)):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
