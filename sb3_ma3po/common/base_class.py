@@ -83,7 +83,7 @@ class MultiAgentMixin:
     def _setup_team_model(self) -> None:
         """The first steps of every ``_setup_model``: learning-rate schedule, seeding, the env's team checked."""
         # a numpy float32 failed SB3's schedule ("must be a float or a callable, not 0.0010000000474974513")
-        self.learning_rate = check_number("learning_rate", self.learning_rate, 0, schedule=True)
+        self.learning_rate = check_number("learning_rate", self.learning_rate, 0, schedule=True)  # type: ignore[has-type]
         self._setup_lr_schedule()  # type: ignore[attr-defined]
         self.set_random_seed(self.seed)  # type: ignore[attr-defined]
         if self.env is not None:  # type: ignore[attr-defined]
@@ -106,7 +106,7 @@ class MultiAgentMixin:
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         callback = super()._init_callback(callback, progress_bar=False)  # type: ignore[misc]
-        if any(_sb3_eval_callbacks(callback)):
+        if any(_sb3_eval_callbacks(callback)):  # type: ignore[arg-type]
             warnings.warn(
                 "SB3's EvalCallback counts every team episode once per agent row, and spreads n_eval_episodes over "
                 "the rows: use sb3_ma3po.EvalCallback (same arguments), which counts team episodes per env copy.",
