@@ -25,7 +25,10 @@ PredatorPrey-3a: &predator-prey
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis
-  learning_rate: !!float 1e-3     # thesis (alpha)
+  learning_rate: !!float 3e-4     # ours (the thesis' alpha is 1e-3, kept by Hopper below and thesis/): with 1e-3
+                                  # the approximate KL per iteration is 0.4-3.8 on Humanoid; 3 seeds at 2M with
+                                  # 3e-4: MAPPO 907, 840, 953, MA3PO 2607, 998, 1055, against 578 and 692 with
+                                  # 1e-3 (seed 0); on Ant and Walker2d below too (docs/results/README.md)
   intrinsic_coef: 0.1             # ours (lambda, relative: the intrinsic reward's weight is 0.1 x the running
                                   # std of the team reward; the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)
@@ -44,7 +47,7 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
     agent_obsk: 1                 # Gymnasium-Robotics' and the original MaMuJoCo's default (FACMAC used 0)
 
 MaMuJoCo-HumanoidStandup-9_8:
-  <<: *mamujoco                   # n_timesteps 4e6: thesis
+  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 as Humanoid (the same 9|8 robot)
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco                   # n_timesteps 4e6: thesis
@@ -55,7 +58,9 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
+  learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was lower, 3 seeds at 1M 1363 vs 2079 with 1e-3 (5 seeds)
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
+  learning_rate: !!float 1e-3     # thesis (alpha), as MAPPO's (zoo_hyperparams/mappo.yml)

@@ -20,7 +20,10 @@ PredatorPrey-3a: &predator-prey
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis
-  learning_rate: !!float 1e-3     # thesis (alpha)
+  learning_rate: !!float 3e-4     # ours (the thesis' alpha is 1e-3, kept by Hopper below and thesis/): with 1e-3
+                                  # the approximate KL per iteration is 0.4-3.8 on Humanoid; 3 seeds at 2M with
+                                  # 3e-4: MAPPO 907, 840, 953, MA3PO 2607, 998, 1055, against 578 and 692 with
+                                  # 1e-3 (seed 0); on Ant and Walker2d below too (docs/results/README.md)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the critic reads the global state:
                                   # against the agent-specific state (critic_input='agent_specific'), MAPPO on
                                   # Hopper 3x1, 3 seeds, 1M: 1943 vs 1602 (overlapping CIs; docs/results/README.md)
@@ -35,7 +38,7 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
     agent_obsk: 1                 # Gymnasium-Robotics' default (FACMAC used 0)
 
 MaMuJoCo-HumanoidStandup-9_8:
-  <<: *mamujoco                   # n_timesteps 4e6: thesis
+  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 as Humanoid (the same 9|8 robot)
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco                   # n_timesteps 4e6: thesis
@@ -46,7 +49,11 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
+                                  # learning_rate 3e-4 (from Humanoid): 3 seeds at 1M, 1675 (2460, 850, 1715) vs
+                                  # 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
+  learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was slower at 300k (708 vs 1124) and level at 1M (2084 vs
+                                  # 1913, p = 0.60); one action per agent, the KL is 0.006-0.025 with 1e-3

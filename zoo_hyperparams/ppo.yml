@@ -21,7 +21,9 @@ PredatorPrey-3a:
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis budget
-  learning_rate: !!float 1e-3     # as MAPPO (thesis alpha)
+  learning_rate: !!float 3e-4     # ours, as MAPPO's; not run at 3e-4 on Humanoid: with the thesis' 1e-3 (kept by
+                                  # Hopper below and thesis/) IPPO's approximate KL per iteration is 0.4-6.4 there,
+                                  # and 3e-4 won on Ant and Walker2d below (docs/results/README.md)
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
   n_envs: 8
   n_steps: 512
@@ -34,7 +36,7 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
     agent_obsk: 1
 
 MaMuJoCo-HumanoidStandup-9_8:
-  <<: *mamujoco                   # 2 agents, n_timesteps 4e6
+  <<: *mamujoco                   # 2 agents, n_timesteps 4e6, learning_rate 3e-4 as Humanoid
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco
@@ -46,8 +48,11 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco                   # 2 agents
   n_timesteps: !!float 1e6        # thesis budget
+                                  # learning_rate 3e-4 (from Humanoid): 3 seeds at 1M, 1375 (1427, 1454, 1244) vs
+                                  # 645 (613-704) with 1e-3
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis budget
+  learning_rate: !!float 1e-3     # as MAPPO's (thesis alpha; zoo_hyperparams/mappo.yml)
   batch_size: 768                 # 256 joint transitions x 3 agents
