@@ -21,9 +21,10 @@ PredatorPrey-3a:
 MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis budget
-  learning_rate: !!float 3e-4     # ours, as MAPPO's; not run at 3e-4 on Humanoid: with the thesis' 1e-3 (kept by
-                                  # Hopper below and thesis/) IPPO's approximate KL per iteration is 0.4-6.4 there,
-                                  # and 3e-4 won on Ant and Walker2d below (docs/results/README.md)
+  learning_rate: !!float 3e-4     # ours, as MAPPO's: with the thesis' 1e-3 (kept by Hopper below and thesis/)
+                                  # IPPO's approximate KL per iteration is 0.4-6.4 on Humanoid; seed 0 at 2M: 1542
+                                  # with 3e-4 vs 667 with 1e-3; 3e-4 won on Ant and Walker2d below too
+                                  # (docs/results/README.md)
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
   n_envs: 8
   n_steps: 512
