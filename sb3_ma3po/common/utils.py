@@ -94,13 +94,13 @@ def check_number(
         if low == -math.inf and high == math.inf:
             interval = ""
         elif low > -math.inf and high < math.inf:
-            interval = f"in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+            interval = f" in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
         elif low > -math.inf:
-            interval = f"{'>' if open_low else '>='} {low:g}"
+            interval = f" {'>' if open_low else '>='} {low:g}"
         else:
-            interval = f"{'<' if open_high else '<='} {high:g}"
+            interval = f" {'<' if open_high else '<='} {high:g}"
         kinds = " or a schedule (a callable)" * schedule + " or None" * none
-        raise ValueError(f"{name} must be a {'finite ' * finite}number{' ' * bool(interval)}{interval}{kinds}, got {value!r}.")
+        raise ValueError(f"{name} must be a {'finite ' * finite}number{interval}{kinds}, got {value!r}.")
     return float(value)
 
 

@@ -808,13 +808,16 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
                 f"-params: unknown hyperparameter(s) {sorted(set(overrides) - valid)} for {algo}; valid: {sorted(valid)}."
             )
     for env_spec in env_ids:
+        # a malformed spec, an unknown id or an option the env does not take fails before anything runs (an option
+        # failed in every task, leaving their folders); building the env with its options checks the id too
         env_id, env_kwargs = parse_env_spec(env_spec)
-        check_env_id(env_id)  # a malformed spec or an unknown id fails before anything runs
-        if env_kwargs:  # and an option the env does not take (it failed in every task, leaving their folders)
-            try:
-                make_ma_vec_env(env_id, **env_kwargs).close()
-            except TypeError as error:
-                raise ValueError(f"Env spec {env_spec!r}: {error}") from None
+        if not env_kwargs:
+            check_env_id(env_id)
+            continue
+        try:
+            make_ma_vec_env(env_id, **env_kwargs).close()
+        except TypeError as error:
+            raise ValueError(f"Env spec {env_spec!r}: {error}") from None
     bad_seeds = [seed for seed in seeds if not is_integer(seed) or seed < 0]
     if bad_seeds:  # gymnasium's refusal came from inside every task, after Ray started
         raise ValueError(f"seeds must be integers >= 0, got {bad_seeds}.")

@@ -87,7 +87,7 @@ def _check_yaml_entry(argv: list[str], env_id: str) -> None:
     if conf is None or not conf.endswith((".yml", ".yaml")) or not os.path.isfile(conf):
         return  # rl_zoo3 reports a missing file or reads a Python module
     with open(conf) as file:
-        entries = list(yaml.safe_load(file) or {})
+        entries = list(yaml.load(file, Loader=yaml.UnsafeLoader) or {})  # as rl_zoo3 reads it (Python tags too)
     if env_id not in entries:
         raise SystemExit(
             f"argument --env: {conf} has no entry {env_id!r}; its entries: {', '.join(map(str, entries))}. "
