@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # not at run time: reading the registry imports no torch
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 
 @dataclass(frozen=True)
@@ -35,7 +38,7 @@ class Algorithm:
     overrides: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def cls(self) -> type:
+    def cls(self) -> type[BaseAlgorithm]:
         module, _, name = self.class_path.partition(":")
         return getattr(importlib.import_module(module), name)
 
@@ -71,7 +74,7 @@ ALGORITHMS: dict[str, Algorithm] = {
 }
 
 
-def zoo_algorithms() -> dict[str, type]:
+def zoo_algorithms() -> dict[str, type[BaseAlgorithm]]:
     """``{zoo name: class}`` of the algorithms the zoo launcher registers (no variants)."""
     return {name: entry.cls for name, entry in ALGORITHMS.items() if not entry.is_variant}
 

@@ -105,18 +105,20 @@ class MultiAgentMixin:
         super().set_env(env, force_reset)  # type: ignore[misc]
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
-        callback = super()._init_callback(callback, progress_bar=False)  # type: ignore[misc]
-        if any(_sb3_eval_callbacks(callback)):  # type: ignore[arg-type]
+        initialized: BaseCallback = super()._init_callback(callback, progress_bar=False)  # type: ignore[misc]
+        if any(_sb3_eval_callbacks(initialized)):
             warnings.warn(
                 "SB3's EvalCallback counts every team episode once per agent row, and spreads n_eval_episodes over "
                 "the rows: use sb3_ma3po.EvalCallback (same arguments), which counts team episodes per env copy.",
                 stacklevel=5,  # the user's learn()
             )
         if progress_bar:  # SB3's bar counts rows; ours counts joint env steps
-            callback = CallbackList([callback, JointProgressBarCallback()])
-            callback.init_callback(self)  # type: ignore[arg-type]
-        return callback
+            initialized = CallbackList([initialized, JointProgressBarCallback()])
+            initialized.init_callback(self)  # type: ignore[arg-type]
+        return initialized
 
+    # Wider than SB3's BaseAlgorithm.predict, by design: a dict of the agents' observations gives a dict of their
+    # actions. Each algorithm's class line ignores mypy's [misc] error that the two bases' predict differ.
     def predict(
         self,
         observation: np.ndarray | dict[str, np.ndarray],

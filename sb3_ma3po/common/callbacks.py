@@ -24,7 +24,8 @@ class JointProgressBarCallback(sb3_callbacks.ProgressBarCallback):
 def _team_evaluation() -> Iterator[None]:
     """Make SB3's callbacks module evaluate with :func:`sb3_ma3po.common.evaluation.evaluate_policy`."""
     original = sb3_callbacks.evaluate_policy
-    sb3_callbacks.evaluate_policy = evaluation.evaluate_policy
+    # ours takes only VecEnvs (SB3's also a gym.Env): EvalCallback gives it its eval env, always a VecEnv
+    sb3_callbacks.evaluate_policy = evaluation.evaluate_policy  # type: ignore[assignment]
     try:
         yield
     finally:

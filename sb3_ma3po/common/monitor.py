@@ -42,9 +42,10 @@ class MultiAgentMonitor(VecEnvWrapper):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
-        for info in infos if self.results_writer is not None else ():
-            if "episode" in info:
-                self.results_writer.write_row(info["episode"])
+        if self.results_writer is not None:
+            for info in infos:
+                if "episode" in info:
+                    self.results_writer.write_row(info["episode"])
         return obs, rewards, dones, infos
 
     def close(self) -> None:

@@ -123,11 +123,11 @@ class MultiAgentPolicy(BasePolicy):
                 f"agent i % {n}; every agent's observation padded to {self.obs_dim}), or, for the model's predict, a "
                 f"dict {{agent: observation}} of one env; got shape {shape}."
             )
-        return super().predict(observation, state, episode_start, deterministic)  # type: ignore[return-value]
+        return super().predict(observation, state, episode_start, deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         obs = rows_to_copies(observation.float(), self.n_agents)  # type: ignore[union-attr]
         return copies_to_rows(self.team_actions(obs, deterministic))
 
-    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:  # type: ignore[override]
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic)

@@ -106,10 +106,11 @@ class AgentMLP(nn.Module):
         layers: list[nn.Module] = [nn.LayerNorm(in_features)] if input_layer_norm else []
         for i, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
             first = share_parameters and i == 0
-            layers.append(AgentLinear(n_in, n_out, n_agents, share_parameters, agent_bias=first, ortho_init=ortho_init))
+            linear = AgentLinear(n_in, n_out, n_agents, share_parameters, agent_bias=first, ortho_init=ortho_init)
+            layers.append(linear)
             if i < len(sizes) - 2:
                 layers.append(activation_fn())
-        layers[-1].reset_parameters(gain=output_gain)
+        linear.reset_parameters(gain=output_gain)  # the output layer (the last one)
         self.net = nn.Sequential(*layers)
 
     def forward(self, x: th.Tensor) -> th.Tensor:
@@ -149,6 +150,11 @@ class RunningNormalizer(nn.Module):
     :param clip: bound of the normalised values (``None``: no clipping)
     :param epsilon: added to the variance, and the initial count
     """
+
+    # buffers (registered in __init__)
+    mean: th.Tensor
+    var: th.Tensor
+    count: th.Tensor
 
     def __init__(self, size: int, clip: float | None = None, epsilon: float = 1e-8):
         super().__init__()

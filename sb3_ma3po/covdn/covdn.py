@@ -6,9 +6,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 from stable_baselines3.common.policies import BasePolicy
+from torch import nn
 from torch.nn import functional as F
 
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
+from sb3_ma3po.common.torch_layers import AgentMLP
 from sb3_ma3po.common.utils import clip_grad_norms_
 from sb3_ma3po.covdn.policies import CEMQPolicy, MlpPolicy
 
@@ -30,6 +32,11 @@ class COVDN(MultiAgentOffPolicyAlgorithm):
     policy: CEMQPolicy
     fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"mixer": "vdn"}
     aliases: ClassVar[tuple[str, ...]] = ("q_net", "q_net_target", "mixer", "mixer_target")
+    # the policy's networks, by the aliases (set by _setup_model)
+    q_net: AgentMLP
+    q_net_target: AgentMLP
+    mixer: nn.Module
+    mixer_target: nn.Module
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

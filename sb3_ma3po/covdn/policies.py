@@ -36,6 +36,8 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         :class:`~sb3_ma3po.common.off_policy.policies.OffPolicyTeamPolicy`)
     """
 
+    cem_noise: th.Tensor  # buffer (registered in __init__)
+
     def __init__(
         self,
         observation_space: spaces.Box,
@@ -63,7 +65,7 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         self.q_net = self.agent_mlp(self.obs_dim + self.act_dim, 1, self.net_arch)
         self.mixer: nn.Module = VDNMixer() if mixer == "vdn" else self.qmix_mixer()
         self.q_net_target, self.mixer_target = frozen_copy(self.q_net), frozen_copy(self.mixer)
-        self.optimizer = optimizer_class(
+        self.optimizer = optimizer_class(  # type: ignore[call-arg]  # torch's Optimizer base takes no lr (Adam etc. do)
             [*self.q_net.parameters(), *self.mixer.parameters()], lr=lr_schedule(1), **self.optimizer_kwargs
         )
 

@@ -114,6 +114,10 @@ class MaMuJoCoEnv(MultiAgentMujocoEnv):
         single-agent env's (``max_episode_steps``, ``xml_file``, ...)
     """
 
+    # set by Gymnasium-Robotics' __init__ (the single-agent env, which ours wraps in _RememberObservation)
+    single_agent_env: Any
+    metadata: dict[str, Any]
+    agents: list[str]
     observation_builder: ObservationBuilder | None = None
     observation_fallback_reason: str | None = None
     single_agent_step: Callable[[np.ndarray], tuple] | None = None

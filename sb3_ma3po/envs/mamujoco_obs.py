@@ -37,15 +37,15 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 try:  # the ufunc np.clip dispatches to when both bounds are given, without np.clip's ~2 µs of Python
-    from numpy._core.umath import clip as _clip
+    from numpy._core.umath import clip as _clip  # type: ignore[attr-defined]  # a ufunc numpy's stubs omit
 except ImportError:  # pragma: no cover - numpy < 2
     try:
-        from numpy.core.umath import clip as _clip
+        from numpy.core.umath import clip as _clip  # type: ignore[no-redef]  # numpy < 2's path of the same ufunc
     except ImportError:
         _clip = np.clip
 
@@ -387,7 +387,7 @@ class ObservationBuilder:
                     opaque_size += piece.length
                 entries.append([("opaque", opaque_slot[piece.key], i) for i in range(piece.length)])
                 continue
-            piece_entries = []
+            piece_entries: list[tuple[str, Any, int]] = []
             for g, lo, hi in piece.sources:
                 field, index = self._layout.locate(g)
                 size = math.prod(self._layout.fields[field][1])
@@ -404,15 +404,15 @@ class ObservationBuilder:
                     piece_entries.append(("clip", key, index))
             entries.append(piece_entries)
         clip_base, opaque_base = raw_size, raw_size + clipped_size
-        index = []
+        gather_index: list[int] = []
         for piece_entries in entries:
-            for kind, key, i in piece_entries:
+            for kind, entry_key, i in piece_entries:
                 if kind == "raw":
-                    index.append(raw[key] + i)
+                    gather_index.append(raw[entry_key] + i)
                 elif kind == "clip":
-                    index.append(clip_base + clipped[key] + i)
+                    gather_index.append(clip_base + clipped[entry_key] + i)
                 else:
-                    index.append(opaque_base + opaque[key][1] + i)
+                    gather_index.append(opaque_base + opaque[entry_key][1] + i)
         self._raw_fields = list(raw)
         self._clipped = [
             (field, float(np.frombuffer(lo)[0]), float(np.frombuffer(hi)[0]), clip_base + offset)
@@ -423,7 +423,7 @@ class ObservationBuilder:
         self._buffer = np.zeros(opaque_base + opaque_size + 1, dtype=np.float64)
         self._zero_slot = opaque_base + opaque_size
         self._row_indices: dict[int, np.ndarray] = {}
-        self._index = np.array(index, dtype=np.intp)
+        self._index = np.array(gather_index, dtype=np.intp)
         bounds = np.cumsum([0, *(sum(p.length for p in agent) for agent in self._agent_pieces)])
         self._slices = [(agent, int(a), int(b)) for agent, a, b in zip(self.agents, bounds[:-1], bounds[1:])]
         self._bind(data)
@@ -433,7 +433,7 @@ class ObservationBuilder:
         self._data = data
         views = [self._view(data, field) for field in self._raw_fields]
         if all(v is not None for v in views) and views:
-            self._raw_views: tuple[np.ndarray, ...] | None = tuple(views)
+            self._raw_views: tuple[np.ndarray, ...] | None = tuple(cast("list[np.ndarray]", views))
         else:
             self._raw_views = None
         self._raw_out = self._buffer[: sum(math.prod(self._layout.fields[f][1]) for f in self._raw_fields)]

@@ -78,7 +78,7 @@ _bool, _float64, _INF = np.bool_, np.float64, float("inf")
 try:  # what np.einsum calls when optimize=False (its default)
     from numpy._core.multiarray import c_einsum as _c_einsum
 except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core.multiarray import c_einsum as _c_einsum
+    from numpy.core.multiarray import c_einsum as _c_einsum  # type: ignore[no-redef]  # numpy < 2's path of it
 
 
 def _np_clip(values: Any, low: Any, high: Any) -> Any:
@@ -138,7 +138,7 @@ class RobotStep:
         overridden = sorted(set(self.replaces) & set(vars(env)))
         if overridden:
             raise _Unsupported(f"{', '.join(overridden)} replaced on the env instance")
-        self.env = env
+        self.env: Any = env  # one of the robot classes (each step reads its own parameters)
         self._data: Any = None
         self._model: Any = None
         self._bind()
@@ -534,8 +534,11 @@ class SingleAgentStep:
         while isinstance(env, gymnasium.Wrapper):
             wrappers.append(env)
             env = env.env
-        # innermost first, each with whether it is rl_zoo3's PatchedTimeLimit:
-        self._time_limits = [(w, _is_zoo_time_limit(type(w))) for w in reversed(wrappers) if isinstance(w, TimeLimit)]
+        # innermost first, each with whether it is rl_zoo3's PatchedTimeLimit (Any: gymnasium types the
+        # wrapper's _elapsed_steps as None, its value before the first reset):
+        self._time_limits: list[tuple[Any, bool]] = [
+            (w, _is_zoo_time_limit(type(w))) for w in reversed(wrappers) if isinstance(w, TimeLimit)
+        ]
         self._order_enforcers = [w for w in wrappers if type(w) is OrderEnforcing]
         self._checkers = [w for w in wrappers if type(w) is PassiveEnvChecker]
         self._checked = False

@@ -49,7 +49,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -262,7 +262,7 @@ class _Recorder:
         self.n_iterations = state["n_iterations"] if state else 0
         self.n_evaluations = state.get("n_evaluations", 0) if state else 0
         self.recent: list[float] = list(state["recent_returns"]) if state else []
-        self.iteration_fields = ITERATION_FIELDS
+        self.iteration_fields: tuple[str, ...] = ITERATION_FIELDS
         counts = {"episodes.csv": self.n_episodes, "iterations.csv": self.n_iterations, "evaluations.csv": self.n_evaluations}
         files = [("episodes.csv", EPISODE_FIELDS), ("iterations.csv", ITERATION_FIELDS)]
         if evaluations or (folder / "evaluations.csv").is_file():  # a run with eval_freq (or resumed from one)
@@ -396,6 +396,11 @@ def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, eva
     class RecorderCallback(BaseCallback):
         """Logs episodes and iterations, checkpoints; during a rollout SIGINT / SIGTERM wait for the end of the env
         step (an interrupt between ``env.step`` and this callback would count steps whose episodes are not logged)."""
+
+        # set by _on_training_start
+        _start: int
+        _last_log: int
+        _last_checkpoint: int
 
         def _on_step(self) -> bool:
             recorder.episodes(self.model, self.locals["infos"])
@@ -602,8 +607,11 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int, stochastic: bool
     for prefix, deterministic in (("eval", True), ("eval_stochastic", False))[: 2 if stochastic else 1]:
         eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
         sync_envs_normalization(model.get_env(), eval_env)
-        returns, _ = evaluate_policy(
-            model, eval_env, n_eval_episodes=n_episodes, deterministic=deterministic, return_episode_rewards=True
+        returns, _ = cast(
+            "tuple[list[float], list[int]]",  # what return_episode_rewards=True returns
+            evaluate_policy(
+                model, eval_env, n_eval_episodes=n_episodes, deterministic=deterministic, return_episode_rewards=True
+            ),
         )
         eval_env.close()
         result[f"{prefix}_return_mean"] = float(np.mean(returns))

@@ -30,7 +30,7 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
     :param kwargs: the same, by name
     """
 
-    samples_class: ClassVar[type] = MA3PORolloutBufferSamples
+    samples_class: ClassVar[Any] = MA3PORolloutBufferSamples
 
     def __init__(self, *args: Any, proxy_critic: str = "centralized", **kwargs: Any):
         self.proxy_critic = proxy_critic
@@ -39,14 +39,14 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
     def reset(self) -> None:
         super().reset()
         per_agent = (self.buffer_size, self.n_envs, self.n_agents)
-        self.proxy_values = np.zeros(per_agent, dtype=np.float32)
-        self.proxy_bootstrap = np.zeros(per_agent, dtype=np.float32)  # γ V^proxy(terminal obs) at truncations
-        self.intrinsic_rewards = np.zeros(per_agent, dtype=np.float32)
-        self.proxy_advantages = np.zeros(per_agent, dtype=np.float32)
-        self.proxy_returns = np.zeros(per_agent, dtype=np.float32)
-        self.last_proxy_values = np.zeros((self.n_envs, self.n_agents), dtype=np.float32)
-        self.proxy_base_advantages = np.zeros(per_agent, dtype=np.float32)  # Â^proxy without w·r_in's share
-        self.proxy_base_returns = np.zeros(per_agent, dtype=np.float32)  # the proxy critic's targets without it
+        self.proxy_values: np.ndarray = np.zeros(per_agent, dtype=np.float32)
+        self.proxy_bootstrap: np.ndarray = np.zeros(per_agent, dtype=np.float32)  # γ V^proxy(terminal obs) at truncations
+        self.intrinsic_rewards: np.ndarray = np.zeros(per_agent, dtype=np.float32)
+        self.proxy_advantages: np.ndarray = np.zeros(per_agent, dtype=np.float32)
+        self.proxy_returns: np.ndarray = np.zeros(per_agent, dtype=np.float32)
+        self.last_proxy_values: np.ndarray = np.zeros((self.n_envs, self.n_agents), dtype=np.float32)
+        self.proxy_base_advantages: np.ndarray = np.zeros(per_agent, dtype=np.float32)  # Â^proxy without w·r_in's share
+        self.proxy_base_returns: np.ndarray = np.zeros(per_agent, dtype=np.float32)  # the proxy critic's targets without it
         self.intrinsic_weight = 0.0
 
     def add(  # type: ignore[override]

@@ -33,6 +33,7 @@ from sb3_ma3po.ma3po.policies import PROXY_CRITICS, MA3POPolicy, MlpPolicy
 from sb3_ma3po.ma3po.type_aliases import MA3PORolloutBufferSamples
 from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma3po.mappo.mappo import MAPPO, clipped_surrogate, value_loss
+from sb3_ma3po.mappo.policies import MAPPOPolicy
 
 SelfMA3PO = TypeVar("SelfMA3PO", bound="MA3PO")
 INTRINSIC_SCALES = ("reward_std", "none")
@@ -131,6 +132,7 @@ class MA3PO(MAPPO):
 
     def _setup_model(self) -> None:
         super()._setup_model()  # checks the arguments first
+        assert self.policy.intrinsic_lr_schedule is not None  # the policy gets it from _team_policy_kwargs
         self.intrinsic_lr_schedule = self.policy.intrinsic_lr_schedule
 
     def _rollout_buffer_kwargs(self) -> dict[str, Any]:
@@ -220,8 +222,9 @@ class MA3PO(MAPPO):
         """The actors follow the proxy advantage (eq. 4.2)."""
         return batch.proxy_advantages
 
-    def _extra_loss(self, policy: MA3POPolicy, batch: MA3PORolloutBufferSamples, clip_range_vf: float | None) -> th.Tensor:
+    def _extra_loss(self, policy: MAPPOPolicy, batch: MA3PORolloutBufferSamples, clip_range_vf: float | None) -> th.Tensor:
         """The proxy critic's regression (onto the intrinsic returns, or the proxy returns for the local one)."""
+        assert isinstance(policy, MA3POPolicy)  # the model's policy, or a float64 copy of it (a replay)
         proxy_values = policy.predict_proxy_values(batch.states, batch.observations)
         loss = value_loss(proxy_values, batch.old_proxy_values, batch.proxy_returns, clip_range_vf)
         if self._recorder is not None:  # the policy phase itself, not a replay of it: logged, without a sync
@@ -336,9 +339,7 @@ class MA3PO(MAPPO):
         clip_range_vf = self.clip_range_vf(self._current_progress_remaining) if self.clip_range_vf is not None else None  # type: ignore[operator]
 
         def minibatch_loss(indices: th.Tensor) -> th.Tensor:
-            batch = self.rollout_buffer.samples_class(
-                *((replace.get(f) if f in replace else data[f])[indices] for f in fields)
-            )
+            batch = self.rollout_buffer.samples_class(*((replace[f] if f in replace else data[f])[indices] for f in fields))
             return self._minibatch_loss(policy, batch, clip_range, clip_range_vf)[0]
 
         end = replay_policy_phase(

@@ -31,7 +31,7 @@ import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
@@ -40,6 +40,8 @@ from torch.func import functional_call, jvp
 
 from sb3_ma3po.mappo.buffers import discounted_cumsum
 from sb3_ma3po.mappo.mappo import clipped_surrogate
+
+ModuleT = TypeVar("ModuleT", bound=nn.Module)
 
 Parameters = dict[str, th.Tensor]
 META_GRADIENTS = ("linear", "preconditioned", "unrolled")
@@ -315,8 +317,8 @@ def replay_policy_phase(
     names = list(params)
     for indices in batches:
         loss = functional_call(caller, {f"module.{n}": v for n, v in params.items()}, (indices,), strict=False)
-        grads = th.autograd.grad(loss, [params[n] for n in names], create_graph=True, allow_unused=True)
-        grads = [th.zeros_like(params[n]) if g is None else g for n, g in zip(names, grads)]
+        raw_grads = th.autograd.grad(loss, [params[n] for n in names], create_graph=True, allow_unused=True)
+        grads = [th.zeros_like(params[n]) if g is None else g for n, g in zip(names, raw_grads)]
         total_norm = th.linalg.vector_norm(th.stack([th.linalg.vector_norm(g) for g in grads]))
         factor = th.clamp(max_grad_norm / (total_norm + 1e-6), max=1.0)
         params, state = step(params, {n: g * factor for n, g in zip(names, grads)}, state, lr)
@@ -331,7 +333,7 @@ def to_double(state: dict[str, dict]) -> dict[str, dict]:
     }
 
 
-def double_copy(module: nn.Module) -> nn.Module:
+def double_copy(module: ModuleT) -> ModuleT:
     return copy.deepcopy(module).double()
 
 

@@ -25,6 +25,8 @@ class IntrinsicReward(nn.Module):
     :param bound: ``|r_in| < bound``
     """
 
+    action_mask: th.Tensor  # buffer (registered in __init__)
+
     def __init__(self, net: AgentMLP, action_mask: np.ndarray, bound: float):
         super().__init__()
         self.net = net
@@ -117,7 +119,7 @@ class MA3POPolicy(MAPPOPolicy):
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
         super()._build_optimizers(lr_schedule)
         beta = (self.intrinsic_lr_schedule or lr_schedule)(1)
-        self.intrinsic_optimizer = self.intrinsic_optimizer_class(
+        self.intrinsic_optimizer = self.intrinsic_optimizer_class(  # type: ignore[call-arg]  # Optimizer's base: no lr
             self.intrinsic_reward.parameters(), lr=beta, **self.intrinsic_optimizer_kwargs
         )
 

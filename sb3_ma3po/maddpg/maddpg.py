@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 import torch as th
@@ -35,6 +35,11 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
     policy: MADDPGPolicy
     fixed_policy_kwargs: ClassVar[dict[str, Any]] = {"critic": "centralized"}
     aliases: ClassVar[tuple[str, ...]] = ("actor", "critic", "actor_target", "critic_target")
+    # the policy's networks, by the aliases (set by _setup_model)
+    actor: th.nn.Module
+    critic: th.nn.Module
+    actor_target: th.nn.Module
+    critic_target: th.nn.Module
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
@@ -48,14 +53,18 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         policy = self.policy
         policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        # the optimizers the policy sets on its networks (torch types a module's attributes as Tensor | Module)
+        actor_optimizer = cast(th.optim.Optimizer, self.actor.optimizer)
+        critic_optimizer = cast(th.optim.Optimizer, self.critic.optimizer)
+        self._update_learning_rate([actor_optimizer, critic_optimizer])
         A = self.n_agents
+        assert A is not None  # set with the env
         eye = th.eye(A, device=self.device).unsqueeze(-1)  # (A, A, 1): agent a's slot in variant a
         critic_losses, actor_losses = [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             critic_loss = F.mse_loss(policy.q_total(data.observations, data.actions, data.states), self._td_target(data))
-            self._step(self.critic.optimizer, critic_loss, self.critic)
+            self._step(critic_optimizer, critic_loss, self.critic)
 
             # Variant a replaces agent a's buffer action by μ^a(z^a): (B, A variants, A agents, act_dim).
             own = policy.greedy_scaled_actions(data.observations).unsqueeze(1)
@@ -66,7 +75,7 @@ class MADDPG(MultiAgentOffPolicyAlgorithm):
                 data.states.unsqueeze(1).expand(-1, A, -1),
             )
             actor_loss = -policy.q_total(*variants).mean()
-            self._step(self.actor.optimizer, actor_loss, self.actor)
+            self._step(actor_optimizer, actor_loss, self.actor)
 
             self._soft_update(self.critic, self.critic_target)
             self._soft_update(self.actor, self.actor_target)

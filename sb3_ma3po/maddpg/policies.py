@@ -69,8 +69,9 @@ class MADDPGPolicy(OffPolicyTeamPolicy):
         else:
             self.critic = FactoredCritic(self.agent_mlp(self.obs_dim + self.act_dim, 1, self.net_arch), self.qmix_mixer())
         self.actor_target, self.critic_target = frozen_copy(self.actor), frozen_copy(self.critic)
-        self.actor.optimizer = optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[assignment]
-        self.critic.optimizer = optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[assignment]
+        # torch types a module's attributes as Tensor | Module, and its Optimizer base takes no lr (Adam etc. do)
+        self.actor.optimizer = optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[assignment,call-arg]
+        self.critic.optimizer = optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[assignment,call-arg]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "critic": self.critic_kind}

@@ -74,7 +74,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
     :param state_dim: size of the global state
     """
 
-    samples_class: ClassVar[type] = MAPPORolloutBufferSamples
+    samples_class: ClassVar[Any] = MAPPORolloutBufferSamples  # a NamedTuple class, of the fields of _flat_arrays
 
     def __init__(
         self,
@@ -213,7 +213,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
         for start in range(0, n, batch_size):
             yield indices[start : start + batch_size]
 
-    def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:  # type: ignore[override]
+    def get(self, batch_size: int | None = None) -> Generator[Any, None, None]:
         """Minibatches of ``batch_size`` joint transitions, in a random order (all of them if ``None``)."""
         for indices in self.minibatch_indices(batch_size):
             yield self.samples(indices)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, TypeVar, cast
 
 import numpy as np
 import torch as th
@@ -47,7 +47,7 @@ def value_loss(values: th.Tensor, old_values: th.Tensor, returns: th.Tensor, cli
     return F.mse_loss(returns, values)
 
 
-class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
+class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[misc]  # predict: see MultiAgentMixin
     """Multi-Agent PPO (MAPPO).
 
     Paper: "The Surprising Effectiveness of PPO in Cooperative Multi-Agent Games", Yu et al. 2022.
@@ -97,7 +97,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
     default_rollout_buffer_class: ClassVar[type[MAPPORolloutBuffer]] = MAPPORolloutBuffer
     # the critics whose values the buffer keeps: the keys of _rollout_values (value -> bootstrap at time limits)
     value_keys: ClassVar[tuple[str, ...]] = ("value",)
-    policy: MAPPOPolicy
+    # not SB3's ActorCriticPolicy (what OnPolicyAlgorithm declares), a MultiAgentPolicy of its own
+    policy: MAPPOPolicy  # type: ignore[assignment]
     rollout_buffer: MAPPORolloutBuffer
 
     def __init__(
@@ -130,12 +131,12 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         share_parameters: bool = True,
         _init_setup_model: bool = True,
     ):
-        env, ma_env = self._team_env(env, seed)
+        sb3_env, ma_env = self._team_env(env, seed)
         if use_sde:
             raise ValueError(f"{type(self).__name__} does not support gSDE (use_sde=True); its actors are Gaussian.")
         super().__init__(
-            policy,
-            env,  # type: ignore[arg-type]
+            policy,  # type: ignore[arg-type]  # a MultiAgentPolicy, not the ActorCriticPolicy SB3 declares
+            sb3_env,  # type: ignore[arg-type]  # None (load builds the model without an env): SB3 does not declare it
             learning_rate=learning_rate,
             n_steps=n_steps,
             gamma=gamma,
@@ -197,7 +198,10 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         """``batch_size`` at most the rollout's joint transitions: checked by the constructor and by :meth:`learn`, not
         by ``load``, so that a model loads onto fewer env copies than it trained on (to evaluate it, as ``enjoy``
         does with one copy), and refuses only to train there."""
-        n_copies = self.n_envs // self.n_agents if self.n_envs else None
+        n_copies = None
+        if self.n_envs:
+            assert self.n_agents is not None  # the team is set with the env
+            n_copies = self.n_envs // self.n_agents
         if n_copies and self.batch_size > self.n_steps * n_copies:
             raise ValueError(
                 f"batch_size={self.batch_size} is larger than the rollout: n_steps * n_envs = {self.n_steps} * {n_copies} "
@@ -211,7 +215,9 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         self.clip_range = FloatSchedule(self.clip_range)
         if self.clip_range_vf is not None:
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
-        buffer_class = self.rollout_buffer_class or self.default_rollout_buffer_class
+        assert self.n_agents is not None and self.state_dim is not None  # set from the env or the saved model
+        # a MAPPORolloutBuffer (collect_rollouts asserts it): SB3 declares any RolloutBuffer
+        buffer_class = cast("type[MAPPORolloutBuffer]", self.rollout_buffer_class or self.default_rollout_buffer_class)
         self.rollout_buffer = buffer_class(
             self.n_steps,
             self.observation_space,
@@ -244,7 +250,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
     # --- rollouts ---------------------------------------------------------------------------------
     def _obs_tensor(self, obs: np.ndarray) -> th.Tensor:
         """VecEnv rows ``(n_envs * n_agents, obs_dim)`` → ``(n_envs, n_agents, obs_dim)`` tensor."""
-        return rows_to_copies(th.as_tensor(obs, dtype=th.float32, device=self.device), self.n_agents)  # type: ignore[arg-type]
+        assert self.n_agents is not None  # set with the env whose observations these are
+        return rows_to_copies(th.as_tensor(obs, dtype=th.float32, device=self.device), self.n_agents)
 
     def _rollout_values(self, obs: th.Tensor, states: th.Tensor) -> dict[str, th.Tensor]:
         """Every critic's values of observations and states, by :attr:`value_keys`: what the buffer gets for the
@@ -261,14 +268,16 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
 
     def _time_limit_truncations(self, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
         """``(n_envs, n_agents)``: whether each row's episode ended at a time limit in this step."""
+        assert self.n_agents is not None  # set with the env whose steps these are
         if not dones.any():
-            return np.zeros((len(dones) // self.n_agents, self.n_agents), dtype=bool)  # type: ignore[operator]
+            return np.zeros((len(dones) // self.n_agents, self.n_agents), dtype=bool)
         truncated = np.array([bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos)])
-        return rows_to_copies(truncated, self.n_agents)  # type: ignore[arg-type]
+        return rows_to_copies(truncated, self.n_agents)
 
     def _terminal_tensors(self, copies: np.ndarray, infos: list[dict]) -> tuple[th.Tensor, th.Tensor]:
         """The terminal observations ``(k, n_agents, obs_dim)`` and states ``(k, state_dim)`` of ``copies``."""
         A = self.n_agents
+        assert A is not None  # set with the env whose steps these are
         obs = np.stack([[infos[c * A + k]["terminal_observation"] for k in range(A)] for c in copies])
         states = np.stack([infos[c * A]["terminal_state"] for c in copies])
         return th.as_tensor(obs, dtype=th.float32, device=self.device), th.as_tensor(states, device=self.device)
@@ -306,6 +315,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
         """
         assert self._last_obs is not None, "No previous observation was provided"
         assert isinstance(rollout_buffer, MAPPORolloutBuffer)
+        assert self.n_agents is not None  # set with the env
+        assert isinstance(self.action_space, spaces.Box)  # the only supported action space
         ma_env = find_ma_vec_env(env)
         policy = self.policy
         policy.set_training_mode(False)
@@ -341,15 +352,19 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):
                 first_rows(self._last_episode_starts, self.n_agents),  # type: ignore[arg-type]
                 log_probs,
                 states,
-                **values,
-                **self._time_limit_bootstrap(truncated, infos),
+                # by name: the value and bootstrap arguments of the buffer's add (mypy matches a ** to every parameter)
+                **cast("dict[str, Any]", values),
+                **cast("dict[str, Any]", self._time_limit_bootstrap(truncated, infos)),
             )
             self._last_obs = new_obs  # type: ignore[assignment]
             self._last_episode_starts = dones
 
         self._after_rollout(rollout_buffer)
         with th.inference_mode():
-            last_values = self._rollout_values(self._obs_tensor(new_obs), th.as_tensor(ma_env.states, device=self.device))
+            # (a MultiAgentVecEnv's observations are an array: VecEnvObs also allows dicts and tuples)
+            last_values = self._rollout_values(
+                self._obs_tensor(cast(np.ndarray, new_obs)), th.as_tensor(ma_env.states, device=self.device)
+            )
         rollout_buffer.compute_returns_and_advantage(last_values, first_rows(dones, self.n_agents))
         callback.update_locals(locals())
         callback.on_rollout_end()

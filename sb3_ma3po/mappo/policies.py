@@ -30,6 +30,8 @@ class GaussianActor(nn.Module):
     :param log_std_init: initial log standard deviation
     """
 
+    action_mask: th.Tensor  # buffer (registered in __init__)
+
     def __init__(self, mean_net: AgentMLP, action_mask: np.ndarray, share_parameters: bool, log_std_init: float = 0.0):
         super().__init__()
         self.mean_net = mean_net
@@ -232,7 +234,8 @@ class MAPPOPolicy(MultiAgentPolicy):
 
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
         groups = [{"params": params} for params in self.optimizer_groups()]
-        self.optimizer = self.optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)
+        # torch's Optimizer base takes no lr (Adam etc. do): SB3 ignores the same
+        self.optimizer = self.optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
         self.clip_groups = [list(group["params"]) for group in self.optimizer.param_groups]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

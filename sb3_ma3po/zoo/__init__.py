@@ -115,6 +115,7 @@ def accepted_arguments(algo: str) -> set[str]:
     """Hyperparameter names the algorithm's constructor takes, with those it passes on as ``**kwargs`` to its
     base class (MA3PO: its own and MAPPO's)."""
     names: set[str] = set()
+    cls: type[object]  # a class (mypy refuses the __init__ of a plain ``type``, which it takes for an instance)
     for cls in (ALGORITHMS.get(algo) or rl_zoo3.utils.ALGOS[algo]).__mro__:
         if "__init__" not in vars(cls):
             continue
@@ -239,7 +240,8 @@ def register() -> None:
             **dict.fromkeys(OFF_POLICY, convert_off_policy_params),
         }
     )
-    rl_zoo3.exp_manager.TrialEvalCallback = MultiAgentTrialEvalCallback  # what ExperimentManager.objective builds
+    # what ExperimentManager.objective builds (mypy does not let a module's class be replaced)
+    rl_zoo3.exp_manager.TrialEvalCallback = MultiAgentTrialEvalCallback  # type: ignore[misc]
     for env_id in registered_env_ids():
         register_gym_id(env_id)
 
@@ -299,6 +301,7 @@ class MultiAgentExperimentManager(ExperimentManager):
     @staticmethod
     def _optuna_storage(storage: str) -> Any:
         import optuna
+        import optuna.storages.journal  # (imported by optuna already: named for type checkers)
 
         if storage.endswith(".log"):  # as rl_zoo3's load_trial
             return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(storage))

@@ -136,7 +136,8 @@ def train(argv: list[str]) -> None:
     _check_yaml_entry(argv, env_id)
     register()
     register_gym_id(env_id)
-    rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # rl_zoo3.train builds this class by name
+    # rl_zoo3.train builds this class by name (mypy does not let a module's class be replaced)
+    rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # type: ignore[misc]
     sys.argv = ["python -m sb3_ma3po.zoo train", *argv]
     before = len(interrupts.received())
     # SIGTERM is a Ctrl-C: rl_zoo3 stops training and saves; a second signal does not cut the saves short

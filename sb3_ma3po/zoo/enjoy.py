@@ -22,7 +22,7 @@ import os
 import re
 import time
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -226,7 +226,7 @@ def enjoy(argv: list[str] | None = None) -> dict[str, Any]:
     custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
     from sb3_ma3po.zoo import OFF_POLICY
 
-    kwargs = {"buffer_size": 1} if args.algo in OFF_POLICY else {}  # no replay memory to evaluate
+    kwargs: dict[str, Any] = {"buffer_size": 1} if args.algo in OFF_POLICY else {}  # no replay memory to evaluate
     model = ALGOS[args.algo].load(model_path, env=env, custom_objects=custom_objects, device=args.device, **kwargs)
     deterministic = not args.stochastic
     start = time.time()
@@ -234,8 +234,11 @@ def enjoy(argv: list[str] | None = None) -> dict[str, Any]:
         returns, lengths = run_steps(model, env, args.n_timesteps, deterministic)
         what = f"{math.ceil(args.n_timesteps / args.n_envs) * args.n_envs} joint env steps, {len(returns)} team episodes ended"
     else:
-        returns, lengths = evaluate_policy(
-            model, env, n_eval_episodes=args.n_eval_episodes, deterministic=deterministic, return_episode_rewards=True
+        returns, lengths = cast(
+            "tuple[list[float], list[int]]",  # what return_episode_rewards=True returns
+            evaluate_policy(
+                model, env, n_eval_episodes=args.n_eval_episodes, deterministic=deterministic, return_episode_rewards=True
+            ),
         )
         what = f"{len(returns)} team episodes"
     mode = "deterministic" if deterministic else "stochastic"

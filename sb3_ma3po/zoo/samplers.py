@@ -78,7 +78,7 @@ def sample_ma3po_params(trial: optuna.Trial, n_actions: int, n_envs: int, additi
 def convert_ma3po_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     """Trial parameters → hyperparameters (``--trial-id`` loading)."""
     params = dict(sampled_params)
-    intrinsic = {key: params.pop(key) for key in ("intrinsic_coef", "intrinsic_lr") if key in params}
+    intrinsic: dict[str, Any] = {key: params.pop(key) for key in ("intrinsic_coef", "intrinsic_lr") if key in params}
     return {**convert_mappo_params(params), **intrinsic}
 
 

@@ -17,6 +17,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs
 
 from sb3_ma3po.common.base_class import MultiAgentMixin
 from sb3_ma3po.common.off_policy.buffers import MultiAgentReplayBuffer
@@ -44,7 +45,7 @@ def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_
         )
 
 
-class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgorithm):
+class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgorithm):  # type: ignore[misc]  # predict: see MultiAgentMixin
     """Base of MADDPG, FacMADDPG, COVDN and COMIX: SB3's ``OffPolicyAlgorithm`` on a multi-agent VecEnv.
 
     - Rollouts store joint transitions (:class:`MultiAgentReplayBuffer`); ``num_timesteps``,
@@ -108,10 +109,10 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        env, ma_env = self._team_env(env, seed)
+        sb3_env, ma_env = self._team_env(env, seed)
         super().__init__(
             policy,
-            env,
+            sb3_env,  # type: ignore[arg-type]  # None (load builds the model without an env): SB3 does not declare it
             learning_rate,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
@@ -168,6 +169,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
     def _setup_model(self) -> None:
         self._check_arguments()
         self._setup_team_model()
+        assert self.n_agents is not None and self.state_dim is not None  # set from the env or the saved model
         self.replay_buffer = MultiAgentReplayBuffer(
             self.buffer_size,
             self.observation_space,
@@ -209,6 +211,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             self.replay_buffer = current
             raise
         loaded = self.replay_buffer
+        assert isinstance(self.action_space, spaces.Box)  # the only supported action space
         expected = (self.n_agents, tuple(self.observation_space.shape), int(self.action_space.shape[0]), self.state_dim)
         found = None
         if isinstance(loaded, MultiAgentReplayBuffer):
@@ -231,16 +234,18 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
     # --- acting -----------------------------------------------------------------------------------
     def _exploring_actions(self, n_rows: int) -> np.ndarray:
         """Scaled ``[-1, 1]`` actions: uniform before ``learning_starts``, then greedy + Gaussian noise."""
+        assert isinstance(self.action_space, spaces.Box)  # the only supported action space
         if self.num_timesteps < self.learning_starts:
             return np.random.uniform(-1.0, 1.0, size=(n_rows, *self.action_space.shape)).astype(np.float32)
         with th.no_grad():
             obs = th.as_tensor(self._last_obs, dtype=th.float32, device=self.device)
+            assert self.n_agents is not None  # set with the env
             scaled = copies_to_rows(self.policy.greedy_scaled_actions(rows_to_copies(obs, self.n_agents))).cpu().numpy()
         if self.exploration_noise > 0:
             scaled = scaled + self.exploration_noise * np.random.randn(*scaled.shape).astype(np.float32)
         return np.clip(scaled, -1.0, 1.0)
 
-    def collect_rollouts(  # type: ignore[override]
+    def collect_rollouts(
         self,
         env: VecEnv,
         callback: BaseCallback,
@@ -269,6 +274,8 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
                 return RolloutReturn(num_collected_steps * n, num_collected_episodes, continue_training=False)
             self._update_info_buffer(infos, dones)
 
+            last_obs: VecEnvObs | None
+            next_obs: VecEnvObs
             if vec_normalize is not None:
                 last_obs, next_obs, rewards = (
                     self._last_original_obs,
@@ -298,7 +305,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
                 ma_env.team_rewards(np.asarray(rewards)),
                 terminated,
             )
-            self._last_obs = new_obs
+            self._last_obs = new_obs  # type: ignore[assignment]  # SB3 declares no tuple observations (VecEnvObs has them)
             if vec_normalize is not None:
                 self._last_original_obs = vec_normalize.get_original_obs()
             self._on_step()
@@ -322,7 +329,8 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
     def _soft_update(self, online: th.nn.Module, target: th.nn.Module) -> None:
         """SB3's ``polyak_update`` (``target = (1 - tau) target + tau online``, bit for bit), in two kernels for all
         the parameters instead of two per parameter."""
-        targets, params = list(target.parameters()), list(online.parameters())
+        targets: list[th.Tensor] = list(target.parameters())
+        params: list[th.Tensor] = list(online.parameters())
         if len(targets) != len(params):
             raise ValueError(f"The target network has {len(targets)} parameters, the online one {len(params)}.")
         if not targets:  # e.g. VDN's mixer, a sum

@@ -9,7 +9,7 @@ or Q-network sees them.
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, TypeVar
 
 import torch as th
 from gymnasium import spaces
@@ -18,8 +18,10 @@ from torch import nn
 from sb3_ma3po.common.off_policy.mixers import QMixer
 from sb3_ma3po.common.policies import MultiAgentPolicy
 
+ModuleT = TypeVar("ModuleT", bound=nn.Module)
 
-def frozen_copy(module: nn.Module) -> nn.Module:
+
+def frozen_copy(module: ModuleT) -> ModuleT:
     """A target network: a copy of ``module`` that no optimizer trains (it follows by Polyak averaging)."""
     target = copy.deepcopy(module)
     target.requires_grad_(False)
@@ -38,6 +40,8 @@ class OffPolicyTeamPolicy(MultiAgentPolicy):
     :param kwargs: :class:`~sb3_ma3po.common.policies.MultiAgentPolicy`'s team arguments (``n_agents``,
         ``state_dim``, ``action_mask``, ``share_parameters``, ``activation_fn``, ``optimizer_class``, ...)
     """
+
+    action_mask: th.Tensor  # buffer (registered in __init__)
 
     def __init__(
         self,

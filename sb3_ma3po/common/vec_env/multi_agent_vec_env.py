@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -142,6 +142,7 @@ class MultiAgentVecEnv(VecEnv):
         self._actions = self._check_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
+        assert self._actions is not None  # set by step_async
         obs, rewards, terminations, truncations, infos = self._vec.step(self._actions)
         for row in np.flatnonzero(terminations | truncations):  # SB3 keeps auto-reset infos in reset_infos
             self.reset_infos[row] = self._vec.reset_infos[row]
@@ -159,6 +160,7 @@ class MultiAgentVecEnv(VecEnv):
                 "Per-copy attributes and methods are not reachable in subprocess mode (num_cpus > 1); "
                 "build the env with num_cpus=0 to use get_attr / set_attr / env_method."
             )
+        assert isinstance(self._vec, ParallelEnvCopies)  # in process
         return self._vec.envs[copy]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
@@ -187,6 +189,7 @@ class MultiAgentVecEnv(VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One frame per env copy (not per row: the agents of a copy share one scene)."""
         if self._multiprocess:
+            assert isinstance(self._vec, SubprocessCopies)  # in subprocess mode
             return self._vec.render_all()
         return [self._vec.render(c) for c in range(self.n_envs)]
 
@@ -195,7 +198,8 @@ class MultiAgentVecEnv(VecEnv):
         if (mode or self.render_mode) != "rgb_array" or self.render_mode != "rgb_array":
             return super().render(mode)
         images = self.get_images()
-        return images[0] if len(images) == 1 else tile_images(images)
+        # (frames of rgb_array envs: arrays, which VecEnv's type of get_images does not say)
+        return images[0] if len(images) == 1 else tile_images(cast("Sequence[np.ndarray]", images))
 
     def close(self) -> None:
         self._vec.close()
@@ -225,7 +229,7 @@ def find_ma_vec_env(env: VecEnv) -> MultiAgentVecEnv:
 def _worker_sizes(n_envs: int, n_workers: int) -> list[int]:
     """Env copies per worker process, as even as possible."""
     per_worker = -(-n_envs // n_workers)
-    sizes = []
+    sizes: list[int] = []
     while sum(sizes) < n_envs:
         sizes.append(min(per_worker, n_envs - sum(sizes)))
     return sizes
@@ -290,13 +294,13 @@ def make_ma_vec_env(
     else:
         raise TypeError(f"env must be a registered env id or a callable returning a PettingZoo ParallelEnv, got {env!r}.")
     if observe_state or reward_delay != 1:
-        DelayedReward(None, reward_delay)  # type: ignore[arg-type]  # a bad reward_delay fails before any env is built
+        DelayedReward(None, reward_delay)  # a bad reward_delay fails before any env is built
         factory = functools.partial(_wrapped_env, factory, observe_state, reward_delay)
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)
     if n_workers <= 1:
-        vec: ParallelEnvCopies | SubprocessCopies = ParallelEnvCopies(factory, n_envs, probe=probe, global_state=global_state)
-        template = vec
+        template = ParallelEnvCopies(factory, n_envs, probe=probe, global_state=global_state)
+        vec: ParallelEnvCopies | SubprocessCopies = template
     else:
         template = ParallelEnvCopies(factory, 0, probe=probe, global_state=global_state)
         vec = SubprocessCopies(factory, _worker_sizes(n_envs, n_workers), template, global_state=global_state)

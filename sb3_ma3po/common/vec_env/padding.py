@@ -22,6 +22,7 @@ import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from operator import getitem
+from typing import cast
 
 import numpy as np
 from gymnasium import spaces
@@ -110,16 +111,19 @@ class AgentPadding:
     ) -> AgentPadding:
         check_box_spaces(agent_names, action_spaces, "action")
         check_box_spaces(agent_names, observation_spaces, "observation")
-        obs_dims = tuple(int(s.shape[0]) for s in observation_spaces)
-        act_dims = tuple(int(s.shape[0]) for s in action_spaces)
+        # 1-D Boxes, checked just above
+        observation_boxes = cast("Sequence[spaces.Box]", observation_spaces)
+        action_boxes = cast("Sequence[spaces.Box]", action_spaces)
+        obs_dims = tuple(int(s.shape[0]) for s in observation_boxes)
+        act_dims = tuple(int(s.shape[0]) for s in action_boxes)
         obs_low = np.full(max(obs_dims), np.inf, dtype=np.float64)
         obs_high = np.full(max(obs_dims), -np.inf, dtype=np.float64)
         act_low = np.full(max(act_dims), np.inf, dtype=np.float64)
         act_high = np.full(max(act_dims), -np.inf, dtype=np.float64)
-        for space, dim in zip(observation_spaces, obs_dims):
+        for space, dim in zip(observation_boxes, obs_dims):
             obs_low[:dim] = np.minimum(obs_low[:dim], space.low)
             obs_high[:dim] = np.maximum(obs_high[:dim], space.high)
-        for space, dim in zip(action_spaces, act_dims):
+        for space, dim in zip(action_boxes, act_dims):
             act_low[:dim] = np.minimum(act_low[:dim], space.low)
             act_high[:dim] = np.maximum(act_high[:dim], space.high)
         if min(obs_dims) < max(obs_dims):  # padded observation entries are zeros
@@ -127,8 +131,8 @@ class AgentPadding:
             obs_high = np.maximum(obs_high, 0.0)
         act_low[~np.isfinite(act_low)] = -1.0  # dims no agent has cannot occur; keep the space finite
         act_high[~np.isfinite(act_high)] = 1.0
-        mapped = _disagreeing_positions(action_spaces, act_dims)
-        rescale = _action_rescale(agent_names, action_spaces, act_dims, mapped, act_low, act_high)
+        mapped = _disagreeing_positions(action_boxes, act_dims)
+        rescale = _action_rescale(agent_names, action_boxes, act_dims, mapped, act_low, act_high)
         act_low[mapped], act_high[mapped] = -1.0, 1.0
         return cls(
             agent_names=tuple(agent_names),

@@ -241,8 +241,9 @@ class ParallelEnvCopies:
                 observations: Container[str] = names
             else:  # a dict of per-agent action views, padding cut off; observations written into the rows
                 env_actions = padding.agent_actions(copy_actions, None if agents == names else agents)
-                observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
-                padding.write_observations(observations, rows)  # an agent that left keeps a zero row (black death)
+                env_observations, env_rewards, env_terms, env_truncs, env_infos = env.step(env_actions)
+                padding.write_observations(env_observations, rows)  # an agent that left keeps a zero row (black death)
+                observations = env_observations
             copy_rewards = list(map(env_rewards.get, names, zero_rewards))
             all_rewards += copy_rewards
             returns[c] += float(sum(copy_rewards) / n)  # as a float64 accumulator adds it

@@ -178,7 +178,7 @@ class SubprocessCopies:
                     row_start, copy_start = size * n_agents, size
                     continue
                 parent, child = context.Pipe()
-                process = context.Process(
+                process = context.Process(  # type: ignore[attr-defined]  # typeshed's BaseContext lacks it, every context has it
                     target=_worker,
                     args=(wrapped_factory, size, global_state, row_start, copy_start, names, shapes, child),
                     daemon=True,
@@ -235,7 +235,7 @@ class SubprocessCopies:
 
     def reset(self, seed: Sequence[int | None] | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:
         """Reset every copy; copy ``c`` gets ``seed[c]``."""
-        seeds = list(seed) if seed is not None else [None] * self.n_envs
+        seeds: list[int | None] = list(seed) if seed is not None else [None] * self.n_envs
         for pipe, start, size in zip(self._pipes, self._copy_starts, self._worker_sizes):
             pipe.send(("reset", (seeds[start : start + size], options)))
         local = self._locally(lambda share: share.reset(seeds[: self.sizes[0]], options))
