@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -18,6 +19,8 @@ from torch.func import functional_call
 from sb3_ma3po import IPPO, MA3PO, MADDPG, MAPPO, EvalCallback, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
+from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
+from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma3po.mappo.mappo import clipped_surrogate, value_loss
 
 
@@ -948,11 +951,14 @@ BAD_ARGUMENTS = [
     ({"policy_kwargs": {"net_arch": "64"}}, r"net_arch of \w+: expected a list of positive hidden layer sizes"),
     ({"policy_kwargs": {"net_arch": {"pi": "x"}}}, r"net_arch of \w+: expected a list"),
     ({"policy_kwargs": {"log_std_init": float("nan")}}, r"log_std_init must be a finite number"),
+    # SB3's buffer keeps neither the states nor the critics' values (it used to fail with a TypeError in setup)
+    ({"rollout_buffer_class": RolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MAPPORolloutBuffer"),
 ]
 MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_lr": -1e-3}, r"intrinsic_lr must be a finite number > 0 or a schedule"),
     ({"meta_unroll_steps": 2.0}, r"meta_unroll_steps must be a positive integer"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
+    ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]
 
 
@@ -961,6 +967,19 @@ def test_bad_on_policy_arguments_are_refused_naming_them(kwargs, message, predat
     cls = MA3PO if any(kwargs == bad for bad, _ in MA3PO_BAD_ARGUMENTS) else MAPPO
     with pytest.raises(ValueError, match=message):
         cls("MlpPolicy", predator_prey, n_steps=8, batch_size=kwargs.pop("batch_size", 8), **kwargs)
+
+
+def test_a_rollout_buffer_subclass_is_used(predator_prey):
+    class CountingBuffer(MA3PORolloutBuffer):
+        added = 0
+
+        def add(self, *args, **kwargs):
+            type(self).added += 1
+            super().add(*args, **kwargs)
+
+    model = MA3PO("MlpPolicy", predator_prey, n_steps=8, batch_size=8, rollout_buffer_class=CountingBuffer)
+    model.learn(8)
+    assert isinstance(model.rollout_buffer, CountingBuffer) and CountingBuffer.added == 8
 
 
 def test_numpy_scalars_are_accepted_as_arguments(predator_prey):

@@ -79,7 +79,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
     :param max_grad_norm: gradient clipping of the policy phase
     :param use_sde: not supported (must be ``False``; kept for SB3's signature)
     :param sde_sample_freq: unused
-    :param rollout_buffer_class: the buffer class (default :class:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer`)
+    :param rollout_buffer_class: the buffer class, a subclass of the default
+        (:class:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer`; MA3PO's :class:`~sb3_ma3po.ma3po.buffers.MA3PORolloutBuffer`)
     :param rollout_buffer_kwargs: its extra keyword arguments
     :param target_kl: early stopping of the policy phase at this approximate KL
     :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` (team returns)
@@ -119,7 +120,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         max_grad_norm: float = 0.5,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
-        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_class: type[MAPPORolloutBuffer] | None = None,
         rollout_buffer_kwargs: dict[str, Any] | None = None,
         target_kl: float | None = None,
         stats_window_size: int = 100,
@@ -192,6 +193,14 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
         self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
         self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
+        default_buffer = self.default_rollout_buffer_class
+        if self.rollout_buffer_class is not None and not (
+            isinstance(self.rollout_buffer_class, type) and issubclass(self.rollout_buffer_class, default_buffer)
+        ):
+            raise ValueError(
+                f"rollout_buffer_class must be a subclass of {default_buffer.__module__}.{default_buffer.__name__} "
+                f"(it keeps the team's states and every critic's values), got {self.rollout_buffer_class!r}."
+            )
         # share_parameters: checked by the policy it is passed to (MultiAgentPolicy)
 
     def _check_batch_fits_rollout(self) -> None:
