@@ -748,3 +748,29 @@ def test_closing_stops_the_workers():
     assert all(p.is_alive() for p in processes)
     vec_env.close()
     assert not any(p.is_alive() for p in processes)
+
+
+def test_env_kwargs_as_a_dict_as_in_sb3s_make_vec_env():
+    """SB3's ``make_vec_env(..., env_kwargs=dict(...))`` habit: the dict reached the env as one argument named
+    ``env_kwargs`` and failed deep in Gymnasium ("unexpected keyword argument 'env_kwargs'")."""
+    as_dict = make_ma_vec_env("MaMuJoCo-Hopper-3x1", seed=0, env_kwargs={"agent_obsk": 0, "max_episode_steps": 7})
+    as_keywords = make_ma_vec_env("MaMuJoCo-Hopper-3x1", seed=0, agent_obsk=0, max_episode_steps=7)
+    mixed = make_ma_vec_env("MaMuJoCo-Hopper-3x1", seed=0, env_kwargs={"agent_obsk": 0}, max_episode_steps=7)
+    default = make_ma_vec_env("MaMuJoCo-Hopper-3x1", seed=0)
+    assert as_dict.observation_space.shape == as_keywords.observation_space.shape == mixed.observation_space.shape
+    assert as_dict.observation_space.shape != default.observation_space.shape  # agent_obsk 0 observes less
+    for env in (as_dict, as_keywords, mixed):
+        env.reset()
+        steps = 0
+        while True:  # the 7-step limit ends the episode (a hopper that does nothing does not fall in 7 steps)
+            _, _, dones, _ = env.step(np.zeros((env.num_envs, *env.action_space.shape)))
+            steps += 1
+            if dones.any():
+                break
+        assert steps == 7
+        env.close()
+    default.close()
+    with pytest.raises(ValueError, match=r"agent_obsk given both in env_kwargs and as keyword arguments"):
+        make_ma_vec_env("MaMuJoCo-Hopper-3x1", env_kwargs={"agent_obsk": 0}, agent_obsk=1)
+    with pytest.raises(ValueError, match=r"env_kwargs must be a dict of the env's keyword arguments or None, got 'x'"):
+        make_ma_vec_env("MaMuJoCo-Hopper-3x1", env_kwargs="x")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -253,7 +253,8 @@ def make_ma_vec_env(
     global_state: str = "auto",
     observe_state: bool = False,
     reward_delay: int = 1,
-    **env_kwargs: Any,
+    env_kwargs: Mapping[str, Any] | None = None,
+    **kwargs: Any,
 ) -> MultiAgentVecEnv:
     """Build a :class:`MultiAgentVecEnv` of ``n_envs`` copies of a cooperative multi-agent env.
 
@@ -273,7 +274,9 @@ def make_ma_vec_env(
         observation (HARL's MaMuJoCo setting; :class:`~sb3_ma3po.envs.wrappers.StateObservation`)
     :param reward_delay: pay the rewards every ``reward_delay`` steps and at the episode's end, episode sums
         unchanged (LIRPG's delayed-reward protocol; :class:`~sb3_ma3po.envs.wrappers.DelayedReward`); 1: as the env
-    :param env_kwargs: passed to the env factory (e.g. ``agent_obsk=0``, ``view_radius=1.0``)
+    :param env_kwargs: a dict of keyword arguments for the env factory, as SB3's ``make_vec_env`` takes them
+    :param kwargs: keyword arguments for the env factory too (e.g. ``agent_obsk=0``, ``view_radius=1.0``), merged
+        with ``env_kwargs``
     :return: the vectorized env
     """
     from sb3_ma3po.envs.registry import make_parallel_env
@@ -285,6 +288,12 @@ def make_ma_vec_env(
         raise ValueError(f"seed must be None or an integer from 0 to 2**32 - n_envs (copy c gets seed + c), got {seed!r}.")
     observe_state = check_bool("observe_state", observe_state)
     n_envs, num_cpus = int(n_envs), int(num_cpus)
+    if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
+        raise ValueError(f"env_kwargs must be a dict of the env's keyword arguments or None, got {env_kwargs!r}.")
+    both = sorted(set(env_kwargs or {}) & set(kwargs))
+    if both:
+        raise ValueError(f"{', '.join(both)} given both in env_kwargs and as keyword arguments: give each once.")
+    env_kwargs = {**(env_kwargs or {}), **kwargs}
     if isinstance(env, str):
         env_id: str | None = env
         factory = functools.partial(make_parallel_env, env, **env_kwargs)
