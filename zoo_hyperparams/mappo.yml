@@ -49,8 +49,8 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
-                                  # learning_rate 3e-4 (from Humanoid): 3 seeds at 1M, 1675 (2460, 850, 1715) vs
-                                  # 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
+                                  # learning_rate 3e-4 (from Humanoid): 5 seeds at 1M, 1682 (2460, 850, 1715, 2087,
+                                  # 1298) vs 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
