@@ -22,8 +22,9 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   policy: 'MlpPolicy'
   n_timesteps: !!float 4e6        # thesis budget
   learning_rate: !!float 3e-4     # ours, as MAPPO's: with the thesis' 1e-3 (kept by Hopper below and thesis/)
-                                  # IPPO's approximate KL per iteration is 0.4-6.4 on Humanoid; seed 0 at 2M: 1542
-                                  # with 3e-4 vs 667 with 1e-3; 3e-4 won on Ant and Walker2d below too
+                                  # IPPO's approximate KL per iteration is 0.4-6.4 on Humanoid; 3 seeds at 2M with
+                                  # 3e-4: 1542, 2050, 2501, vs 667 with 1e-3 (seed 0); 3e-4 won on Ant and Walker2d
+                                  # below too
                                   # (docs/results/README.md)
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
   n_envs: 8
