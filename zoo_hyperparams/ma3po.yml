@@ -32,9 +32,14 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   intrinsic_coef: 0.1             # ours (lambda, relative: the intrinsic reward's weight is 0.1 x the running
                                   # std of the team reward; the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the critic reads the global state:
-                                  # against the agent-specific state (critic_input='agent_specific'), MAPPO on
-                                  # Hopper 3x1, 3 seeds, 1M: 1943 vs 1602 (overlapping CIs; docs/results/README.md)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, normalize_state=True)"
+                                  # net_arch, activation_fn: thesis; the critic reads the global state (against
+                                  # the agent-specific state, critic_input='agent_specific', MAPPO on Hopper 3x1,
+                                  # 3 seeds, 1M: 1943 vs 1602, overlapping CIs); normalize_state (ours): Humanoid's
+                                  # 348-d state has entries spread up to 332 and the raw-state critic explains
+                                  # nothing for 10 iterations; MAPPO, 3 seeds at 2M: 1397 vs 900 raw, evaluated
+                                  # 1440 vs 940 (p = 0.02) (docs/results/README.md, Humanoid); MA3PO's critic is
+                                  # MAPPO's, so it takes the same setting
   n_envs: 8                       # ours
   n_steps: 512                    # ours: 4096 joint transitions per rollout
   batch_size: 256                 # ours: joint transitions per minibatch
@@ -42,25 +47,32 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
   gamma: 0.99                     # ours
   gae_lambda: 0.95                # ours
   normalize: true                 # ours: VecNormalize (observations, rewards), as rl-zoo's MuJoCo PPO settings;
-                                  # the centralised critic sees the raw global state
+                                  # it does not normalise the global state (normalize_state above does)
   env_kwargs:
     agent_obsk: 1                 # Gymnasium-Robotics' and the original MaMuJoCo's default (FACMAC used 0)
 
 MaMuJoCo-HumanoidStandup-9_8:
-  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 as Humanoid (the same 9|8 robot)
+  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 and normalize_state as Humanoid
+                                  # (the same 9|8 robot)
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco                   # n_timesteps 4e6: thesis
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.03-0.75 per
                                   # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
+                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was lower, 3 seeds at 1M 1363 vs 2079 with 1e-3 (5 seeds)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
+                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha), as MAPPO's (zoo_hyperparams/mappo.yml)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
+                                  # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)

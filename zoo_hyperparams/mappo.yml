@@ -24,9 +24,13 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # the approximate KL per iteration is 0.4-3.8 on Humanoid; 3 seeds at 2M with
                                   # 3e-4: MAPPO 907, 840, 953, MA3PO 2607, 998, 1055, against 578 and 692 with
                                   # 1e-3 (seed 0); on Ant and Walker2d below too (docs/results/README.md)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the critic reads the global state:
-                                  # against the agent-specific state (critic_input='agent_specific'), MAPPO on
-                                  # Hopper 3x1, 3 seeds, 1M: 1943 vs 1602 (overlapping CIs; docs/results/README.md)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, normalize_state=True)"
+                                  # net_arch, activation_fn: thesis; the critic reads the global state (against
+                                  # the agent-specific state, critic_input='agent_specific', MAPPO on Hopper 3x1,
+                                  # 3 seeds, 1M: 1943 vs 1602, overlapping CIs); normalize_state (ours): Humanoid's
+                                  # 348-d state has entries spread up to 332 and the raw-state critic explains
+                                  # nothing for 10 iterations; MAPPO, 3 seeds at 2M: 1397 vs 900 raw, evaluated
+                                  # 1440 vs 940 (p = 0.02) (docs/results/README.md, Humanoid)
   n_envs: 8                       # ours
   n_steps: 512                    # ours
   batch_size: 256                 # ours: joint transitions per minibatch
@@ -38,22 +42,29 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
     agent_obsk: 1                 # Gymnasium-Robotics' default (FACMAC used 0)
 
 MaMuJoCo-HumanoidStandup-9_8:
-  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 as Humanoid (the same 9|8 robot)
+  <<: *mamujoco                   # n_timesteps 4e6: thesis; learning_rate 3e-4 and normalize_state as Humanoid
+                                  # (the same 9|8 robot)
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco                   # n_timesteps 4e6: thesis
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.03-0.75 per
                                   # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
+                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
                                   # learning_rate 3e-4 (from Humanoid): 5 seeds at 1M, 1682 (2460, 850, 1715, 2087,
                                   # 1298) vs 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
+                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was slower at 300k (708 vs 1124) and level at 1M (2084 vs
                                   # 1913, p = 0.60); one action per agent, the KL is 0.006-0.025 with 1e-3
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
+                                  # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
