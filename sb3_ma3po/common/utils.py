@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
 from torch import nn
+
+ModuleT = TypeVar("ModuleT", bound=nn.Module)  # a function that copies a module returns its type
 
 
 def is_integer(value: Any) -> bool:

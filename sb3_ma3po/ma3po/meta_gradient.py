@@ -31,17 +31,16 @@ import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 import torch as th
 from torch import nn
 from torch.func import functional_call, jvp
 
+from sb3_ma3po.common.utils import ModuleT
 from sb3_ma3po.mappo.buffers import discounted_cumsum
 from sb3_ma3po.mappo.mappo import clipped_surrogate
-
-ModuleT = TypeVar("ModuleT", bound=nn.Module)
 
 Parameters = dict[str, th.Tensor]
 META_GRADIENTS = ("linear", "preconditioned", "unrolled")

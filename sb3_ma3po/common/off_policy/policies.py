@@ -9,16 +9,14 @@ or Q-network sees them.
 from __future__ import annotations
 
 import copy
-from typing import Any, TypeVar
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
-from torch import nn
 
 from sb3_ma3po.common.off_policy.mixers import QMixer
 from sb3_ma3po.common.policies import MultiAgentPolicy
-
-ModuleT = TypeVar("ModuleT", bound=nn.Module)
+from sb3_ma3po.common.utils import ModuleT
 
 
 def frozen_copy(module: ModuleT) -> ModuleT:
