@@ -42,11 +42,13 @@ import gymnasium
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
-from sb3_ma3po import make_ma_vec_env
+from sb3_ma3po import MAPPO, make_ma_vec_env
 from sb3_ma3po.algorithms import ALGORITHMS
+from sb3_ma3po.common.off_policy.base import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.envs import parse_mamujoco_id
 
 BASELINE = "sb3-ppo"
@@ -87,31 +89,37 @@ def single_agent_id(env_id: str) -> str | None:
     return candidate if candidate in gymnasium.registry else None
 
 
-def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[Any, int, int]:
+def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[BaseAlgorithm, int, int]:
     """The model, the ``learn`` budget in its own units, and the joint env steps that budget is."""
     joint_steps = args.iterations * args.n_steps * args.n_envs
     common = dict(n_steps=args.n_steps, n_epochs=args.n_epochs, seed=seed, device="cpu", verbose=0)
     small = dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)
     if algo == BASELINE:
-        env = make_vec_env(single_agent_id(env_id), n_envs=args.n_envs, seed=seed)
+        robot = single_agent_id(env_id)
+        if robot is None:
+            raise SystemExit(f"{BASELINE} needs a MaMuJoCo env (it trains the single-agent robot); {env_id!r} is not one")
+        env = make_vec_env(robot, n_envs=args.n_envs, seed=seed)
         return PPO("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=small, **common), joint_steps, joint_steps
     entry = ALGORITHMS[algo]
+    cls = entry.cls  # the registry's type[BaseAlgorithm]: narrowed below to the class whose arguments are passed
     env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=seed)
+    model: BaseAlgorithm
     if entry.off_policy:
-        model = entry.cls(
+        assert issubclass(cls, MultiAgentOffPolicyAlgorithm), cls
+        model = cls(
             "MlpPolicy", env, learning_starts=0, batch_size=100, buffer_size=100_000, train_freq=1, gradient_steps=1,
             policy_kwargs=dict(net_arch=[64, 64]), seed=seed, device="cpu", **entry.overrides,
         )  # fmt: skip
         return model, joint_steps, joint_steps
     if algo == "ppo":  # IPPO: SB3's PPO on the agent rows, budgets in joint steps
+        assert issubclass(cls, PPO), cls
         return (
-            entry.cls("MlpPolicy", env, batch_size=args.batch_size * env.n_agents, policy_kwargs=small, **common),
+            cls("MlpPolicy", env, batch_size=args.batch_size * env.n_agents, policy_kwargs=small, **common),
             joint_steps,
             joint_steps,
         )
-    model = entry.cls(
-        "MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common, **entry.overrides
-    )
+    assert issubclass(cls, MAPPO), cls  # MA3PO's and MAPPO's entries
+    model = cls("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common, **entry.overrides)
     return model, joint_steps, joint_steps
 
 
@@ -123,6 +131,7 @@ def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str
     start = now()
     model.learn(budget, reset_num_timesteps=not args.warmup)
     elapsed = now() - start
+    assert model.env is not None  # learn ran on it
     model.env.close()
     return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"]}
 

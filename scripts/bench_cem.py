@@ -228,7 +228,8 @@ def main() -> None:
     parser.add_argument("--worker", nargs=2, metavar=("ALGO", "ENV"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        ms = step_times(*args.worker, args)
+        algo, env_id = args.worker
+        ms = step_times(algo, env_id, args)
         import sb3_ma3po
 
         print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))

@@ -257,7 +257,8 @@ def profile(env_id: str, n_envs: int, n_steps: int, seed: int, top: int) -> None
     unprofiled = min(before, unprofiled_run())  # the faster of a run before and one after: less machine noise
     vec_env.close()
     joint_steps = len(actions) * n_envs
-    stats = pstats.Stats(profiler).stats  # (file, line, name) -> (primitive calls, calls, tottime, cumtime, callers)
+    # (file, line, name) -> (primitive calls, calls, tottime, cumtime, callers)
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]  # undocumented: typeshed's Stats omits it
     groups: dict[str, float] = {}
     rows = []
     for (file, line, name), (_, calls, tottime, _, _) in stats.items():

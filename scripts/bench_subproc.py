@@ -17,6 +17,7 @@ import os
 import time
 
 import numpy as np
+from gymnasium import spaces
 
 from sb3_ma3po import make_ma_vec_env
 
@@ -24,8 +25,10 @@ from sb3_ma3po import make_ma_vec_env
 def steps_per_second(env_id: str, num_cpus: int, n_envs: int, steps: int, seed: int) -> float:
     vec_env = make_ma_vec_env(env_id, n_envs=n_envs, seed=seed, num_cpus=num_cpus)
     rng = np.random.default_rng(seed)
-    low, high = vec_env.action_space.low, vec_env.action_space.high
-    actions = rng.uniform(low, high, size=(steps, vec_env.num_envs, vec_env.action_space.shape[0])).astype(np.float32)
+    action_space = vec_env.action_space
+    assert isinstance(action_space, spaces.Box)  # an agent's box (the only action space the package supports)
+    low, high = action_space.low, action_space.high
+    actions = rng.uniform(low, high, size=(steps, vec_env.num_envs, action_space.shape[0])).astype(np.float32)
     vec_env.reset()
     for t in range(20):  # warm-up: worker start-up, first resets
         vec_env.step(actions[t])

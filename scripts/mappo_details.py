@@ -69,6 +69,7 @@ def main() -> None:
         model = MAPPO("MlpPolicy", env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **{**BASE, **extra})
         start = time.perf_counter()
         model.learn(args.steps)
+        assert model.ep_info_buffer is not None  # set up by learn
         returns = [info["r"] for info in model.ep_info_buffer]
         wall = time.perf_counter() - start
         record = {"variant": name, "env": args.env, "seed": args.seed, "steps": args.steps, "wall_s": wall}

@@ -68,7 +68,9 @@ def replay_error(model: MA3PO, record: PolicyPhaseRecord) -> float:
     step, params, state = record.snapshots[0]
     data = {k: v.double() if v.is_floating_point() else v for k, v in record.data.items()}
     fields = model.rollout_buffer.samples_class._fields
-    clip_range = model.clip_range(model._current_progress_remaining)
+    schedule = model.clip_range
+    assert callable(schedule)  # a schedule since _setup_model (SB3 declares the constructor's float | Schedule)
+    clip_range = schedule(model._current_progress_remaining)
 
     def loss(indices: th.Tensor) -> th.Tensor:
         batch = model.rollout_buffer.samples_class(*(data[f][indices] for f in fields))
@@ -117,6 +119,7 @@ def run(config: str, env_id: str, seed: int, args: argparse.Namespace) -> list[d
     model._meta_step = meta_step  # type: ignore[method-assign]
     rollout = model.n_steps * model.rollout_buffer.n_envs
     model.learn(rollout * (args.warmup + args.iterations))
+    assert model.env is not None  # learn ran on it
     model.env.close()
     return results
 
