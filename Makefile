@@ -4,7 +4,7 @@ pytest test:
 	python -m pytest
 
 type:
-	mypy sb3_ma3po
+	mypy sb3_ma3po scripts
 
 lint:
 	ruff check sb3_ma3po tests scripts
