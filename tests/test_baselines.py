@@ -330,6 +330,8 @@ def test_a_failed_replay_buffer_load_keeps_the_current_buffer(tmp_path, predator
         ({"train_freq": 0}, r"train_freq must be .* got 0"),  # SB3's collect loop never ended
         ({"train_freq": (0, "episode")}, r"train_freq must be .* got \(0, 'episode'\)"),
         ({"train_freq": (1, "epoch")}, r"train_freq must be .* 'step' \| 'episode'"),
+        ({"train_freq": (4,)}, r"train_freq must be .* got \(4,\)"),  # was: not enough values to unpack
+        ({"train_freq": (4, "step", 1)}, r"train_freq must be .* got \(4, 'step', 1\)"),  # too many values to unpack
         ({"batch_size": 0}, r"batch_size must be an integer >= 1, got 0"),  # MADDPG trained on NaN losses
         ({"buffer_size": 0}, r"buffer_size must be an integer >= 1, got 0"),
         ({"learning_starts": -1}, r"learning_starts must be an integer >= 0, got -1"),

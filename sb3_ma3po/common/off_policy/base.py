@@ -37,12 +37,14 @@ def _check_sizes(buffer_size: Any, learning_starts: Any, batch_size: Any, train_
     for name, value, least in sizes:
         if not is_integer(value) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
+    expected = "a positive integer of env steps or a tuple (n >= 1, 'step' | 'episode')"
+    message = f"train_freq must be {expected}, got {train_freq!r}."
+    if isinstance(train_freq, tuple) and len(train_freq) != 2:  # (4,): an unpacking error; SB3 an IndexError
+        raise ValueError(message)
     frequency, unit = train_freq if isinstance(train_freq, tuple) else (train_freq, "step")
     unit = unit.value if isinstance(unit, TrainFrequencyUnit) else unit  # as _setup_model converts it (and load finds)
     if not is_integer(frequency) or frequency < 1 or unit not in ("step", "episode"):
-        raise ValueError(
-            f"train_freq must be a positive integer of env steps or a tuple (n >= 1, 'step' | 'episode'), got {train_freq!r}."
-        )
+        raise ValueError(message)
 
 
 class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgorithm):  # type: ignore[misc]  # predict: see MultiAgentMixin
