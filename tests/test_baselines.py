@@ -365,6 +365,21 @@ def test_bad_cem_sizes_are_rejected_naming_them(kwargs, message, predator_prey):
         COVDN("MlpPolicy", predator_prey, policy_kwargs=kwargs)
 
 
+@pytest.mark.parametrize("cls", [FacMADDPG, COMIX])
+@pytest.mark.parametrize(
+    ("mixer_kwargs", "message"),
+    [
+        ({"embed_dim": 0}, r"embed_dim must be a positive integer \(mixer_kwargs: .*\), got 0"),  # was: Q_tot = V(s)
+        ({"hypernet_embed": 0}, r"hypernet_embed must be a positive integer \(mixer_kwargs: .*\), got 0"),
+        ({"embed_dim": 8.5}, r"embed_dim must be a positive integer .* got 8.5"),  # was: a TypeError of torch.empty
+        ({"hypernet_layers": 3}, r"hypernet_layers \(mixer_kwargs\) must be 1 or 2, got 3"),
+    ],
+)
+def test_bad_mixer_sizes_are_rejected_naming_them(cls, mixer_kwargs, message, predator_prey):
+    with pytest.raises(ValueError, match=message):
+        cls("MlpPolicy", predator_prey, policy_kwargs={"mixer_kwargs": mixer_kwargs})
+
+
 def test_off_policy_load_overrides_are_checked(tmp_path, predator_prey):
     small(MADDPG, predator_prey).save(tmp_path / "model.zip")
     with pytest.raises(ValueError, match="train_freq must be"):

@@ -6,6 +6,8 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_ma3po.common.utils import check_positive_integer, is_integer
+
 
 class VDNMixer(nn.Module):
     """``Q_tot = Σ_a Q^a`` (VDN, Sunehag et al. 2018)."""
@@ -27,8 +29,11 @@ class QMixer(nn.Module):
 
     def __init__(self, n_agents: int, state_dim: int, embed_dim: int = 64, hypernet_layers: int = 2, hypernet_embed: int = 64):
         super().__init__()
-        if hypernet_layers not in (1, 2):
-            raise ValueError(f"hypernet_layers must be 1 or 2, got {hypernet_layers}.")
+        if not is_integer(hypernet_layers) or hypernet_layers not in (1, 2):
+            raise ValueError(f"hypernet_layers (mixer_kwargs) must be 1 or 2, got {hypernet_layers!r}.")
+        # 0 built a mixer without a mixing layer, Q_tot = V(s), blind to the agents' utilities; 8.5 a torch TypeError
+        embed_dim = check_positive_integer("embed_dim", embed_dim, "mixer_kwargs: the mixing layer's width")
+        hypernet_embed = check_positive_integer("hypernet_embed", hypernet_embed, "mixer_kwargs: the hypernetworks' width")
         self.n_agents, self.embed_dim = n_agents, embed_dim
 
         def hypernet(out: int) -> nn.Module:
