@@ -380,6 +380,15 @@ def test_bad_mixer_sizes_are_rejected_naming_them(cls, mixer_kwargs, message, pr
         cls("MlpPolicy", predator_prey, policy_kwargs={"mixer_kwargs": mixer_kwargs})
 
 
+@pytest.mark.parametrize("cls", [MADDPG, COVDN])
+def test_mixer_kwargs_of_an_algorithm_without_a_mixer_are_refused(cls, predator_prey):
+    """MADDPG's critic and COVDN's sum have no mixer: the sizes were silently ignored."""
+    message = r"mixer_kwargs: (MADDPG's .* no mixer|COVDN's mixer is a sum) .* got \{'embed_dim': 32\}"
+    with pytest.raises(ValueError, match=message):
+        cls("MlpPolicy", predator_prey, policy_kwargs={"mixer_kwargs": {"embed_dim": 32}})
+    cls("MlpPolicy", predator_prey, policy_kwargs={"mixer_kwargs": {}})  # nothing to ignore
+
+
 def test_off_policy_load_overrides_are_checked(tmp_path, predator_prey):
     small(MADDPG, predator_prey).save(tmp_path / "model.zip")
     with pytest.raises(ValueError, match="train_freq must be"):

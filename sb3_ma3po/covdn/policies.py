@@ -53,6 +53,11 @@ class CEMQPolicy(OffPolicyTeamPolicy):
         optimizer_class = self.optimizer_class
         if mixer not in ("vdn", "qmix"):
             raise ValueError(f"mixer must be 'vdn' or 'qmix', got {mixer!r}.")
+        if mixer == "vdn" and self.mixer_kwargs:  # they were ignored
+            raise ValueError(
+                "mixer_kwargs: COVDN's mixer is a sum without parameters (COMIX's QMIX mixer takes them), "
+                f"got {self.mixer_kwargs!r}."
+            )
         check_positive_integer("cem_samples", cem_samples)
         check_positive_integer("cem_iterations", cem_iterations)
         if not is_integer(cem_elites) or not 1 <= cem_elites <= cem_samples:

@@ -62,6 +62,11 @@ class MADDPGPolicy(OffPolicyTeamPolicy):
         n_agents, state_dim, optimizer_class = self.n_agents, self.state_dim, self.optimizer_class
         if critic not in ("centralized", "factored"):
             raise ValueError(f"critic must be 'centralized' or 'factored', got {critic!r}.")
+        if critic == "centralized" and self.mixer_kwargs:  # they were ignored
+            raise ValueError(
+                "mixer_kwargs: MADDPG's centralised critic has no mixer (FacMADDPG's factored critic has), "
+                f"got {self.mixer_kwargs!r}."
+            )
         self.critic_kind = critic
         self.actor = nn.Sequential(self.agent_mlp(self.obs_dim, self.act_dim, self.net_arch), nn.Tanh())
         if critic == "centralized":
