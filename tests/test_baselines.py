@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_ma3po import COMIX, COVDN, MADDPG, FacMADDPG, evaluate_policy, make_ma_vec_env
+from sb3_ma3po import COMIX, COVDN, MADDPG, EvalCallback, FacMADDPG, evaluate_policy, make_ma_vec_env
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.common.off_policy.cem import _cem_argmax_reference, cem_argmax, cem_noise
 from sb3_ma3po.common.off_policy.mixers import QMixer, VDNMixer
@@ -427,6 +427,24 @@ def test_save_load_round_trip_with_replay_buffer(cls, tmp_path, hopper):
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], first, atol=1e-6)
     loaded.learn(40, reset_num_timesteps=False)
     assert loaded.num_timesteps == 200
+
+
+def test_a_model_of_agents_with_equal_bounds_refuses_an_env_whose_agents_bounds_differ(tmp_path):
+    """The check ran only for models whose agents' bounds differed: this one loaded onto an env where agent_1 acts in
+    [0, 10] and drove it with its [-1, 1] actions mapped onto [0, 10] (the common space is [-1, 1] for both envs)."""
+    env_kwargs = dict(obs_dims=(3, 5), act_dims=(1, 1))
+    model = small(MADDPG, make_ma_vec_env(MultiAgentTestEnv, **env_kwargs))
+    model.save(tmp_path / "model")
+    other = make_ma_vec_env(MultiAgentTestEnv, action_bounds=[(-1, 1), (0, 10)], **env_kwargs)
+    assert other.action_space == model.action_space  # SB3's own space check passes
+    message = r"The model's: every agent low=\[-1.0\], high=\[1.0\]; the env's: .* agent_1 low=\[0.0\], high=\[10.0\]\."
+    with pytest.raises(ValueError, match=message):
+        MADDPG.load(tmp_path / "model", env=other)
+    with pytest.raises(ValueError, match=message):
+        model.set_env(other)
+    with pytest.raises(ValueError, match="EvalCallback's eval_env: .*" + message):
+        model.learn(8, callback=EvalCallback(other, eval_freq=4))
+    MADDPG.load(tmp_path / "model", env=make_ma_vec_env(MultiAgentTestEnv, **env_kwargs))  # the same bounds fit
 
 
 def test_padded_action_dims_do_not_reach_the_critics():

@@ -69,9 +69,10 @@ class MultiAgentMixin:
                 "The env does not fit this model: the model has (n_agents, observation sizes, action sizes, state size) "
                 f"= {saved}, the env has {given}."
             )
-        # models saved before agents' own action bounds were kept have no attribute: they had equal bounds or none
+        # None: the model's agents agreed on their bounds, those of its action_space (as for models saved before agents'
+        # own bounds were kept, whose envs then had that action_space too); an env whose agents differ does not fit it
         saved_rescale = getattr(self, "agent_action_rescale", None)
-        if saved_rescale is not None and _as_tuples(saved_rescale) != ma_env.padding.action_rescale:
+        if _as_tuples(saved_rescale) != ma_env.padding.action_rescale:
             model_bounds = _describe_bounds(saved_rescale, self.action_space, self.agent_names)  # type: ignore[attr-defined]
             env_bounds = _describe_bounds(ma_env.padding.action_rescale, ma_env.action_space, ma_env.agent_names)
             raise ValueError(
