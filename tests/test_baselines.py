@@ -380,6 +380,15 @@ def test_bad_mixer_sizes_are_rejected_naming_them(cls, mixer_kwargs, message, pr
         cls("MlpPolicy", predator_prey, policy_kwargs={"mixer_kwargs": mixer_kwargs})
 
 
+@pytest.mark.parametrize("cls", BASELINES)
+def test_a_model_without_an_env_is_refused_naming_env(cls, tmp_path, predator_prey):
+    """env=None failed a bare assert in _setup_model (SB3's TD3: an AttributeError); load without an env still works."""
+    with pytest.raises(ValueError, match=rf"env: {cls.__name__} needs a multi-agent env .* got None"):
+        cls("MlpPolicy", None)
+    small(cls, predator_prey).save(tmp_path / "model")
+    assert cls.load(tmp_path / "model").n_agents == 3
+
+
 @pytest.mark.parametrize("cls", [MADDPG, COVDN])
 def test_mixer_kwargs_of_an_algorithm_without_a_mixer_are_refused(cls, predator_prey):
     """MADDPG's critic and COVDN's sum have no mixer: the sizes were silently ignored."""

@@ -83,6 +83,11 @@ class MultiAgentMixin:
 
     def _setup_team_model(self) -> None:
         """The first steps of every ``_setup_model``: learning-rate schedule, seeding, the env's team checked."""
+        if self.n_agents is None:  # neither an env nor a saved model's team (load sets it): a bare assert later
+            raise ValueError(
+                f"env: {type(self).__name__} needs a multi-agent env to build its networks for (a MultiAgentVecEnv from "
+                "sb3_ma3po.make_ma_vec_env, or a registered env id), got None."
+            )
         # a numpy float32 failed SB3's schedule ("must be a float or a callable, not 0.0010000000474974513")
         self.learning_rate = check_number("learning_rate", self.learning_rate, 0, schedule=True)  # type: ignore[has-type]
         self._setup_lr_schedule()  # type: ignore[attr-defined]
