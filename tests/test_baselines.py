@@ -408,6 +408,15 @@ def test_off_policy_load_overrides_are_checked(tmp_path, predator_prey):
     loaded.learn(8)
 
 
+def test_load_refuses_another_share_parameters_naming_it(tmp_path, predator_prey):
+    """load(..., share_parameters=True) of per-agent networks failed in torch's load_state_dict (missing keys, size
+    mismatches), as SB3 refuses other policy_kwargs; the saved value itself may be passed."""
+    small(COMIX, predator_prey, share_parameters=False).save(tmp_path / "model")
+    with pytest.raises(ValueError, match=r"share_parameters: .* saved with share_parameters=False.* \(got True\)"):
+        COMIX.load(tmp_path / "model", env=predator_prey, share_parameters=True)
+    assert COMIX.load(tmp_path / "model", env=predator_prey, share_parameters=False).share_parameters is False
+
+
 @pytest.mark.parametrize("cls", BASELINES)
 def test_save_load_round_trip_with_replay_buffer(cls, tmp_path, hopper):
     env = hopper

@@ -132,4 +132,14 @@ class SaveLoadMixin:
                 f"{path} was not saved by sb3_ma3po (its policy comes from {policy_module}): load it with the class "
                 f"that saved it, e.g. stable_baselines3.PPO.load(...)."
             )
+        if (
+            "share_parameters" in kwargs
+            and "share_parameters" in data
+            and kwargs["share_parameters"] != data["share_parameters"]
+        ):
+            # as SB3 refuses other policy_kwargs: the saved networks' layout cannot change (a torch state_dict error)
+            raise ValueError(
+                f"share_parameters: {path} was saved with share_parameters={data['share_parameters']}, which sets the "
+                f"networks' layout; load cannot change it (got {kwargs['share_parameters']!r})."
+            )
         return super().load(path, *args, **kwargs)  # type: ignore[misc]
