@@ -20,7 +20,7 @@ from sb3_ma3po import IPPO, MA3PO, MADDPG, MAPPO, EvalCallback, evaluate_policy,
 from sb3_ma3po.common.evaluation import RandomMultiAgentPolicy
 from sb3_ma3po.envs.testing import MultiAgentTestEnv
 from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
-from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
+from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer, generalized_advantages
 from sb3_ma3po.mappo.mappo import clipped_surrogate, value_loss
 
 
@@ -307,6 +307,36 @@ def test_zero_lambda_gives_mappos_updates(hopper):
     assert not th.equal(
         ma3po.policy.proxy_critic.net[0].weight, MA3PO("MlpPolicy", hopper, **common).policy.proxy_critic.net[0].weight
     )
+
+
+def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(hopper, tmp_path):
+    """``fixed_intrinsic_reward=c``: every ``r_in`` is ``c``, it moves the actors' advantage by ``w·GAE(c; U)``, and
+    ``η`` takes no step (where the same run with a learned ``η`` steps it)."""
+    common = dict(n_steps=32, batch_size=16, n_epochs=3, seed=4, device="cpu")
+    learned = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
+    bonus = MA3PO("MlpPolicy", hopper, fixed_intrinsic_reward=1.5, **common)
+    eta_before = {name: p.detach().clone() for name, p in bonus.policy.intrinsic_reward.named_parameters()}
+    for model in (learned, bonus):
+        th.manual_seed(11)
+        model.learn(128)
+    assert np.all(bonus.rollout_buffer.intrinsic_rewards == np.float32(1.5))
+    for name, param in bonus.policy.intrinsic_reward.named_parameters():
+        assert th.equal(param, eta_before[name]), name
+    assert not all(th.equal(p, eta_before[name]) for name, p in learned.policy.intrinsic_reward.named_parameters())
+    buffer = bonus.rollout_buffer
+    assert buffer.intrinsic_weight > 0
+    # Â^proxy = Â^ex + w·(GAE(0; U) + L(c)): the bonus's part, w·L(c), is what separates it from c = 0
+    nnt = buffer.next_non_terminal()
+    zeros = np.zeros_like(buffer.proxy_values)
+    spread = generalized_advantages(
+        buffer.intrinsic_rewards, zeros, nnt, np.zeros_like(buffer.last_proxy_values), buffer.gamma, buffer.gae_lambda
+    )
+    np.testing.assert_allclose(
+        buffer.proxy_advantages - buffer.proxy_base_advantages, buffer.intrinsic_weight * spread, rtol=1e-5, atol=1e-6
+    )
+    assert spread.min() >= 1.5 - 1e-5  # a positive bonus: every step's L(c) is at least c
+    bonus.save(tmp_path / "bonus.zip")
+    assert MA3PO.load(tmp_path / "bonus.zip", device="cpu").fixed_intrinsic_reward == 1.5
 
 
 def test_unrolled_sensitivity_matches_finite_differences_of_the_real_policy_phase(hopper):
@@ -957,6 +987,8 @@ BAD_ARGUMENTS = [
 MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_lr": -1e-3}, r"intrinsic_lr must be a finite number > 0 or a schedule"),
     ({"meta_unroll_steps": 2.0}, r"meta_unroll_steps must be a positive integer"),
+    ({"fixed_intrinsic_reward": "1"}, r"fixed_intrinsic_reward must be a finite number or None, got '1'"),
+    ({"fixed_intrinsic_reward": float("inf")}, r"fixed_intrinsic_reward must be a finite number or None, got inf"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]

@@ -347,7 +347,7 @@ class _Recorder:
 
         buffer = model.rollout_buffer
         with th.no_grad():
-            intrinsic = model.policy.intrinsic_reward(th.as_tensor(buffer.observations), th.as_tensor(buffer.actions))
+            intrinsic = model.intrinsic_rewards(th.as_tensor(buffer.observations), th.as_tensor(buffer.actions))
         n = buffer.buffer_size * buffer.n_envs
         content = io.BytesIO()
         np.savez_compressed(

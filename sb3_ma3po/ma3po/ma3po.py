@@ -73,6 +73,9 @@ class MA3PO(MAPPO):
     :param meta_samples: ``"importance"`` (default): the meta step reuses this iteration's rollout with
         the importance ratio ``π_θupd/π_θold``; ``"fresh"``: it waits for the next rollout, which ``θ_upd``
         collected, and differentiates the stored record of this iteration (Algorithm 1's two variants)
+    :param fixed_intrinsic_reward: ``None`` (default) learns ``η``; a number makes ``r_in`` that constant for every
+        agent and step, with ``η`` left untrained (no meta step): a constant per-step bonus weighted as a learned
+        ``r_in`` would be — the control that tells what ``η`` learned from a plain survival bonus
     :param _init_setup_model: whether to build the networks at creation
     :param kwargs: MAPPO's arguments (every one of SB3 PPO's, same names and defaults, and
         ``share_parameters``): see :class:`~sb3_ma3po.MAPPO`. Here ``learning_rate`` (α) trains the actors and
@@ -100,13 +103,14 @@ class MA3PO(MAPPO):
         meta_gradient: str = "preconditioned",
         meta_unroll_steps: int = 16,
         meta_samples: str = "importance",
+        fixed_intrinsic_reward: float | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
         super().__init__(policy, env, _init_setup_model=False, **kwargs)
         self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
         self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
-        self.proxy_critic = proxy_critic
+        self.proxy_critic, self.fixed_intrinsic_reward = proxy_critic, fixed_intrinsic_reward
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -129,6 +133,7 @@ class MA3PO(MAPPO):
         self.meta_unroll_steps = check_positive_integer("meta_unroll_steps", self.meta_unroll_steps)
         self.intrinsic_coef = check_number("intrinsic_coef (lambda)", self.intrinsic_coef, 0)
         self.intrinsic_lr = check_number("intrinsic_lr", self.intrinsic_lr, 0, open_low=True, schedule=True)
+        self.fixed_intrinsic_reward = check_number("fixed_intrinsic_reward", self.fixed_intrinsic_reward, none=True)
 
     def _setup_model(self) -> None:
         super()._setup_model()  # checks the arguments first
@@ -181,6 +186,12 @@ class MA3PO(MAPPO):
             return float(self.intrinsic_coef)
         return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
 
+    def intrinsic_rewards(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``r_in`` of agent samples ``(..., n_agents)``: ``η(z, u)``, or the constant ``fixed_intrinsic_reward``."""
+        if self.fixed_intrinsic_reward is None:
+            return self.policy.intrinsic_reward(observations, actions)
+        return th.full(observations.shape[:-1], self.fixed_intrinsic_reward, dtype=th.float32, device=observations.device)
+
     def _before_policy_phase(self) -> None:
         """The meta step of the ``"fresh"`` variant (on the rollout ``θ_upd`` collected), then ``r_in``, the proxy
         advantage (eq. 3.2), and the recorder of the phase the meta step differentiates."""
@@ -195,7 +206,7 @@ class MA3PO(MAPPO):
         with th.no_grad():
             observations = th.as_tensor(buffer.observations, device=self.device)
             actions = th.as_tensor(buffer.actions, device=self.device)
-            intrinsic_rewards = policy.intrinsic_reward(observations, actions).cpu().numpy()
+            intrinsic_rewards = self.intrinsic_rewards(observations, actions).cpu().numpy()
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", float(intrinsic_rewards.mean()))
@@ -355,7 +366,7 @@ class MA3PO(MAPPO):
     def _meta_step(self) -> None:
         """Step ``η`` along ``∇_η J^PPO = Σ g ∇_η r_in`` (§Meta-gradient) for the pending record, if any."""
         record, self._pending_record = self._pending_record, None
-        if record is None:
+        if record is None or self.fixed_intrinsic_reward is not None:  # a constant r_in is not trained
             return
         policy = self.policy
         sensitivity = self.intrinsic_sensitivity(record)
