@@ -197,7 +197,7 @@ class SnapshotBeforeTraining(BaseCallback):
         self.eta_old = {n: p.detach().clone() for n, p in policy.intrinsic_reward.named_parameters()}
 
 
-def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.0) -> MA3PO:
+def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.0, center: bool = False) -> MA3PO:
     """One SGD step of size α on the full batch with one-step advantages: the linearisation is exact."""
     return MA3PO(
         "MlpPolicy",
@@ -216,6 +216,7 @@ def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.
         proxy_critic="local",
         meta_gradient="linear",
         share_parameters=share_parameters,
+        center_intrinsic_reward=center,
         seed=0,
         device="cpu",
         policy_kwargs=dict(optimizer_class=th.optim.SGD, intrinsic_optimizer_class=th.optim.SGD),
@@ -235,6 +236,8 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     eta = {n: v.double().requires_grad_(True) for n, v in eta.items()}
     theta = {n: v.double().requires_grad_(True) for n, v in theta_old.items()}
     intrinsic = functional_call(head, eta, (obs, actions))
+    if model.center_intrinsic_reward:
+        intrinsic = intrinsic - intrinsic.mean()
     proxy_values = t(buffer.proxy_values)
     next_values = th.cat([proxy_values[1:], t(buffer.last_proxy_values)[None]])
     alive = 1 - th.cat([t(buffer.episode_starts[1:]), t(buffer.last_dones)[None]])[..., None]
@@ -254,9 +257,9 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
 
 
-@pytest.mark.parametrize("share_parameters", [True, False])
-def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters):
-    model = exact_linearisation_model(share_parameters)
+@pytest.mark.parametrize(("share_parameters", "center"), [(True, False), (False, False), (True, True)])
+def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters, center):
+    model = exact_linearisation_model(share_parameters, center=center)
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)  # one rollout, one policy step, one meta step
     policy = model.policy
@@ -276,11 +279,13 @@ def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objec
     assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
 
 
+@pytest.mark.parametrize("center", [False, True])
 @pytest.mark.parametrize("estimator", ["preconditioned", "unrolled"])
-def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator):
+def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator, center):
     """With one full-batch SGD step on one-step advantages (the linearisation exact, no preconditioning, no
-    normalisation) the preconditioned and unrolled estimators must give the brute-force meta-gradient too."""
-    model = exact_linearisation_model(share_parameters=True)
+    normalisation) the preconditioned and unrolled estimators must give the brute-force meta-gradient too (with
+    ``center_intrinsic_reward`` the brute force centres ``r_in`` inside the graph)."""
+    model = exact_linearisation_model(share_parameters=True, center=center)
     model.meta_gradient = estimator
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)
@@ -307,6 +312,19 @@ def test_zero_lambda_gives_mappos_updates(hopper):
     assert not th.equal(
         ma3po.policy.proxy_critic.net[0].weight, MA3PO("MlpPolicy", hopper, **common).policy.proxy_critic.net[0].weight
     )
+
+
+def test_a_centred_intrinsic_reward_has_zero_mean_over_the_rollout_and_keeps_etas_differences(hopper):
+    common = dict(n_steps=32, batch_size=16, n_epochs=1, seed=4, device="cpu")
+    plain = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
+    centred = MA3PO("MlpPolicy", hopper, center_intrinsic_reward=True, **common)
+    for model in (plain, centred):
+        th.manual_seed(11)
+        model.learn(64)  # one rollout, one policy phase: both saw the same r_in from the same η
+    raw, shifted = plain.rollout_buffer.intrinsic_rewards, centred.rollout_buffer.intrinsic_rewards
+    assert abs(raw.mean()) > 1e-3
+    assert abs(shifted.mean(dtype=np.float64)) < 1e-6
+    np.testing.assert_allclose(shifted, raw - raw.mean(dtype=np.float64), atol=1e-6)
 
 
 def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(hopper, tmp_path):
@@ -989,6 +1007,8 @@ MA3PO_BAD_ARGUMENTS = [
     ({"meta_unroll_steps": 2.0}, r"meta_unroll_steps must be a positive integer"),
     ({"fixed_intrinsic_reward": "1"}, r"fixed_intrinsic_reward must be a finite number or None, got '1'"),
     ({"fixed_intrinsic_reward": float("inf")}, r"fixed_intrinsic_reward must be a finite number or None, got inf"),
+    ({"center_intrinsic_reward": 1}, r"center_intrinsic_reward must be True or False, got 1"),
+    ({"center_intrinsic_reward": True, "fixed_intrinsic_reward": 1.0}, r"center_intrinsic_reward=True with a fixed"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]

@@ -12,7 +12,7 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, up
 from torch import nn
 from torch.func import functional_call
 
-from sb3_ma3po.common.utils import check_number, check_positive_integer
+from sb3_ma3po.common.utils import check_bool, check_number, check_positive_integer
 from sb3_ma3po.ma3po.buffers import MA3PORolloutBuffer
 from sb3_ma3po.ma3po.meta_gradient import (
     META_GRADIENTS,
@@ -76,6 +76,9 @@ class MA3PO(MAPPO):
     :param fixed_intrinsic_reward: ``None`` (default) learns ``η``; a number makes ``r_in`` that constant for every
         agent and step, with ``η`` left untrained (no meta step): a constant per-step bonus weighted as a learned
         ``r_in`` would be — the control that tells what ``η`` learned from a plain survival bonus
+    :param center_intrinsic_reward: subtract the rollout's mean ``r_in`` (over all its steps and agents) before the
+        proxy reward, so ``η`` can only shape — reward some steps against others — not pay a bonus; the meta step
+        differentiates through the centring (default ``False``)
     :param _init_setup_model: whether to build the networks at creation
     :param kwargs: MAPPO's arguments (every one of SB3 PPO's, same names and defaults, and
         ``share_parameters``): see :class:`~sb3_ma3po.MAPPO`. Here ``learning_rate`` (α) trains the actors and
@@ -104,6 +107,7 @@ class MA3PO(MAPPO):
         meta_unroll_steps: int = 16,
         meta_samples: str = "importance",
         fixed_intrinsic_reward: float | None = None,
+        center_intrinsic_reward: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
@@ -111,6 +115,7 @@ class MA3PO(MAPPO):
         self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
         self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
         self.proxy_critic, self.fixed_intrinsic_reward = proxy_critic, fixed_intrinsic_reward
+        self.center_intrinsic_reward = center_intrinsic_reward
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -134,6 +139,12 @@ class MA3PO(MAPPO):
         self.intrinsic_coef = check_number("intrinsic_coef (lambda)", self.intrinsic_coef, 0)
         self.intrinsic_lr = check_number("intrinsic_lr", self.intrinsic_lr, 0, open_low=True, schedule=True)
         self.fixed_intrinsic_reward = check_number("fixed_intrinsic_reward", self.fixed_intrinsic_reward, none=True)
+        self.center_intrinsic_reward = check_bool("center_intrinsic_reward", self.center_intrinsic_reward)
+        if self.center_intrinsic_reward and self.fixed_intrinsic_reward is not None:
+            raise ValueError(
+                "center_intrinsic_reward=True with a fixed_intrinsic_reward: a centred constant is 0 (MA3PO with "
+                "r_in = 0); use one or the other."
+            )
 
     def _setup_model(self) -> None:
         super()._setup_model()  # checks the arguments first
@@ -207,9 +218,12 @@ class MA3PO(MAPPO):
             observations = th.as_tensor(buffer.observations, device=self.device)
             actions = th.as_tensor(buffer.actions, device=self.device)
             intrinsic_rewards = self.intrinsic_rewards(observations, actions).cpu().numpy()
+        output_mean = float(intrinsic_rewards.mean())  # η's, before any centring
+        if self.center_intrinsic_reward:
+            intrinsic_rewards = intrinsic_rewards - intrinsic_rewards.mean(dtype=np.float64).astype(np.float32)
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
-        self.logger.record("train/intrinsic_reward_mean", float(intrinsic_rewards.mean()))
+        self.logger.record("train/intrinsic_reward_mean", output_mean)
         self.logger.record("train/intrinsic_reward_std", float(intrinsic_rewards.std()))
         self.logger.record("train/intrinsic_weight", weight)
         # undefined for a rollout whose team reward is constant (e.g. all zero, predator-prey's early rollouts):
@@ -369,7 +383,9 @@ class MA3PO(MAPPO):
         if record is None or self.fixed_intrinsic_reward is not None:  # a constant r_in is not trained
             return
         policy = self.policy
-        sensitivity = self.intrinsic_sensitivity(record)
+        sensitivity = self.intrinsic_sensitivity(record)  # ∂J/∂r_in of the phase's r_in
+        if self.center_intrinsic_reward:  # that r_in is η's output less its mean: ∂J/∂η-output = g − mean(g)
+            sensitivity = sensitivity - sensitivity.mean()
         intrinsic_rewards = policy.intrinsic_reward(record.observations, record.actions)
         policy.intrinsic_optimizer.zero_grad()
         (-intrinsic_surrogate(sensitivity * sensitivity.numel(), intrinsic_rewards)).backward()
