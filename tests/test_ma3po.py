@@ -333,11 +333,14 @@ def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(ho
     common = dict(n_steps=32, batch_size=16, n_epochs=3, seed=4, device="cpu")
     learned = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
     bonus = MA3PO("MlpPolicy", hopper, fixed_intrinsic_reward=1.5, **common)
+    logs = capture_logs(bonus)
     eta_before = {name: p.detach().clone() for name, p in bonus.policy.intrinsic_reward.named_parameters()}
     for model in (learned, bonus):
         th.manual_seed(11)
         model.learn(128)
     assert np.all(bonus.rollout_buffer.intrinsic_rewards == np.float32(1.5))
+    shares = logs.values["train/intrinsic_reward_share"]
+    assert shares and set(shares) == {0.0}  # a constant r_in has no spread
     for name, param in bonus.policy.intrinsic_reward.named_parameters():
         assert th.equal(param, eta_before[name]), name
     assert not all(th.equal(p, eta_before[name]) for name, p in learned.policy.intrinsic_reward.named_parameters())

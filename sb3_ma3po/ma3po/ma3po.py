@@ -224,11 +224,12 @@ class MA3PO(MAPPO):
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", output_mean)
-        self.logger.record("train/intrinsic_reward_std", float(intrinsic_rewards.std()))
+        intrinsic_std = float(intrinsic_rewards.std(dtype=np.float64))  # exactly 0 for a constant r_in
+        self.logger.record("train/intrinsic_reward_std", intrinsic_std)
         self.logger.record("train/intrinsic_weight", weight)
         # undefined for a rollout whose team reward is constant (e.g. all zero, predator-prey's early rollouts):
         # NaN rather than a ratio to 1e-8
-        share = weight * float(intrinsic_rewards.std()) / team_std if team_std > 0 else float("nan")
+        share = weight * intrinsic_std / team_std if team_std > 0 else float("nan")
         self.logger.record("train/intrinsic_reward_share", share)
         proxy, extrinsic = buffer.proxy_advantages.ravel(), buffer.advantages.ravel()
         if proxy.std() > 0 and extrinsic.std() > 0:
