@@ -343,6 +343,7 @@ def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(ho
     assert shares and set(shares) == {0.0}  # a constant r_in has no spread
     for name, param in bonus.policy.intrinsic_reward.named_parameters():
         assert th.equal(param, eta_before[name]), name
+    assert bonus._pending_record is None  # no meta step, so no phase is kept for one
     assert not all(th.equal(p, eta_before[name]) for name, p in learned.policy.intrinsic_reward.named_parameters())
     buffer = bonus.rollout_buffer
     assert buffer.intrinsic_weight > 0

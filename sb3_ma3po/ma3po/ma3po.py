@@ -234,7 +234,10 @@ class MA3PO(MAPPO):
         proxy, extrinsic = buffer.proxy_advantages.ravel(), buffer.advantages.ravel()
         if proxy.std() > 0 and extrinsic.std() > 0:
             self.logger.record("train/proxy_extrinsic_adv_corr", float(np.corrcoef(proxy, extrinsic)[0, 1]))
-        keep = None if self.record_full_phase else (self.meta_unroll_steps if self.meta_gradient == "unrolled" else 0)
+        if self.fixed_intrinsic_reward is not None:  # a constant r_in takes no meta step: no snapshots for one
+            keep: int | None = 0
+        else:
+            keep = None if self.record_full_phase else (self.meta_unroll_steps if self.meta_gradient == "unrolled" else 0)
         self._recorder = PhaseRecorder(self._phase_parameters(), policy.optimizer, keep_last=keep)
         self._old_params = {name: p.detach().clone() for name, p in self._phase_parameters().items()}
         self._proxy_value_losses: list[th.Tensor] = []
@@ -266,11 +269,25 @@ class MA3PO(MAPPO):
         """Record this iteration's policy phase; the ``"importance"`` variant takes its meta step now."""
         buffer, recorder = self.rollout_buffer, self._recorder
         assert recorder is not None
+        self._recorder = None
+        # the meta step's record; a constant r_in takes no meta step, so it has none
+        self._pending_record = self._phase_record(recorder) if self.fixed_intrinsic_reward is None else None
+        if self._proxy_value_losses:
+            self.logger.record("train/proxy_value_loss", th.stack(self._proxy_value_losses).mean().item())
+        if self.meta_samples == "importance":
+            self._meta_step()
+        self.logger.record(
+            "train/proxy_explained_variance", explained_variance(buffer.proxy_values.ravel(), buffer.proxy_returns.ravel())
+        )
+
+    def _phase_record(self, recorder: PhaseRecorder) -> PolicyPhaseRecord:
+        """What the meta step needs of the policy phase just run: its start, steps and samples."""
+        buffer = self.rollout_buffer
         flat = buffer.flat_tensors()
         actor_names = [f"actor.{name}" for name, _ in self.policy.actor.named_parameters()]
         preconditioner = adam_preconditioner(self.policy.optimizer, self._phase_parameters())
         data = {**flat, **{k: th.as_tensor(v, device=self.device) for k, v in buffer.replay_arrays().items()}}
-        self._pending_record = PolicyPhaseRecord(
+        return PolicyPhaseRecord(
             old_params=self._old_params,
             actor_names=actor_names,
             observations=flat["observations"],
@@ -288,14 +305,6 @@ class MA3PO(MAPPO):
             snapshots=list(recorder.snapshots),
             batch_indices=recorder.batch_indices,
             data=data if (recorder.keep or self.record_full_phase) else {},
-        )
-        self._recorder = None
-        if self._proxy_value_losses:
-            self.logger.record("train/proxy_value_loss", th.stack(self._proxy_value_losses).mean().item())
-        if self.meta_samples == "importance":
-            self._meta_step()
-        self.logger.record(
-            "train/proxy_explained_variance", explained_variance(buffer.proxy_values.ravel(), buffer.proxy_returns.ravel())
         )
 
     # --- the meta step ------------------------------------------------------------------------------
@@ -381,7 +390,7 @@ class MA3PO(MAPPO):
     def _meta_step(self) -> None:
         """Step ``η`` along ``∇_η J^PPO = Σ g ∇_η r_in`` (§Meta-gradient) for the pending record, if any."""
         record, self._pending_record = self._pending_record, None
-        if record is None or self.fixed_intrinsic_reward is not None:  # a constant r_in is not trained
+        if record is None:
             return
         policy = self.policy
         sensitivity = self.intrinsic_sensitivity(record)  # ∂J/∂r_in of the phase's r_in
