@@ -197,7 +197,9 @@ class SnapshotBeforeTraining(BaseCallback):
         self.eta_old = {n: p.detach().clone() for n, p in policy.intrinsic_reward.named_parameters()}
 
 
-def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.0, center: bool = False) -> MA3PO:
+def exact_linearisation_model(
+    share_parameters: bool, intrinsic_coef: float = 1.0, center: bool = False, offset: float = 0.0
+) -> MA3PO:
     """One SGD step of size α on the full batch with one-step advantages: the linearisation is exact."""
     return MA3PO(
         "MlpPolicy",
@@ -217,6 +219,7 @@ def exact_linearisation_model(share_parameters: bool, intrinsic_coef: float = 1.
         meta_gradient="linear",
         share_parameters=share_parameters,
         center_intrinsic_reward=center,
+        intrinsic_reward_offset=offset,
         seed=0,
         device="cpu",
         policy_kwargs=dict(optimizer_class=th.optim.SGD, intrinsic_optimizer_class=th.optim.SGD),
@@ -238,6 +241,7 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     intrinsic = functional_call(head, eta, (obs, actions))
     if model.center_intrinsic_reward:
         intrinsic = intrinsic - intrinsic.mean()
+    intrinsic = intrinsic + model.intrinsic_reward_offset
     proxy_values = t(buffer.proxy_values)
     next_values = th.cat([proxy_values[1:], t(buffer.last_proxy_values)[None]])
     alive = 1 - th.cat([t(buffer.episode_starts[1:]), t(buffer.last_dones)[None]])[..., None]
@@ -257,9 +261,13 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
 
 
-@pytest.mark.parametrize(("share_parameters", "center"), [(True, False), (False, False), (True, True)])
-def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters, center):
-    model = exact_linearisation_model(share_parameters, center=center)
+@pytest.mark.parametrize(
+    ("share_parameters", "center", "offset"),
+    [(True, False, 0.0), (False, False, 0.0), (True, True, 0.0), (True, False, 0.5), (True, True, 0.5)],
+)
+def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters, center, offset):
+    """(With an offset the policy step moves further, so ``J`` is differentiated at another ``θ_upd``.)"""
+    model = exact_linearisation_model(share_parameters, center=center, offset=offset)
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)  # one rollout, one policy step, one meta step
     policy = model.policy
@@ -279,13 +287,13 @@ def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objec
     assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
 
 
-@pytest.mark.parametrize("center", [False, True])
+@pytest.mark.parametrize(("center", "offset"), [(False, 0.0), (True, 0.0), (True, 0.5)])
 @pytest.mark.parametrize("estimator", ["preconditioned", "unrolled"])
-def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator, center):
+def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator, center, offset):
     """With one full-batch SGD step on one-step advantages (the linearisation exact, no preconditioning, no
     normalisation) the preconditioned and unrolled estimators must give the brute-force meta-gradient too (with
-    ``center_intrinsic_reward`` the brute force centres ``r_in`` inside the graph)."""
-    model = exact_linearisation_model(share_parameters=True, center=center)
+    ``center_intrinsic_reward`` the brute force centres ``r_in`` inside the graph, then adds the offset)."""
+    model = exact_linearisation_model(share_parameters=True, center=center, offset=offset)
     model.meta_gradient = estimator
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)
@@ -325,6 +333,27 @@ def test_a_centred_intrinsic_reward_has_zero_mean_over_the_rollout_and_keeps_eta
     assert abs(raw.mean()) > 1e-3
     assert abs(shifted.mean(dtype=np.float64)) < 1e-6
     np.testing.assert_allclose(shifted, raw - raw.mean(dtype=np.float64), atol=1e-6)
+
+
+@pytest.mark.parametrize("center", [False, True])
+def test_an_offset_adds_a_constant_to_the_learned_intrinsic_reward(center, hopper, tmp_path):
+    """``intrinsic_reward_offset=c``: the actors' ``r_in`` is ``c`` plus ``η``'s (centred) output, and ``η`` still
+    trains."""
+    common = dict(n_steps=32, batch_size=16, n_epochs=1, seed=4, device="cpu", center_intrinsic_reward=center)
+    plain = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
+    offset = MA3PO("MlpPolicy", hopper, intrinsic_reward_offset=2.0, **common)
+    eta_before = {name: p.detach().clone() for name, p in offset.policy.intrinsic_reward.named_parameters()}
+    for model in (plain, offset):
+        th.manual_seed(11)
+        model.learn(64)  # one rollout from the same actors, so the same η output
+    raw, shifted = plain.rollout_buffer.intrinsic_rewards, offset.rollout_buffer.intrinsic_rewards
+    assert raw.std() > 1e-4  # η's output varies, so the offset is not confused with a constant r_in
+    np.testing.assert_allclose(shifted, raw + 2.0, atol=1e-5)
+    if center:
+        assert shifted.mean(dtype=np.float64) == pytest.approx(2.0, abs=1e-6)
+    assert not all(th.equal(p, eta_before[name]) for name, p in offset.policy.intrinsic_reward.named_parameters())
+    offset.save(tmp_path / "offset.zip")
+    assert MA3PO.load(tmp_path / "offset.zip", device="cpu").intrinsic_reward_offset == 2.0
 
 
 def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(hopper, tmp_path):
@@ -1013,6 +1042,9 @@ MA3PO_BAD_ARGUMENTS = [
     ({"fixed_intrinsic_reward": float("inf")}, r"fixed_intrinsic_reward must be a finite number or None, got inf"),
     ({"center_intrinsic_reward": 1}, r"center_intrinsic_reward must be True or False, got 1"),
     ({"center_intrinsic_reward": True, "fixed_intrinsic_reward": 1.0}, r"center_intrinsic_reward=True with a fixed"),
+    ({"intrinsic_reward_offset": None}, r"intrinsic_reward_offset must be a finite number, got None"),
+    ({"intrinsic_reward_offset": float("nan")}, r"intrinsic_reward_offset must be a finite number, got nan"),
+    ({"intrinsic_reward_offset": 1.0, "fixed_intrinsic_reward": 1.0}, r"intrinsic_reward_offset=1.0 with fixed_intr"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]

@@ -79,6 +79,9 @@ class MA3PO(MAPPO):
     :param center_intrinsic_reward: subtract the rollout's mean ``r_in`` (over all its steps and agents) before the
         proxy reward, so ``η`` can only shape — reward some steps against others — not pay a bonus; the meta step
         differentiates through the centring (default ``False``)
+    :param intrinsic_reward_offset: a constant ``c`` added to every learned ``r_in`` (after any centring):
+        ``r_in = c + η(z, u)``, a fixed per-step bonus with ``η`` learned on top of it (default 0). With
+        ``center_intrinsic_reward`` it splits the two parts: the bonus is ``c``, ``η`` only shapes
     :param _init_setup_model: whether to build the networks at creation
     :param kwargs: MAPPO's arguments (every one of SB3 PPO's, same names and defaults, and
         ``share_parameters``): see :class:`~sb3_ma3po.MAPPO`. Here ``learning_rate`` (α) trains the actors and
@@ -108,6 +111,7 @@ class MA3PO(MAPPO):
         meta_samples: str = "importance",
         fixed_intrinsic_reward: float | None = None,
         center_intrinsic_reward: bool = False,
+        intrinsic_reward_offset: float = 0.0,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
@@ -115,7 +119,7 @@ class MA3PO(MAPPO):
         self.intrinsic_coef, self.intrinsic_lr, self.meta_unroll_steps = intrinsic_coef, intrinsic_lr, meta_unroll_steps
         self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
         self.proxy_critic, self.fixed_intrinsic_reward = proxy_critic, fixed_intrinsic_reward
-        self.center_intrinsic_reward = center_intrinsic_reward
+        self.center_intrinsic_reward, self.intrinsic_reward_offset = center_intrinsic_reward, intrinsic_reward_offset
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -144,6 +148,13 @@ class MA3PO(MAPPO):
             raise ValueError(
                 "center_intrinsic_reward=True with a fixed_intrinsic_reward: a centred constant is 0 (MA3PO with "
                 "r_in = 0); use one or the other."
+            )
+        self.intrinsic_reward_offset = check_number("intrinsic_reward_offset", self.intrinsic_reward_offset)
+        if self.intrinsic_reward_offset != 0 and self.fixed_intrinsic_reward is not None:
+            raise ValueError(
+                f"intrinsic_reward_offset={self.intrinsic_reward_offset} with fixed_intrinsic_reward="
+                f"{self.fixed_intrinsic_reward}: the offset is added to a learned r_in; for a constant r_in set "
+                "fixed_intrinsic_reward alone."
             )
 
     def _setup_model(self) -> None:
@@ -198,7 +209,8 @@ class MA3PO(MAPPO):
         return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
 
     def intrinsic_rewards(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
-        """``r_in`` of agent samples ``(..., n_agents)``: ``η(z, u)``, or the constant ``fixed_intrinsic_reward``."""
+        """``η(z, u)`` of agent samples ``(..., n_agents)``, or the constant ``fixed_intrinsic_reward``: the actors'
+        ``r_in`` before any centring and ``intrinsic_reward_offset``."""
         if self.fixed_intrinsic_reward is None:
             return self.policy.intrinsic_reward(observations, actions)
         return th.full(observations.shape[:-1], self.fixed_intrinsic_reward, dtype=th.float32, device=observations.device)
@@ -221,6 +233,8 @@ class MA3PO(MAPPO):
         output_mean = float(intrinsic_rewards.mean())  # η's, before any centring
         if self.center_intrinsic_reward:
             intrinsic_rewards = intrinsic_rewards - intrinsic_rewards.mean(dtype=np.float64).astype(np.float32)
+        if self.intrinsic_reward_offset:  # a constant: no part of the meta step (∂r_in/∂η is η's)
+            intrinsic_rewards = intrinsic_rewards + np.float32(self.intrinsic_reward_offset)
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", output_mean)
