@@ -253,10 +253,10 @@ def yaml_entries():
                 yield algo, env_id
 
 
-def test_yamls_cover_the_thesis_envs():
+def test_yamls_cover_the_thesis_envs_and_halfcheetah():
     for algo in ALGORITHMS:
         with open(hyperparams_folder() / f"{algo}.yml") as file:
-            assert set(yaml.safe_load(file)) == set(THESIS_ENV_IDS), algo
+            assert set(yaml.safe_load(file)) == {*THESIS_ENV_IDS, "MaMuJoCo-HalfCheetah-6x1"}, algo
 
 
 def model_value(model, key: str):

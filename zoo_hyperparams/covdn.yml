@@ -56,3 +56,7 @@ MaMuJoCo-Walker2d-2x3:
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
+
+MaMuJoCo-HalfCheetah-6x1:
+  <<: *mamujoco                   # not a thesis task (FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark), 6 agents
+  n_timesteps: !!float 1e6        # ours: the Hopper and Walker2d budget

@@ -80,3 +80,12 @@ MaMuJoCo-Hopper-3x1:
   learning_rate: !!float 1e-3     # thesis (alpha), as MAPPO's (zoo_hyperparams/mappo.yml)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
+
+MaMuJoCo-HalfCheetah-6x1:
+  <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of
+                                  # one joint each; episodes never terminate (1000 steps), so a per-step bonus
+                                  # cannot pay here (docs/results/README.md, HalfCheetah)
+  n_timesteps: !!float 1e6        # ours: the Hopper and Walker2d budget
+  learning_rate: !!float 1e-3     # thesis (its MaMuJoCo alpha), as Hopper's, another robot of one action per agent;
+                                  # not tuned on HalfCheetah
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state, as Hopper and Walker2d

@@ -58,3 +58,9 @@ MaMuJoCo-Hopper-3x1:
   n_timesteps: !!float 1e6        # thesis budget
   learning_rate: !!float 1e-3     # as MAPPO's (thesis alpha; zoo_hyperparams/mappo.yml)
   batch_size: 768                 # 256 joint transitions x 3 agents
+
+MaMuJoCo-HalfCheetah-6x1:
+  <<: *mamujoco                   # not a thesis task (FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark), 6 agents
+  n_timesteps: !!float 1e6        # ours: the Hopper and Walker2d budget
+  learning_rate: !!float 1e-3     # as MAPPO's (thesis alpha; zoo_hyperparams/mappo.yml)
+  batch_size: 1536                # 256 joint transitions x 6 agents

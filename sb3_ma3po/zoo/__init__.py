@@ -261,8 +261,15 @@ class MultiAgentExperimentManager(ExperimentManager):
     - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
     - the eval env gets the training env's ``env_kwargs`` also when they come from the YAML or ``-params``
       (``--eval-env-kwargs`` still overrides them);
-    - after training it writes ``learning_curve.png`` from the team monitor file and says where things are.
+    - after training it writes ``learning_curve.png`` from the team monitor file and says where things are;
+    - any env id our registry builds works, every MaMuJoCo partition included, not only those :func:`register`
+      puts in gymnasium's registry (where rl_zoo3 looks ids up).
     """
+
+    def __init__(self, args: Any, algo: str, env_id: str, *positional: Any, **kwargs: Any):
+        if is_registered(env_id):
+            register_gym_id(env_id)
+        super().__init__(args, algo, env_id, *positional, **kwargs)
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         hyperparams, saved_hyperparams = super().read_hyperparameters()
