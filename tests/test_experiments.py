@@ -469,6 +469,19 @@ def test_a_single_seed_is_tabled_without_a_confidence_interval(tmp_path):
     assert "no CI" not in several and "1297.80 ± 1653.40" in several
 
 
+def test_the_eta_figure_is_made_for_a_learned_intrinsic_reward_only(tmp_path):
+    """Committed delayed Walker2d grids: a learned η gets its figure, a constant ``r_in`` (η untrained) none."""
+    from sb3_ma3po.experiments.plots import make_report
+
+    results = ROOT / "docs" / "results"
+    learned = make_report(str(results / "walker-delayed-1m-beta1e-2" / "data"), str(tmp_path / "learned"))
+    constant = make_report(str(results / "walker-delayed-1m-bonus2" / "data"), str(tmp_path / "constant"))
+    eta = "MaMuJoCo-Walker2d-2x3_reward_delay-20_eta.png"
+    assert eta in {Path(f).name for f in learned["figures"]}
+    names = {Path(f).name for f in constant["figures"]}
+    assert eta not in names and "MaMuJoCo-Walker2d-2x3_reward_delay-20_intrinsic_reward.png" in names
+
+
 def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
     """share = w·std(r_in)/std(r) with w = λ·σ_r: the script recovers σ_r from w and λ and the rollout's stds."""
     run = tmp_path / "data" / "ma3po__X__seed0"

@@ -365,7 +365,11 @@ def make_report(results: str, out: str, pattern: str | None = None) -> dict[str,
             )  # fmt: skip
             if intrinsic:
                 figures.append(intrinsic)
-            with_samples = [run for run in by_algo[algo] if run.get("intrinsic_samples") is not None]
+            with_samples = [  # a constant r_in (fixed_intrinsic_reward) came from no η: nothing it learned to show
+                run
+                for run in by_algo[algo]
+                if run.get("intrinsic_samples") is not None and np.ptp(run["intrinsic_samples"]["intrinsic_rewards"]) > 0
+            ]
             if with_samples:
                 figures.append(
                     _eta_figure(
