@@ -127,6 +127,8 @@ def test_gae_of_both_critics_by_hand_with_truncation_and_termination(proxy_criti
     np.testing.assert_allclose(buffer.proxy_values, proxy_values, rtol=1e-5, atol=1e-6)
     expected = gae_by_hand(rewards, values, dones, last_values, gamma, lam)[..., None].repeat(A, axis=-1)
     np.testing.assert_allclose(buffer.advantages, expected, rtol=1e-4, atol=1e-5)
+    monte_carlo = gae_by_hand(rewards, values, dones, last_values, gamma, 1.0)[..., None].repeat(A, axis=-1)
+    np.testing.assert_allclose(buffer.extrinsic_advantages(1.0), monte_carlo, rtol=1e-4, atol=1e-5)  # meta_gae_lambda's
     np.testing.assert_allclose(buffer.returns, expected + values[..., None], rtol=1e-4, atol=1e-5)
     expected_proxy = gae_by_hand(proxy_rewards, proxy_values, dones[..., None], last_proxy, gamma, lam)
     np.testing.assert_allclose(buffer.proxy_returns, expected_proxy + proxy_values, rtol=1e-4, atol=1e-5)
@@ -198,7 +200,11 @@ class SnapshotBeforeTraining(BaseCallback):
 
 
 def exact_linearisation_model(
-    share_parameters: bool, intrinsic_coef: float = 1.0, center: bool = False, offset: float = 0.0
+    share_parameters: bool,
+    intrinsic_coef: float = 1.0,
+    center: bool = False,
+    offset: float = 0.0,
+    meta_gae_lambda: float | None = None,
 ) -> MA3PO:
     """One SGD step of size α on the full batch with one-step advantages: the linearisation is exact."""
     return MA3PO(
@@ -220,6 +226,7 @@ def exact_linearisation_model(
         share_parameters=share_parameters,
         center_intrinsic_reward=center,
         intrinsic_reward_offset=offset,
+        meta_gae_lambda=meta_gae_lambda,
         seed=0,
         device="cpu",
         policy_kwargs=dict(optimizer_class=th.optim.SGD, intrinsic_optimizer_class=th.optim.SGD),
@@ -256,18 +263,35 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     grads = th.autograd.grad(-(ratio * proxy_advantage).mean(), list(theta.values()), create_graph=True)
     theta_upd = {n: p - model.lr_schedule(1) * g for (n, p), g in zip(theta.items(), grads)}
     extrinsic = t(buffer.advantages)  # per agent sample
+    if model.meta_gae_lambda is not None:  # the meta-objective's own GAE of the team reward, by hand
+        dones = 1 - alive.numpy()
+        rewards = buffer.rewards[..., None].astype(np.float64) + buffer.bootstrap
+        values = buffer.values.astype(np.float64)
+        extrinsic = t(gae_by_hand(rewards, values, dones, buffer.last_values, model.gamma, model.meta_gae_lambda))
+        assert not th.allclose(extrinsic, t(buffer.advantages), atol=1e-3)  # the test tells the two apart
     outer = clipped_surrogate(functional_call(actor, theta_upd, (obs, actions)), old_log_prob, extrinsic, model.clip_range(1))
     grad_eta = th.autograd.grad(outer, list(eta.values()))
     return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
 
 
 @pytest.mark.parametrize(
-    ("share_parameters", "center", "offset"),
-    [(True, False, 0.0), (False, False, 0.0), (True, True, 0.0), (True, False, 0.5), (True, True, 0.5)],
+    ("share_parameters", "center", "offset", "meta_gae_lambda"),
+    [
+        (True, False, 0.0, None),
+        (False, False, 0.0, None),
+        (True, True, 0.0, None),
+        (True, False, 0.5, None),
+        (True, True, 0.5, None),
+        (True, False, 0.0, 1.0),
+        (True, True, 0.5, 0.9),
+    ],
 )
-def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(share_parameters, center, offset):
-    """(With an offset the policy step moves further, so ``J`` is differentiated at another ``θ_upd``.)"""
-    model = exact_linearisation_model(share_parameters, center=center, offset=offset)
+def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(
+    share_parameters, center, offset, meta_gae_lambda
+):
+    """(With an offset the policy step moves further, so ``J`` is differentiated at another ``θ_upd``; with
+    ``meta_gae_lambda`` ``J``'s extrinsic advantage is the critic's GAE at that λ, not the phase's λ = 0.)"""
+    model = exact_linearisation_model(share_parameters, center=center, offset=offset, meta_gae_lambda=meta_gae_lambda)
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)  # one rollout, one policy step, one meta step
     policy = model.policy
@@ -287,13 +311,16 @@ def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objec
     assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
 
 
-@pytest.mark.parametrize(("center", "offset"), [(False, 0.0), (True, 0.0), (True, 0.5)])
+@pytest.mark.parametrize(
+    ("center", "offset", "meta_gae_lambda"), [(False, 0.0, None), (True, 0.0, None), (True, 0.5, None), (False, 0.0, 1.0)]
+)
 @pytest.mark.parametrize("estimator", ["preconditioned", "unrolled"])
-def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator, center, offset):
+def test_every_estimator_is_exact_for_one_full_batch_sgd_step(estimator, center, offset, meta_gae_lambda):
     """With one full-batch SGD step on one-step advantages (the linearisation exact, no preconditioning, no
     normalisation) the preconditioned and unrolled estimators must give the brute-force meta-gradient too (with
-    ``center_intrinsic_reward`` the brute force centres ``r_in`` inside the graph, then adds the offset)."""
-    model = exact_linearisation_model(share_parameters=True, center=center, offset=offset)
+    ``center_intrinsic_reward`` the brute force centres ``r_in`` inside the graph, then adds the offset; with
+    ``meta_gae_lambda`` it takes ``J``'s advantage at that λ)."""
+    model = exact_linearisation_model(share_parameters=True, center=center, offset=offset, meta_gae_lambda=meta_gae_lambda)
     model.meta_gradient = estimator
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)
@@ -1045,6 +1072,8 @@ MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_reward_offset": None}, r"intrinsic_reward_offset must be a finite number, got None"),
     ({"intrinsic_reward_offset": float("nan")}, r"intrinsic_reward_offset must be a finite number, got nan"),
     ({"intrinsic_reward_offset": 1.0, "fixed_intrinsic_reward": 1.0}, r"intrinsic_reward_offset=1.0 with fixed_intr"),
+    ({"meta_gae_lambda": 1.5}, r"meta_gae_lambda must be a finite number in \[0, 1\] or None, got 1.5"),
+    ({"meta_gae_lambda": "1"}, r"meta_gae_lambda must be a finite number in \[0, 1\] or None, got '1'"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]

@@ -82,6 +82,9 @@ class MA3PO(MAPPO):
     :param intrinsic_reward_offset: a constant ``c`` added to every learned ``r_in`` (after any centring):
         ``r_in = c + η(z, u)``, a fixed per-step bonus with ``η`` learned on top of it (default 0). With
         ``center_intrinsic_reward`` it splits the two parts: the bonus is ``c``, ``η`` only shapes
+    :param meta_gae_lambda: λ of the extrinsic GAE in the meta step's ``J^PPO`` (``None``, the default: ``gae_lambda``,
+        MAPPO's advantage); 1 judges ``r_in`` by the discounted team rewards that followed, to the rollout's end,
+        rather than by the critic's estimate of them
     :param _init_setup_model: whether to build the networks at creation
     :param kwargs: MAPPO's arguments (every one of SB3 PPO's, same names and defaults, and
         ``share_parameters``): see :class:`~sb3_ma3po.MAPPO`. Here ``learning_rate`` (α) trains the actors and
@@ -112,6 +115,7 @@ class MA3PO(MAPPO):
         fixed_intrinsic_reward: float | None = None,
         center_intrinsic_reward: bool = False,
         intrinsic_reward_offset: float = 0.0,
+        meta_gae_lambda: float | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
@@ -120,6 +124,7 @@ class MA3PO(MAPPO):
         self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
         self.proxy_critic, self.fixed_intrinsic_reward = proxy_critic, fixed_intrinsic_reward
         self.center_intrinsic_reward, self.intrinsic_reward_offset = center_intrinsic_reward, intrinsic_reward_offset
+        self.meta_gae_lambda = meta_gae_lambda
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -156,6 +161,7 @@ class MA3PO(MAPPO):
                 f"{self.fixed_intrinsic_reward}: the offset is added to a learned r_in; for a constant r_in set "
                 "fixed_intrinsic_reward alone."
             )
+        self.meta_gae_lambda = check_number("meta_gae_lambda", self.meta_gae_lambda, 0, 1, none=True)
 
     def _setup_model(self) -> None:
         super()._setup_model()  # checks the arguments first
@@ -323,9 +329,14 @@ class MA3PO(MAPPO):
 
     # --- the meta step ------------------------------------------------------------------------------
     def _extrinsic_advantages(self, flat: dict[str, th.Tensor]) -> th.Tensor:
-        """``Â^ex`` per agent sample ``(N, n_agents)``, normalised over the batch's agent samples if
-        ``normalize_advantage`` (as the policy phase normalises its minibatches)."""
-        advantages = flat["advantages"]
+        """``Â^ex`` per agent sample ``(N, n_agents)`` — MAPPO's, or with ``meta_gae_lambda`` the same critic's GAE
+        at that λ — normalised over the batch's agent samples if ``normalize_advantage`` (as the policy phase
+        normalises its minibatches)."""
+        if self.meta_gae_lambda is None:
+            advantages = flat["advantages"]
+        else:
+            advantages = self.rollout_buffer.to_torch(self.rollout_buffer.extrinsic_advantages(self.meta_gae_lambda))
+            advantages = advantages.reshape(flat["advantages"].shape)
         if self.normalize_advantage and advantages.numel() > 1:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         return advantages
@@ -408,6 +419,8 @@ class MA3PO(MAPPO):
             return
         policy = self.policy
         sensitivity = self.intrinsic_sensitivity(record)  # ∂J/∂r_in of the phase's r_in
+        # ∂J/∂c of a constant c added to every r_in (over M, as the g_i are): which way the meta step would move a bonus
+        self.logger.record("train/meta_coef_mean", sensitivity.mean().item())
         if self.center_intrinsic_reward:  # that r_in is η's output less its mean: ∂J/∂η-output = g − mean(g)
             sensitivity = sensitivity - sensitivity.mean()
         intrinsic_rewards = policy.intrinsic_reward(record.observations, record.actions)
@@ -415,5 +428,4 @@ class MA3PO(MAPPO):
         (-intrinsic_surrogate(sensitivity * sensitivity.numel(), intrinsic_rewards)).backward()
         grads = [p.grad for p in policy.intrinsic_reward.parameters() if p.grad is not None]
         self.logger.record("train/meta_grad_norm", th.linalg.vector_norm(th.stack([g.norm() for g in grads])).item())
-        self.logger.record("train/meta_coef_mean", sensitivity.mean().item())
         policy.intrinsic_optimizer.step()

@@ -106,6 +106,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
         self.advantages = np.zeros(per_agent, dtype=np.float32)
         self.returns = np.zeros(per_agent, dtype=np.float32)
         self.last_dones = np.zeros(self.n_envs, dtype=np.float32)
+        self.last_values = np.zeros((self.n_envs, self.n_agents), dtype=np.float32)  # V after the last step
         self._flat: dict[str, th.Tensor] | None = None
         self.generator_ready = False
         self.pos = 0
@@ -158,16 +159,23 @@ class MAPPORolloutBuffer(RolloutBuffer):
         :param dones: ``(n_envs,)`` whether the last step ended an episode
         """
         self.last_dones = dones.astype(np.float32)
-        self.advantages = generalized_advantages(
+        self.last_values = last_values["value"].cpu().numpy().astype(np.float32)
+        self.advantages = self.extrinsic_advantages(self.gae_lambda)
+        self.returns = self.advantages + self.values
+        self._flat = None
+
+    def extrinsic_advantages(self, gae_lambda: float) -> np.ndarray:
+        """``(T, n_envs, n_agents)`` the centralised critic's GAE of the stored rollout at ``gae_lambda`` (the
+        buffer's own λ gives :attr:`advantages`; 1 gives the discounted rewards to the rollout's end, bootstrapped
+        there, less the values)."""
+        return generalized_advantages(
             self.rewards[..., None] + self.bootstrap,
             self.values,
             self.next_non_terminal(),
-            last_values["value"].cpu().numpy().astype(np.float32),
+            self.last_values,
             self.gamma,
-            self.gae_lambda,
+            gae_lambda,
         )
-        self.returns = self.advantages + self.values
-        self._flat = None
 
     def _flat_arrays(self) -> dict[str, np.ndarray]:
         """The arrays of :attr:`samples_class`'s fields, ``(T, n_envs, ...)``."""
