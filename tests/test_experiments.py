@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -106,6 +107,10 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert all(np.isnan(share) or 0 <= share < 10 for share in shares)
     assert all(abs(float(r["proxy_extrinsic_adv_corr"])) <= 1 for r in iterations)
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
+    assert all(np.isfinite(float(r["meta_coef_mean"])) for r in iterations)  # ∂J/∂c, one per meta step
+    assert all(np.isnan(float(r["meta_coef_mean"])) for r in rows(mappo / "iterations.csv"))
+    panels = plt.imread(tmp_path / "out" / "PredatorPrey-3a_intrinsic_reward.png").shape[1] / (5 * 110)
+    assert panels == pytest.approx(4)  # r_in's mean, its share, the advantage correlation and ∂J/∂c
     for folder in (ma3po, mappo):  # the PPO family's train/ values of every iteration
         for r in rows(folder / "iterations.csv"):
             assert float(r["approx_kl"]) >= 0 and 0 <= float(r["clip_fraction"]) <= 1 and float(r["std"]) > 0, r

@@ -258,12 +258,14 @@ INTRINSIC_PANELS = (
     ("intrinsic_reward_mean", "mean intrinsic reward r_in"),
     ("intrinsic_reward_share", "intrinsic share w·std(r_in)/std(r)"),
     ("proxy_extrinsic_adv_corr", "corr(proxy advantage, MAPPO's)"),
+    ("meta_coef_mean", "meta-gradient on a bonus, mean ∂J/∂r_in"),  # runs since meta_gae_lambda only
 )
 
 
 def _intrinsic_figure(path: Path, title: str, runs: list[dict], color: str | None = None) -> str | None:
-    """What the intrinsic reward did over training: its mean, its share of the proxy reward, and how far the
-    actors' advantage moved from MAPPO's (mean over seeds, 95% band)."""
+    """What the intrinsic reward did over training: its mean, its share of the proxy reward, how far the actors'
+    advantage moved from MAPPO's, and (where logged) which way the meta step pushed a bonus (mean over seeds, 95%
+    band)."""
     import matplotlib
 
     matplotlib.use("Agg")
