@@ -349,6 +349,25 @@ def test_zero_lambda_gives_mappos_updates(hopper):
     )
 
 
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_a_step_bonus_is_added_to_the_reward_trained_on_and_not_to_the_returns(cls, tmp_path):
+    """``step_bonus=b``: every stored team reward is the env's plus ``b``, the episodes' returns stay the env's."""
+    common = dict(n_steps=32, batch_size=32, n_epochs=1, seed=4, device="cpu")
+    plain, bonus = (
+        cls("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0, max_episode_steps=10), **common, **extra)
+        for extra in ({}, {"step_bonus": 0.5})
+    )
+    for model in (plain, bonus):
+        th.manual_seed(11)  # the same actions: the first rollout of both comes from the same initial actors
+        model.learn(64)
+    np.testing.assert_allclose(bonus.rollout_buffer.rewards, plain.rollout_buffer.rewards + 0.5, atol=1e-6)
+    returns = [[episode["r"] for episode in model.ep_info_buffer] for model in (plain, bonus)]
+    assert len(returns[0]) >= 6 and returns[0] == returns[1]
+    assert not np.allclose(bonus.rollout_buffer.advantages, plain.rollout_buffer.advantages, atol=1e-2)
+    bonus.save(tmp_path / "bonus.zip")
+    assert cls.load(tmp_path / "bonus.zip", device="cpu").step_bonus == 0.5
+
+
 def test_a_centred_intrinsic_reward_has_zero_mean_over_the_rollout_and_keeps_etas_differences(hopper):
     common = dict(n_steps=32, batch_size=16, n_epochs=1, seed=4, device="cpu")
     plain = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), **common)
@@ -1061,6 +1080,8 @@ BAD_ARGUMENTS = [
     ({"policy_kwargs": {"log_std_init": float("nan")}}, r"log_std_init must be a finite number"),
     # SB3's buffer keeps neither the states nor the critics' values (it used to fail with a TypeError in setup)
     ({"rollout_buffer_class": RolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MAPPORolloutBuffer"),
+    ({"step_bonus": float("inf")}, r"step_bonus must be a finite number, got inf"),
+    ({"step_bonus": None}, r"step_bonus must be a finite number, got None"),
 ]
 MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_lr": -1e-3}, r"intrinsic_lr must be a finite number > 0 or a schedule"),

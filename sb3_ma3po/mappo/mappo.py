@@ -91,6 +91,10 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
     :param device: ``"cpu"``, ``"cuda"`` or ``"auto"``
     :param share_parameters: one actor for all agents with an agent one-hot (default, as MAPPO and the
         thesis' ablation 5.1.1) or one per agent (batched, no Python loop over agents)
+    :param step_bonus: a constant added to the team reward of every step the algorithm trains on, in its units
+        (after ``VecNormalize``'s scaling); the episodes' returns, logged and evaluated, stay the env's. On a task that
+        ends when the robot falls (Hopper, Walker2d, Ant) it is a survival bonus, on one without termination it
+        changes no action's advantage (default 0: none)
     :param _init_setup_model: whether to build the networks at creation
     """
 
@@ -130,6 +134,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         seed: int | None = None,
         device: th.device | str = "auto",
         share_parameters: bool = True,
+        step_bonus: float = 0.0,
         _init_setup_model: bool = True,
     ):
         sb3_env, ma_env = self._team_env(env, seed)
@@ -166,6 +171,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.normalize_advantage = normalize_advantage
         self.target_kl = target_kl
         self.share_parameters = share_parameters
+        self.step_bonus = step_bonus
         self._set_team(ma_env)
         if _init_setup_model:
             self._setup_model()
@@ -193,6 +199,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
         self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
         self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
+        self.step_bonus = check_number("step_bonus", self.step_bonus)
         default_buffer = self.default_rollout_buffer_class
         if self.rollout_buffer_class is not None and not (
             isinstance(self.rollout_buffer_class, type) and issubclass(self.rollout_buffer_class, default_buffer)
@@ -357,7 +364,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
             rollout_buffer.add(
                 rows_to_copies(self._last_obs, self.n_agents),  # type: ignore[arg-type]
                 actions,
-                ma_env.team_rewards(rewards),
+                ma_env.team_rewards(rewards) + np.float32(self.step_bonus),
                 first_rows(self._last_episode_starts, self.n_agents),  # type: ignore[arg-type]
                 log_probs,
                 states,
