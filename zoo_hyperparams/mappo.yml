@@ -66,6 +66,9 @@ MaMuJoCo-Hopper-3x1:
   n_timesteps: !!float 1e6        # thesis
   learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was slower at 300k (708 vs 1124) and level at 1M (2084 vs
                                   # 1913, p = 0.60); one action per agent, the KL is 0.006-0.025 with 1e-3
+                                  # step_bonus is not set: it is reward shaping, which the published MAPPO numbers
+                                  # do not use; step_bonus: 0.03 gave 2936 vs 1913 at 1M (p = 0.002) and 1905 vs
+                                  # 1125 at 300k, 5 seeds (docs/results/README.md, A survival bonus)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
 
