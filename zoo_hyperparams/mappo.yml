@@ -50,6 +50,7 @@ MaMuJoCo-Ant-4x2:
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.03-0.75 per
                                   # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
+                                  # step_bonus 0.03 (reward shaping, not set): 1792 vs 1898, level (3 seeds)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
@@ -58,6 +59,8 @@ MaMuJoCo-Walker2d-2x3:
   n_timesteps: !!float 1e6        # thesis
                                   # learning_rate 3e-4 (from Humanoid): 5 seeds at 1M, 1682 (2460, 850, 1715, 2087,
                                   # 1298) vs 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
+                                  # step_bonus is not set (reward shaping, see Hopper): step_bonus 0.03 gave 1851
+                                  # with 3e-4 (level) and 2605 with learning_rate 1e-3 (+1347 vs 1e-3 alone, p = 0.02)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
