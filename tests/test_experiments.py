@@ -12,6 +12,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from sb3_ma3po.experiments.plots import INTRINSIC_PANELS
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -109,8 +111,11 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert all(np.isnan(float(r["intrinsic_reward_share"])) for r in rows(mappo / "iterations.csv"))
     assert all(np.isfinite(float(r["meta_coef_mean"])) for r in iterations)  # ∂J/∂c, one per meta step
     assert all(np.isnan(float(r["meta_coef_mean"])) for r in rows(mappo / "iterations.csv"))
+    assert all(np.isnan(float(r["intrinsic_offset"])) for r in iterations)  # a fixed offset: no column of values
     panels = plt.imread(tmp_path / "out" / "PredatorPrey-3a_intrinsic_reward.png").shape[1] / (5 * 110)
-    assert panels == pytest.approx(4)  # r_in's mean, its share, the advantage correlation and ∂J/∂c
+    logged = [key for key, _ in INTRINSIC_PANELS if any(np.isfinite(float(r[key])) for r in iterations)]
+    assert "meta_coef_mean" in logged and "intrinsic_offset" not in logged  # ∂J/∂c, a fixed offset
+    assert panels == pytest.approx(len(logged))  # one panel per quantity the run logged, none of NaN only
     for folder in (ma3po, mappo):  # the PPO family's train/ values of every iteration
         for r in rows(folder / "iterations.csv"):
             assert float(r["approx_kl"]) >= 0 and 0 <= float(r["clip_fraction"]) <= 1 and float(r["std"]) > 0, r

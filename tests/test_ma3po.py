@@ -205,6 +205,7 @@ def exact_linearisation_model(
     center: bool = False,
     offset: float = 0.0,
     meta_gae_lambda: float | None = None,
+    offset_lr: float | None = None,
 ) -> MA3PO:
     """One SGD step of size α on the full batch with one-step advantages: the linearisation is exact."""
     return MA3PO(
@@ -227,14 +228,17 @@ def exact_linearisation_model(
         center_intrinsic_reward=center,
         intrinsic_reward_offset=offset,
         meta_gae_lambda=meta_gae_lambda,
+        intrinsic_offset_lr=offset_lr,
         seed=0,
         device="cpu",
         policy_kwargs=dict(optimizer_class=th.optim.SGD, intrinsic_optimizer_class=th.optim.SGD),
     )
 
 
-def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
-    """``J^PPO(θ_upd(η))`` with ``θ_upd = θ_old − α ∇L(θ_old; η)`` built explicitly (``create_graph=True``), in float64."""
+def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict, offset: float | None = None):
+    """``J^PPO(θ_upd(η, c))`` with ``θ_upd = θ_old − α ∇L(θ_old; η, c)`` built explicitly (``create_graph=True``), in
+    float64; ``c`` the offset added to ``r_in`` (default ``intrinsic_reward_offset``), differentiated as well (the
+    gradients' key ``"intrinsic_offset"``)."""
     policy, buffer = model.policy, model.rollout_buffer
     actor = copy.deepcopy(policy.actor).double()
     head = copy.deepcopy(policy.intrinsic_reward).double()
@@ -248,7 +252,8 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
     intrinsic = functional_call(head, eta, (obs, actions))
     if model.center_intrinsic_reward:
         intrinsic = intrinsic - intrinsic.mean()
-    intrinsic = intrinsic + model.intrinsic_reward_offset
+    c = th.tensor(model.intrinsic_reward_offset if offset is None else offset, dtype=th.float64, requires_grad=True)
+    intrinsic = intrinsic + c
     proxy_values = t(buffer.proxy_values)
     next_values = th.cat([proxy_values[1:], t(buffer.last_proxy_values)[None]])
     alive = 1 - th.cat([t(buffer.episode_starts[1:]), t(buffer.last_dones)[None]])[..., None]
@@ -270,28 +275,34 @@ def brute_force_outer_objective(model: MA3PO, theta_old: dict, eta: dict):
         extrinsic = t(gae_by_hand(rewards, values, dones, buffer.last_values, model.gamma, model.meta_gae_lambda))
         assert not th.allclose(extrinsic, t(buffer.advantages), atol=1e-3)  # the test tells the two apart
     outer = clipped_surrogate(functional_call(actor, theta_upd, (obs, actions)), old_log_prob, extrinsic, model.clip_range(1))
-    grad_eta = th.autograd.grad(outer, list(eta.values()))
-    return outer.item(), dict(zip(eta, grad_eta)), {n: p.detach() for n, p in theta_upd.items()}
+    *grad_eta, grad_c = th.autograd.grad(outer, [*eta.values(), c])
+    grads = {**dict(zip(eta, grad_eta)), "intrinsic_offset": grad_c}
+    return outer.item(), grads, {n: p.detach() for n, p in theta_upd.items()}
 
 
 @pytest.mark.parametrize(
-    ("share_parameters", "center", "offset", "meta_gae_lambda"),
+    ("share_parameters", "center", "offset", "meta_gae_lambda", "offset_lr"),
     [
-        (True, False, 0.0, None),
-        (False, False, 0.0, None),
-        (True, True, 0.0, None),
-        (True, False, 0.5, None),
-        (True, True, 0.5, None),
-        (True, False, 0.0, 1.0),
-        (True, True, 0.5, 0.9),
+        (True, False, 0.0, None, None),
+        (False, False, 0.0, None, None),
+        (True, True, 0.0, None, None),
+        (True, False, 0.5, None, None),
+        (True, True, 0.5, None, None),
+        (True, False, 0.0, 1.0, None),
+        (True, True, 0.5, 0.9, None),
+        (True, False, 0.5, None, 3.0),
+        (False, True, 0.5, None, 3.0),
     ],
 )
 def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objective(
-    share_parameters, center, offset, meta_gae_lambda
+    share_parameters, center, offset, meta_gae_lambda, offset_lr
 ):
     """(With an offset the policy step moves further, so ``J`` is differentiated at another ``θ_upd``; with
-    ``meta_gae_lambda`` ``J``'s extrinsic advantage is the critic's GAE at that λ, not the phase's λ = 0.)"""
-    model = exact_linearisation_model(share_parameters, center=center, offset=offset, meta_gae_lambda=meta_gae_lambda)
+    ``meta_gae_lambda`` ``J``'s extrinsic advantage is the critic's GAE at that λ, not the phase's λ = 0; with
+    ``offset_lr`` the offset is learned too, its gradient ``∂J/∂c`` — through the centring of ``η`` only.)"""
+    model = exact_linearisation_model(
+        share_parameters, center=center, offset=offset, meta_gae_lambda=meta_gae_lambda, offset_lr=offset_lr
+    )
     snapshot = SnapshotBeforeTraining()
     model.learn(32, callback=snapshot)  # one rollout, one policy step, one meta step
     policy = model.policy
@@ -305,8 +316,17 @@ def test_meta_gradient_equals_brute_force_autograd_and_increases_the_outer_objec
         np.testing.assert_allclose(-param.grad.double(), brute_grad[name], rtol=1e-4, atol=1e-6 * scale)
 
     eta_new = {n: p.detach().clone() for n, p in policy.intrinsic_reward.named_parameters()}
-    outer_after, _, _ = brute_force_outer_objective(model, snapshot.theta_old, eta_new)
+    offset_new = model.intrinsic_offset()
+    if offset_lr is None:
+        assert policy.intrinsic_offset is None and offset_new == offset
+    else:  # the learned offset descended -J by SGD at its own learning rate: c' = c + offset_lr · ∂J/∂c
+        grad_c = brute_grad["intrinsic_offset"].item()
+        assert abs(grad_c) > 1e-4, "the test needs a non-trivial gradient on the offset"
+        assert -policy.intrinsic_offset.grad.item() == pytest.approx(grad_c, rel=1e-4)
+        assert offset_new == pytest.approx(offset + offset_lr * grad_c, rel=1e-4)
+    outer_after, _, _ = brute_force_outer_objective(model, snapshot.theta_old, eta_new, offset_new)
     predicted = sum((brute_grad[n] * (eta_new[n].double() - snapshot.eta_old[n].double())).sum().item() for n in eta_new)
+    predicted += brute_grad["intrinsic_offset"].item() * (offset_new - offset)
     assert outer_after > outer_before
     assert outer_after - outer_before == pytest.approx(predicted, rel=0.05)  # the first-order gain β‖∇J‖²
 
@@ -400,6 +420,42 @@ def test_an_offset_adds_a_constant_to_the_learned_intrinsic_reward(center, hoppe
     assert not all(th.equal(p, eta_before[name]) for name, p in offset.policy.intrinsic_reward.named_parameters())
     offset.save(tmp_path / "offset.zip")
     assert MA3PO.load(tmp_path / "offset.zip", device="cpu").intrinsic_reward_offset == 2.0
+
+
+def test_a_learned_offset_moves_at_its_own_rate_and_is_saved_with_the_model(hopper, tmp_path):
+    """``intrinsic_offset_lr``: ``c`` starts at ``intrinsic_reward_offset``, is added to every ``r_in``, and moves by
+    Adam's steps at its own learning rate (each ≈ ``offset_lr`` while ``η``'s are ≈ ``intrinsic_lr``; a schedule of
+    ``intrinsic_lr`` leaves it alone); its value and optimizer state survive save/load."""
+    common = dict(n_steps=32, batch_size=16, n_epochs=1, seed=4, device="cpu", intrinsic_lr=lambda _: 1e-4)
+    plain = MA3PO("MlpPolicy", make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0), intrinsic_reward_offset=1.0, **common)
+    model = MA3PO("MlpPolicy", hopper, intrinsic_reward_offset=1.0, intrinsic_offset_lr=0.05, **common)
+    assert plain.policy.intrinsic_offset is None and model.intrinsic_offset() == 1.0
+    eta_before = {name: p.detach().clone() for name, p in model.policy.intrinsic_reward.named_parameters()}
+    for m in (plain, model):
+        th.manual_seed(11)
+        m.learn(64)  # one rollout with the same η output and c = 1, one meta step
+    np.testing.assert_allclose(model.rollout_buffer.intrinsic_rewards, plain.rollout_buffer.intrinsic_rewards, atol=1e-6)
+    step = model.intrinsic_offset() - 1.0
+    assert abs(step) == pytest.approx(0.05, rel=1e-3)  # Adam's first step is lr · sign(gradient)
+    assert np.sign(step) == np.sign(model.logger.name_to_value["train/meta_coef_mean"])  # up the meta-gradient
+    eta_steps = [(p.detach() - eta_before[n]).abs().max().item() for n, p in model.policy.intrinsic_reward.named_parameters()]
+    assert max(eta_steps) == pytest.approx(1e-4, rel=1e-2)  # η's group kept intrinsic_lr's schedule
+    assert [g["lr"] for g in model.policy.intrinsic_optimizer.param_groups] == [1e-4, 0.05]
+    assert model.logger.name_to_value["train/intrinsic_offset"] == 1.0  # the value the rollout's r_in carried
+    assert plain.intrinsic_offset() == 1.0 and "train/intrinsic_offset" not in plain.logger.name_to_value
+    eta = copy.deepcopy(model.policy.intrinsic_reward)  # the η of the next rollout (its meta step changes it)
+    th.manual_seed(12)
+    model.learn(64, reset_num_timesteps=False)  # the next rollout's r_in carries the learned c
+    buffer = model.rollout_buffer
+    eta_output = eta(th.as_tensor(buffer.observations), th.as_tensor(buffer.actions)).detach().numpy()
+    delta = buffer.intrinsic_rewards - eta_output
+    np.testing.assert_allclose(delta, 1.0 + step, atol=1e-5)
+    model.save(tmp_path / "learned.zip")
+    loaded = MA3PO.load(tmp_path / "learned.zip", device="cpu")
+    assert loaded.intrinsic_offset() == model.intrinsic_offset() != 1.0 + step
+    assert loaded.intrinsic_offset_lr == 0.05 and loaded.intrinsic_reward_offset == 1.0
+    state, saved = loaded.policy.intrinsic_optimizer.state_dict(), model.policy.intrinsic_optimizer.state_dict()
+    assert state["state"][len(eta_before)]["step"] == saved["state"][len(eta_before)]["step"] == 2
 
 
 def test_a_fixed_intrinsic_reward_is_a_constant_bonus_and_eta_stays_untrained(hopper, tmp_path):
@@ -1095,6 +1151,9 @@ MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_reward_offset": 1.0, "fixed_intrinsic_reward": 1.0}, r"intrinsic_reward_offset=1.0 with fixed_intr"),
     ({"meta_gae_lambda": 1.5}, r"meta_gae_lambda must be a finite number in \[0, 1\] or None, got 1.5"),
     ({"meta_gae_lambda": "1"}, r"meta_gae_lambda must be a finite number in \[0, 1\] or None, got '1'"),
+    ({"intrinsic_offset_lr": 0.0}, r"intrinsic_offset_lr must be a finite number > 0 or None, got 0"),
+    ({"intrinsic_offset_lr": "0.1"}, r"intrinsic_offset_lr must be a finite number > 0 or None, got '0.1'"),
+    ({"intrinsic_offset_lr": 0.1, "fixed_intrinsic_reward": 1.0}, r"intrinsic_offset_lr=0.1 with fixed_intrinsic_rew"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
 ]

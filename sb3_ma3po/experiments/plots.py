@@ -259,6 +259,7 @@ INTRINSIC_PANELS = (
     ("intrinsic_reward_share", "intrinsic share w·std(r_in)/std(r)"),
     ("proxy_extrinsic_adv_corr", "corr(proxy advantage, MAPPO's)"),
     ("meta_coef_mean", "meta-gradient on a bonus, mean ∂J/∂r_in"),  # runs since meta_gae_lambda only
+    ("intrinsic_offset", "learned offset c (intrinsic_offset_lr)"),  # runs that learn it only
 )
 
 
@@ -271,7 +272,11 @@ def _intrinsic_figure(path: Path, title: str, runs: list[dict], color: str | Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [(key, label) for key, label in INTRINSIC_PANELS if any(key in r["iterations"] for r in runs)]
+    panels = [  # the quantities some run logged (a column of NaN: not that kind of run)
+        (key, label)
+        for key, label in INTRINSIC_PANELS
+        if any(key in r["iterations"] and np.isfinite(r["iterations"][key]).any() for r in runs)
+    ]
     figure, axes = plt.subplots(1, max(len(panels), 1), figsize=(5 * max(len(panels), 1), 3.6), squeeze=False)
     drawn = False
     for ax, (key, label) in zip(axes[0], panels):

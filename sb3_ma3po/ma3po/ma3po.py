@@ -8,7 +8,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import FloatSchedule, explained_variance, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, explained_variance
 from torch import nn
 from torch.func import functional_call
 
@@ -82,6 +82,11 @@ class MA3PO(MAPPO):
     :param intrinsic_reward_offset: a constant ``c`` added to every learned ``r_in`` (after any centring):
         ``r_in = c + η(z, u)``, a fixed per-step bonus with ``η`` learned on top of it (default 0). With
         ``center_intrinsic_reward`` it splits the two parts: the bonus is ``c``, ``η`` only shapes
+    :param intrinsic_offset_lr: ``None`` (default) keeps ``c`` fixed; a number *learns* it, from
+        ``intrinsic_reward_offset``, by the same meta-gradient as ``η`` (``∂J/∂c = Σ g``, the sum of the
+        sensitivities before any centring) with ``η``'s optimizer at this learning rate: a learned survival bonus
+        that can move faster than ``η``'s output, whose state-dependent part keeps ``intrinsic_lr``. Its value is
+        ``policy.intrinsic_offset`` and is logged as ``train/intrinsic_offset``
     :param meta_gae_lambda: λ of the extrinsic GAE in the meta step's ``J^PPO`` (``None``, the default: ``gae_lambda``,
         MAPPO's advantage); 1 judges ``r_in`` by the discounted team rewards that followed, to the rollout's end,
         rather than by the critic's estimate of them
@@ -116,6 +121,7 @@ class MA3PO(MAPPO):
         center_intrinsic_reward: bool = False,
         intrinsic_reward_offset: float = 0.0,
         meta_gae_lambda: float | None = None,
+        intrinsic_offset_lr: float | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ):
@@ -124,7 +130,7 @@ class MA3PO(MAPPO):
         self.meta_samples, self.meta_gradient, self.intrinsic_scale = meta_samples, meta_gradient, intrinsic_scale
         self.proxy_critic, self.fixed_intrinsic_reward = proxy_critic, fixed_intrinsic_reward
         self.center_intrinsic_reward, self.intrinsic_reward_offset = center_intrinsic_reward, intrinsic_reward_offset
-        self.meta_gae_lambda = meta_gae_lambda
+        self.meta_gae_lambda, self.intrinsic_offset_lr = meta_gae_lambda, intrinsic_offset_lr
         # this iteration's policy phase, waiting for its meta step (saved with the model); the phase being recorded
         self._pending_record: PolicyPhaseRecord | None = None
         self._recorder: PhaseRecorder | None = None
@@ -162,6 +168,12 @@ class MA3PO(MAPPO):
                 "fixed_intrinsic_reward alone."
             )
         self.meta_gae_lambda = check_number("meta_gae_lambda", self.meta_gae_lambda, 0, 1, none=True)
+        self.intrinsic_offset_lr = check_number("intrinsic_offset_lr", self.intrinsic_offset_lr, 0, open_low=True, none=True)
+        if self.intrinsic_offset_lr is not None and self.fixed_intrinsic_reward is not None:
+            raise ValueError(
+                f"intrinsic_offset_lr={self.intrinsic_offset_lr} with fixed_intrinsic_reward={self.fixed_intrinsic_reward}: "
+                "a constant r_in takes no meta step, so nothing would learn the offset."
+            )
 
     def _setup_model(self) -> None:
         super()._setup_model()  # checks the arguments first
@@ -176,6 +188,8 @@ class MA3PO(MAPPO):
             **super()._team_policy_kwargs(),
             "intrinsic_lr_schedule": FloatSchedule(self.intrinsic_lr),
             "proxy_critic": self.proxy_critic,
+            "intrinsic_offset_lr": self.intrinsic_offset_lr,
+            "intrinsic_offset_init": self.intrinsic_reward_offset,
         }
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -214,6 +228,12 @@ class MA3PO(MAPPO):
             return float(self.intrinsic_coef)
         return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
 
+    def intrinsic_offset(self) -> float:
+        """``c``, the constant added to every learned ``r_in``: the learned offset if ``intrinsic_offset_lr`` is set,
+        else ``intrinsic_reward_offset``."""
+        offset = self.policy.intrinsic_offset
+        return self.intrinsic_reward_offset if offset is None else float(offset.item())
+
     def intrinsic_rewards(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``η(z, u)`` of agent samples ``(..., n_agents)``, or the constant ``fixed_intrinsic_reward``: the actors'
         ``r_in`` before any centring and ``intrinsic_reward_offset``."""
@@ -226,7 +246,7 @@ class MA3PO(MAPPO):
         advantage (eq. 3.2), and the recorder of the phase the meta step differentiates."""
         policy, buffer = self.policy, self.rollout_buffer
         intrinsic_lr = self.intrinsic_lr_schedule(self._current_progress_remaining)
-        update_learning_rate(policy.intrinsic_optimizer, intrinsic_lr)
+        policy.intrinsic_optimizer.param_groups[0]["lr"] = intrinsic_lr  # η's group; a learned offset keeps its own
         self.logger.record("train/intrinsic_lr", intrinsic_lr)
         if self.meta_samples == "fresh":
             self._meta_step()
@@ -239,8 +259,11 @@ class MA3PO(MAPPO):
         output_mean = float(intrinsic_rewards.mean())  # η's, before any centring
         if self.center_intrinsic_reward:
             intrinsic_rewards = intrinsic_rewards - intrinsic_rewards.mean(dtype=np.float64).astype(np.float32)
-        if self.intrinsic_reward_offset:  # a constant: no part of the meta step (∂r_in/∂η is η's)
-            intrinsic_rewards = intrinsic_rewards + np.float32(self.intrinsic_reward_offset)
+        offset = self.intrinsic_offset()  # constant over the rollout: ∂r_in/∂η is η's, ∂r_in/∂c is 1
+        if offset:
+            intrinsic_rewards = intrinsic_rewards + np.float32(offset)
+        if policy.intrinsic_offset is not None:
+            self.logger.record("train/intrinsic_offset", offset)
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", output_mean)
@@ -420,12 +443,16 @@ class MA3PO(MAPPO):
         policy = self.policy
         sensitivity = self.intrinsic_sensitivity(record)  # ∂J/∂r_in of the phase's r_in
         # ∂J/∂c of a constant c added to every r_in (over M, as the g_i are): which way the meta step would move a bonus
-        self.logger.record("train/meta_coef_mean", sensitivity.mean().item())
+        coef_mean = sensitivity.mean()
+        self.logger.record("train/meta_coef_mean", coef_mean.item())
         if self.center_intrinsic_reward:  # that r_in is η's output less its mean: ∂J/∂η-output = g − mean(g)
-            sensitivity = sensitivity - sensitivity.mean()
+            sensitivity = sensitivity - coef_mean
         intrinsic_rewards = policy.intrinsic_reward(record.observations, record.actions)
         policy.intrinsic_optimizer.zero_grad()
-        (-intrinsic_surrogate(sensitivity * sensitivity.numel(), intrinsic_rewards)).backward()
+        objective = intrinsic_surrogate(sensitivity * sensitivity.numel(), intrinsic_rewards)
+        if policy.intrinsic_offset is not None:  # ∂J/∂c = Σ g, on the same scale as η's Σ g ∇_η r_in
+            objective = objective + coef_mean.detach() * sensitivity.numel() * policy.intrinsic_offset
+        (-objective).backward()
         grads = [p.grad for p in policy.intrinsic_reward.parameters() if p.grad is not None]
         self.logger.record("train/meta_grad_norm", th.linalg.vector_norm(th.stack([g.norm() for g in grads])).item())
         policy.intrinsic_optimizer.step()

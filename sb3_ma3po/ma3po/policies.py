@@ -55,7 +55,8 @@ class MA3POPolicy(MAPPOPolicy):
       critic in one clipped group (eq. 4.2-4.3).
 
     ``optimizer`` (learning rate α) trains the actors and both critics; ``intrinsic_optimizer`` (β) trains
-    ``η`` only. ``reward_stats`` keeps the running statistics of the team reward, the scale of a relative ``λ``.
+    ``η`` and, in a second group at its own learning rate, the learned offset ``intrinsic_offset`` if there is one.
+    ``reward_stats`` keeps the running statistics of the team reward, the scale of a relative ``λ``.
 
     :param observation_space: the common (padded) per-agent observation space
     :param action_space: the common (padded) per-agent action space
@@ -65,12 +66,17 @@ class MA3POPolicy(MAPPOPolicy):
     :param intrinsic_optimizer_class: optimizer of ``η``
     :param intrinsic_optimizer_kwargs: its keyword arguments
     :param proxy_critic: ``"centralized"`` (``V + w U`` on the agent-specific state) or ``"local"`` (the thesis')
+    :param intrinsic_offset_lr: ``None`` (default): no learned offset (``intrinsic_offset`` is ``None``); a number:
+        a learned scalar ``intrinsic_offset`` added to every ``r_in``, trained by ``intrinsic_optimizer`` at this
+        learning rate
+    :param intrinsic_offset_init: the learned offset's initial value
     :param kwargs: :class:`~sb3_ma3po.mappo.policies.MAPPOPolicy`'s arguments; ``net_arch`` may be a
         ``dict(pi=..., vf=..., intrinsic=...)`` (``vf`` sizes both critics), and ``share_parameters`` applies to
         the actors, the proxy critics and ``η``
     """
 
     networks: ClassVar[tuple[str, ...]] = ("pi", "vf", "intrinsic")
+    intrinsic_offset: nn.Parameter | None  # registered in _build_networks
 
     def __init__(
         self,
@@ -82,6 +88,8 @@ class MA3POPolicy(MAPPOPolicy):
         intrinsic_optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         intrinsic_optimizer_kwargs: dict[str, Any] | None = None,
         proxy_critic: str = "centralized",
+        intrinsic_offset_lr: float | None = None,
+        intrinsic_offset_init: float = 0.0,
         **kwargs: Any,
     ):
         if proxy_critic not in PROXY_CRITICS:
@@ -91,6 +99,8 @@ class MA3POPolicy(MAPPOPolicy):
         self.intrinsic_reward_bound = check_number("intrinsic_reward_bound", intrinsic_reward_bound, 0, open_low=True)
         self.intrinsic_optimizer_class = intrinsic_optimizer_class
         self.intrinsic_optimizer_kwargs = intrinsic_optimizer_kwargs or {}
+        self.intrinsic_offset_lr = check_number("intrinsic_offset_lr", intrinsic_offset_lr, 0, open_low=True, none=True)
+        self.intrinsic_offset_init = check_number("intrinsic_offset_init", intrinsic_offset_init)
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def _build_networks(self) -> None:
@@ -106,6 +116,9 @@ class MA3POPolicy(MAPPOPolicy):
             self.intrinsic_reward_bound,
         )
         self.reward_stats = RunningNormalizer(1)
+        learned = self.intrinsic_offset_lr is not None
+        offset = nn.Parameter(th.tensor(self.intrinsic_offset_init, dtype=th.float32)) if learned else None
+        self.register_parameter("intrinsic_offset", offset)
 
     def policy_phase_parameters(self) -> list[nn.Parameter]:
         if self.proxy_critic_kind == "local":
@@ -119,8 +132,11 @@ class MA3POPolicy(MAPPOPolicy):
     def _build_optimizers(self, lr_schedule: Schedule) -> None:
         super()._build_optimizers(lr_schedule)
         beta = (self.intrinsic_lr_schedule or lr_schedule)(1)
+        groups: list[dict[str, Any]] = [{"params": list(self.intrinsic_reward.parameters())}]
+        if self.intrinsic_offset is not None:
+            groups.append({"params": [self.intrinsic_offset], "lr": self.intrinsic_offset_lr})
         self.intrinsic_optimizer = self.intrinsic_optimizer_class(  # type: ignore[call-arg]  # Optimizer's base: no lr
-            self.intrinsic_reward.parameters(), lr=beta, **self.intrinsic_optimizer_kwargs
+            groups, lr=beta, **self.intrinsic_optimizer_kwargs
         )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -131,6 +147,8 @@ class MA3POPolicy(MAPPOPolicy):
             intrinsic_optimizer_class=self.intrinsic_optimizer_class,
             intrinsic_optimizer_kwargs=self.intrinsic_optimizer_kwargs,
             proxy_critic=self.proxy_critic_kind,
+            intrinsic_offset_lr=self.intrinsic_offset_lr,
+            intrinsic_offset_init=self.intrinsic_offset_init,
         )
         return data
 
