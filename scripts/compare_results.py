@@ -8,7 +8,8 @@ each seed's latest 100 training episodes) and deterministic evaluations, and the
 folder with the first — the difference of the means with its 95% Welch interval, Welch's p and P(other >
 first) (:func:`sb3_ma3po.experiments.plots.compare`), of the training returns and of the evaluations. With
 ``--out``, one figure per (env, algorithm) with every folder's learning curve (mean over seeds, 95% band)
-against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``.
+against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``, and the comparisons as a table,
+``<out>/compared.csv`` (one line per (env, algorithm, folder) and measure: ``return`` or ``eval``).
 
 By default each folder contributes every seed it has. ``--common-seeds`` keeps, for each comparison, only the
 seeds both folders ran (a baseline of 5 seeds against a variant of 3 is then 3 against 3, seed for seed).
@@ -21,7 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import LABELS, _figure, compare, eval_scores, file_stem, final_returns, load_results
+from sb3_ma3po.experiments.plots import (
+    COMPARISON_KEYS,
+    LABELS,
+    _figure,
+    compare,
+    eval_scores,
+    file_stem,
+    final_returns,
+    format_p,
+    load_results,
+    write_csv,
+)
 
 
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
@@ -65,9 +77,30 @@ def _comparison(result: dict | None) -> str:
     if result is None:
         return "- | - | -"
     return (
-        f"{result['difference']:.4g} ± {result['difference_ci95']:.4g} | {result['welch_p']:.2f} | "
+        f"{result['difference']:.4g} ± {result['difference_ci95']:.4g} | {format_p(result['welch_p'])} | "
         f"{result['prob_improvement']:.2f} [{result['prob_improvement_low']:.2f}, {result['prob_improvement_high']:.2f}]"
     )
+
+
+def csv_rows(rows: list[dict]) -> list[dict]:
+    """The rows of :func:`compare_folders` as the lines of ``compared.csv``: one per row and measure, with each
+    folder's number of seeds and mean, and :func:`~sb3_ma3po.experiments.plots.compare`'s numbers (empty where a
+    folder had fewer than 2 seeds)."""
+    lines = []
+    for row in rows:
+        for kind in ("return", "eval"):
+            other, base, result = row[f"{kind}_other"], row[f"{kind}_base"], row[kind] or {}
+            lines.append(
+                {
+                    "env_id": row["env_id"], "algo": row["algo"], "base": row["base"], "other": row["other"],
+                    "measure": kind, "seeds": " ".join(map(str, row["seeds"])),
+                    "n_other": len(other), "n_base": len(base),
+                    "mean_other": float(other.mean()) if len(other) else "",
+                    "mean_base": float(base.mean()) if len(base) else "",
+                    **{key: result.get(key, "") for key in COMPARISON_KEYS},
+                }
+            )  # fmt: skip
+    return lines
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -92,6 +125,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     rows = compare_folders(args.results, labels, args.out, args.common_seeds)
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        write_csv(Path(args.out) / "compared.csv", csv_rows(rows))
+        print(Path(args.out) / "compared.csv")
     print(
         "| env | algorithm | configuration | final return per seed | vs the first: difference, 95% Welch CI | Welch p "
         "| P(better) [95% CI] | deterministic eval per seed | eval: difference, 95% CI | Welch p | P(better) [95% CI] |"

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from sb3_ma3po.experiments.plots import INTRINSIC_PANELS
+from sb3_ma3po.experiments.plots import INTRINSIC_PANELS, format_p
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -540,6 +540,17 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
     assert (row["env_id"], row["algo"], row["base"], row["other"]) == (*key, "constant", "annealed")
     assert row["return"] == expected and len(row["eval_other"]) == len(row["eval_base"]) == 3
     assert (tmp_path / "MaMuJoCo-Hopper-3x1_mappo_compared.png").stat().st_size > 10_000
+    table = rows(tmp_path / "compared.csv")  # one line per measure, the numbers of the row
+    assert [(r["algo"], r["measure"], r["base"], r["other"]) for r in table] == [
+        ("mappo", "return", "constant", "annealed"),
+        ("mappo", "eval", "constant", "annealed"),
+    ]
+    for line, kind in zip(table, ("return", "eval")):
+        assert (line["n_other"], line["n_base"], line["seeds"]) == ("3", "3", "0 1 2")
+        assert float(line["mean_other"]) == pytest.approx(row[f"{kind}_other"].mean(), rel=1e-3)
+        for k in ("difference", "welch_p", "prob_improvement_low"):
+            assert float(line[k]) == pytest.approx(row[kind][k], rel=1e-3), (kind, k)
+    assert f"| {format_p(row['return']['welch_p'])} |" in capsys.readouterr().out
     for argv, message in (
         (["--results", base], "needs at least 2 folders, got 1"),
         (["--results", base, other, "--labels", "one"], "one label per --results folder: 2, got 1"),
@@ -549,6 +560,13 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
         with pytest.raises(SystemExit):
             compare_results.main(argv)
         assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("p", "text"), [(0.531, "0.53"), (0.1, "0.10"), (0.0534, "0.053"), (0.0021, "0.0021"), (2.04e-5, "2e-05"), (np.nan, "nan")]
+)
+def test_p_values_are_printed_with_two_significant_digits_below_one_tenth(p, text):
+    assert format_p(p) == text
 
 
 def test_compare_results_on_the_seeds_both_ran():

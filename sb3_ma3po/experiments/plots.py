@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import fnmatch
 import json
+import os
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -407,19 +408,23 @@ def make_report(results: str, out: str, pattern: str | None = None) -> dict[str,
                     **eval_summary(algo_runs, "eval_stochastic"),
                 }
             )
-    _write_csv(out_path / "summary.csv", rows)
+    write_csv(out_path / "summary.csv", rows)
     comparisons = comparison_rows(runs)
     if comparisons:
-        _write_csv(out_path / "comparisons.csv", comparisons)
+        write_csv(out_path / "comparisons.csv", comparisons)
     return {"figures": figures, "rows": rows, "comparisons": comparisons}
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as file:
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` (dicts with the same keys) as a CSV, floats to 4 significant digits; written next to ``path`` and
+    moved over it, so an interrupted write leaves the previous file."""
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
+    os.replace(partial, path)
 
 
 # (A, B) pairs compared on every env that has both with >= 2 seeds: the intrinsic reward, the centralised critic;
@@ -447,6 +452,14 @@ def comparison_rows(runs: dict[tuple[str, str], list[dict]]) -> list[dict]:
     return rows
 
 
+def format_p(p: float) -> str:
+    """A p-value for a table: two decimals from 0.1 up, two significant digits below it (``0.053``, ``0.0021``,
+    ``2e-05``), so that a small p never prints as ``0.00``."""
+    if not np.isfinite(p):
+        return "nan"
+    return f"{p:.2f}" if p >= 0.1 else f"{p:.2g}"
+
+
 def markdown_comparisons(rows: list[dict]) -> str:
     lines = [
         "| env | A vs B | seeds | mean(A) - mean(B), 95% Welch CI | Welch p | P(A > B) [95% CI] |",
@@ -457,7 +470,7 @@ def markdown_comparisons(rows: list[dict]) -> str:
         lines.append(
             f"| {row['env_id']} | {LABELS.get(row['a'], row['a'])} vs {LABELS.get(row['b'], row['b'])} "
             f"| {row['seeds_a']} / {row['seeds_b']}{unfinished} | {row['difference']:.2f} ± {row['difference_ci95']:.2f} "
-            f"| {row['welch_p']:.2f} | {row['prob_improvement']:.2f} "
+            f"| {format_p(row['welch_p'])} | {row['prob_improvement']:.2f} "
             f"[{row['prob_improvement_low']:.2f}, {row['prob_improvement_high']:.2f}] |"
         )
     return "\n".join(lines)
