@@ -72,6 +72,9 @@ MaMuJoCo-Hopper-3x1:
                                   # step_bonus is not set: it is reward shaping, which the published MAPPO numbers
                                   # do not use; step_bonus: 0.03 gave 2936 vs 1913 at 1M (p = 0.002) and 1905 vs
                                   # 1125 at 300k, 5 seeds (docs/results/README.md, A survival bonus)
+                                  # (0.05: 2534, not better; 0.03 with lin_1e-3: 2910 +- 146, level). lin_1e-3
+                                  # without the bonus: 2291 vs 1913 (5 seeds, p = 0.19; eval 2878 vs 2090), kept
+                                  # constant because the intrinsic-reward studies ran with it
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
 
