@@ -529,7 +529,8 @@ def test_intrinsic_diagnostics_splits_the_share_into_its_factors(tmp_path):
 
 
 def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_path, capsys):
-    """Two committed grids of MAPPO on Hopper (constant and annealed lr): one row, the figure, the errors."""
+    """Two committed grids of MAPPO on Hopper (constant lr, 3 seeds; annealed lr, 5 seeds): one row, the figure, the
+    table, the errors."""
     from sb3_ma3po.experiments.plots import compare, final_returns, load_results
 
     base, other = (str(ROOT / "docs" / "results" / name / "data") for name in ("hopper-1m-state-critic", "hopper-1m-linlr"))
@@ -538,7 +539,7 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
     key = ("MaMuJoCo-Hopper-3x1", "mappo")
     expected = compare(final_returns(load_results(other)[key]), final_returns(load_results(base)[key]))
     assert (row["env_id"], row["algo"], row["base"], row["other"]) == (*key, "constant", "annealed")
-    assert row["return"] == expected and len(row["eval_other"]) == len(row["eval_base"]) == 3
+    assert row["return"] == expected and (len(row["eval_other"]), len(row["eval_base"])) == (5, 3)
     assert (tmp_path / "MaMuJoCo-Hopper-3x1_mappo_compared.png").stat().st_size > 10_000
     table = rows(tmp_path / "compared.csv")  # one line per measure, the numbers of the row
     assert [(r["algo"], r["measure"], r["base"], r["other"]) for r in table] == [
@@ -546,7 +547,7 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
         ("mappo", "eval", "constant", "annealed"),
     ]
     for line, kind in zip(table, ("return", "eval")):
-        assert (line["n_other"], line["n_base"], line["seeds"]) == ("3", "3", "0 1 2")
+        assert (line["n_other"], line["n_base"], line["seeds"]) == ("5", "3", "0 1 2 3 4")
         assert float(line["mean_other"]) == pytest.approx(row[f"{kind}_other"].mean(), rel=1e-3)
         for k in ("difference", "welch_p", "prob_improvement_low"):
             assert float(line[k]) == pytest.approx(row[kind][k], rel=1e-3), (kind, k)
