@@ -126,7 +126,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
     if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
         write_csv(Path(args.out) / "compared.csv", csv_rows(rows))
         print(Path(args.out) / "compared.csv")
     print(

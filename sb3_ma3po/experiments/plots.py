@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import csv
 import fnmatch
+import io
 import json
-import os
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -21,6 +21,7 @@ import numpy as np
 from scipy import stats
 
 from sb3_ma3po.algorithms import ALGORITHMS
+from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.zoo.learning_curve import running_mean
 
 LABELS = {name: entry.label for name, entry in ALGORITHMS.items()}
@@ -416,15 +417,14 @@ def make_report(results: str, out: str, pattern: str | None = None) -> dict[str,
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
-    """``rows`` (dicts with the same keys) as a CSV, floats to 4 significant digits; written next to ``path`` and
-    moved over it, so an interrupted write leaves the previous file."""
-    partial = path.with_name(path.name + ".partial")
-    with open(partial, "w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
-    os.replace(partial, path)
+    """``rows`` (dicts with the same keys) as a CSV, floats to 4 significant digits, written atomically
+    (:func:`~sb3_ma3po.common.save_util.write_atomically`: an interrupted write leaves the previous file)."""
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in row.items()})
+    write_atomically(path, text.getvalue().encode())
 
 
 # (A, B) pairs compared on every env that has both with >= 2 seeds: the intrinsic reward, the centralised critic;

@@ -236,7 +236,7 @@ class MA3PO(MAPPO):
 
     def intrinsic_rewards(self, observations: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """``η(z, u)`` of agent samples ``(..., n_agents)``, or the constant ``fixed_intrinsic_reward``: the actors'
-        ``r_in`` before any centring and ``intrinsic_reward_offset``."""
+        ``r_in`` before any centring and the offset ``c`` (:meth:`intrinsic_offset`)."""
         if self.fixed_intrinsic_reward is None:
             return self.policy.intrinsic_reward(observations, actions)
         return th.full(observations.shape[:-1], self.fixed_intrinsic_reward, dtype=th.float32, device=observations.device)
