@@ -13,9 +13,17 @@ DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
 
 def github_slug(heading: str) -> str:
-    """The anchor GitHub gives a Markdown heading: lower case, punctuation dropped, spaces to dashes."""
-    text = re.sub(r"[`*_]", "", heading.strip().lower())
-    text = re.sub(r"[^\w\- ]", "", text)
+    """The anchor GitHub gives a Markdown heading: its rendered text in lower case, punctuation but ``-`` and ``_``
+    dropped, spaces to dashes. Emphasis markers are not rendered, so they go; the text of a code span and an
+    underscore inside a word (GitHub does not read it as emphasis) stay."""
+    parts = re.split(r"(`[^`]*`)", heading.strip())
+    rendered = []
+    for part in parts:
+        if part.startswith("`") and part.endswith("`") and len(part) > 1:
+            rendered.append(part[1:-1])
+        else:
+            rendered.append(re.sub(r"(?<![^\W_])_|_(?![^\W_])", "", part.replace("*", "")))
+    text = re.sub(r"[^\w\- ]", "", "".join(rendered).lower())
     return text.replace(" ", "-")
 
 
@@ -59,3 +67,16 @@ def test_the_link_checker_catches_a_broken_link(tmp_path):
     document.write_text("# A title\n[ok](doc.md#a-title) [gone](missing.md) [bad anchor](doc.md#nope) `[code](x.md)`\n")
     assert relative_links(document) == ["doc.md#a-title", "missing.md", "doc.md#nope"]
     assert anchors(document) == {"a-title"}
+
+
+@pytest.mark.parametrize(
+    ("heading", "anchor"),
+    [
+        ("A learned bonus (`intrinsic_offset_lr`)", "a-learned-bonus-intrinsic_offset_lr"),
+        ("**Where it stands**, in short", "where-it-stands-in-short"),
+        ("_Emphasis_ and a snake_case word", "emphasis-and-a-snake_case-word"),
+        ("Hopper 3x1: 1M / 2M", "hopper-3x1-1m--2m"),
+    ],
+)
+def test_github_slug_follows_githubs_anchors(heading, anchor):
+    assert github_slug(heading) == anchor
