@@ -13,6 +13,13 @@ against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``, and the co
 
 By default each folder contributes every seed it has. ``--common-seeds`` keeps, for each comparison, only the
 seeds both folders ran (a baseline of 5 seeds against a variant of 3 is then 3 against 3, seed for seed).
+
+A folder given as ``FOLDER:ALGO`` contributes that algorithm's runs only, and is matched with the first folder by
+env alone: one algorithm against another from a different grid (MAPPO of one study against an MA3PO variant of
+another)::
+
+    python scripts/compare_results.py --results docs/results/hopper-delayed-1m-10seeds/data:mappo \
+        docs/results/hopper-delayed-1m-learned-offset/data:ma3po --labels MAPPO "learned offset"
 """
 
 from __future__ import annotations
@@ -36,24 +43,44 @@ from sb3_ma3po.experiments.plots import (
 )
 
 
+def parse_folder(spec: str) -> tuple[str, str | None]:
+    """``"FOLDER"`` -> ``(FOLDER, None)``, ``"FOLDER:ALGO"`` -> ``(FOLDER, ALGO)``."""
+    folder, colon, algo = spec.rpartition(":")
+    if colon and algo and "/" not in algo and "\\" not in algo:
+        return folder, algo
+    return spec, None
+
+
+def _runs_of(spec: str) -> dict[tuple[str, str], list[dict]]:
+    folder, algo = parse_folder(spec)
+    runs = load_results(folder)
+    if algo is None:
+        return runs
+    return {key: value for key, value in runs.items() if key[1] == algo}
+
+
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
     """One row per (env, algorithm) of the first folder and per other folder that has it too (with
-    ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them)."""
-    loaded = [load_results(folder) for folder in folders]
+    ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them). A folder given as ``FOLDER:ALGO``
+    (:func:`parse_folder`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
+    algorithm. The row's ``algo_other`` names the other folder's algorithm."""
+    loaded = [_runs_of(spec) for spec in folders]
+    pinned = [parse_folder(spec)[1] for spec in folders]
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
-        for label, runs in zip(labels[1:], loaded[1:]):
-            if (env_id, algo) not in runs:
+        for label, runs, pin in zip(labels[1:], loaded[1:], pinned[1:]):
+            algo_other = algo if pin is None else pin  # an unpinned folder compares the same algorithm
+            if (env_id, algo_other) not in runs:
                 continue
-            groups[label] = other = runs[(env_id, algo)]
+            groups[label] = other = runs[(env_id, algo_other)]
             base = groups[labels[0]]
             if common_seeds:
                 shared = {run["seed"] for run in other} & {run["seed"] for run in base}
                 other = [run for run in other if run["seed"] in shared]
                 base = [run for run in base if run["seed"] in shared]
             row: dict = {
-                "env_id": env_id, "algo": algo, "base": labels[0], "other": label,
+                "env_id": env_id, "algo": algo, "algo_other": algo_other, "base": labels[0], "other": label,
                 "seeds": sorted({run["seed"] for run in other} | {run["seed"] for run in base}),
             }  # fmt: skip
             for kind, scores in (("return", final_returns), ("eval", eval_scores)):
@@ -82,6 +109,11 @@ def _comparison(result: dict | None) -> str:
     )
 
 
+def _algorithms(row: dict) -> str:
+    names = [LABELS.get(row["algo"], row["algo"]), LABELS.get(row["algo_other"], row["algo_other"])]
+    return names[0] if names[0] == names[1] else f"{names[1]} vs {names[0]}"
+
+
 def csv_rows(rows: list[dict]) -> list[dict]:
     """The rows of :func:`compare_folders` as the lines of ``compared.csv``: one per row and measure, with each
     folder's number of seeds and mean, and :func:`~sb3_ma3po.experiments.plots.compare`'s numbers (empty where a
@@ -92,7 +124,8 @@ def csv_rows(rows: list[dict]) -> list[dict]:
             other, base, result = row[f"{kind}_other"], row[f"{kind}_base"], row[kind] or {}
             lines.append(
                 {
-                    "env_id": row["env_id"], "algo": row["algo"], "base": row["base"], "other": row["other"],
+                    "env_id": row["env_id"], "algo": row["algo"], "algo_other": row["algo_other"],
+                    "base": row["base"], "other": row["other"],
                     "measure": kind, "seeds": " ".join(map(str, row["seeds"])),
                     "n_other": len(other), "n_base": len(base),
                     "mean_other": float(other.mean()) if len(other) else "",
@@ -105,7 +138,9 @@ def csv_rows(rows: list[dict]) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", nargs="+", required=True, help="results folders; the first is the baseline")
+    parser.add_argument(
+        "--results", nargs="+", required=True, help="results folders, each FOLDER or FOLDER:ALGO; the first is the baseline"
+    )
     parser.add_argument("--labels", nargs="+", default=None, help="one per folder (default: the folders' names)")
     parser.add_argument("--out", default=None, help="a folder for the figures (default: none)")
     parser.add_argument(
@@ -114,14 +149,19 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
+    folders = [parse_folder(spec) for spec in args.results]
     labels = args.labels or [
-        Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name for folder in args.results
+        (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")
+        for folder, algo in folders
     ]
     if len(labels) != len(args.results):
         parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
-    for folder in args.results:
+    for (folder, algo), spec in zip(folders, args.results):
         if not Path(folder).is_dir():
-            parser.error(f"--results {folder}: not a folder")
+            parser.error(f"--results {spec}: not a folder")
+        if algo is not None and not any(key[1] == algo for key in load_results(folder)):
+            found = sorted({key[1] for key in load_results(folder)})
+            parser.error(f"--results {spec}: no runs of algorithm {algo!r} in {folder} (it has {found})")
     rows = compare_folders(args.results, labels, args.out, args.common_seeds)
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
@@ -135,7 +175,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         print(
-            f"| {row['env_id']} | {LABELS.get(row['algo'], row['algo'])} | {row['other']} vs {row['base']} "
+            f"| {row['env_id']} | {_algorithms(row)} | {row['other']} vs {row['base']} "
             f"| {_cell(row['return_other'])} vs {_cell(row['return_base'])} | {_comparison(row['return'])} "
             f"| {_cell(row['eval_other'])} vs {_cell(row['eval_base'])} | {_comparison(row['eval'])} |"
         )

@@ -582,3 +582,33 @@ def test_compare_results_on_the_seeds_both_ran():
     assert every["return"]["difference"] == pytest.approx(-654.0, abs=0.1)
     assert common["return"]["difference"] == pytest.approx(-799.7, abs=0.1)
     assert common["eval"]["welch_p"] == pytest.approx(0.193, abs=0.001)
+
+
+def test_compare_results_compares_one_algorithm_with_another_across_folders(tmp_path, capsys):
+    """``FOLDER:ALGO``: the learned offset's MA3PO (seeds 0-4) against the 10-seed study's MAPPO on the same seeds
+    (the committed +106, p = 0.84); an unpinned folder still compares like with like; an algorithm the folder does
+    not have is refused by name."""
+    from sb3_ma3po.experiments.plots import compare, final_returns, load_results
+
+    mappo, offset = (
+        str(ROOT / "docs" / "results" / name / "data")
+        for name in ("hopper-delayed-1m-10seeds", "hopper-delayed-1m-learned-offset")
+    )
+    compare_results = script("compare_results")
+    (row,) = compare_results.main(["--results", f"{mappo}:mappo", f"{offset}:ma3po", "--common-seeds", "--out", str(tmp_path)])
+    env_id = "MaMuJoCo-Hopper-3x1:reward_delay=20"
+    base = [run for run in load_results(mappo)[(env_id, "mappo")] if run["seed"] < 5]
+    expected = compare(final_returns(load_results(offset)[(env_id, "ma3po")]), final_returns(base))
+    assert (row["algo"], row["algo_other"], row["seeds"]) == ("mappo", "ma3po", [0, 1, 2, 3, 4])
+    assert row["return"] == expected and row["return"]["difference"] == pytest.approx(106, abs=1)
+    assert "| MA3PO vs MAPPO |" in capsys.readouterr().out
+    assert [(r["algo"], r["algo_other"]) for r in rows(tmp_path / "compared.csv")] == [("mappo", "ma3po")] * 2
+    (same,) = compare_results.main(["--results", f"{mappo}:mappo", mappo])  # unpinned: MAPPO again, not MA3PO
+    assert same["algo_other"] == "mappo" and same["return"]["difference"] == 0
+    for argv, message in (
+        (["--results", f"{mappo}:ippo", offset], "no runs of algorithm 'ippo'"),
+        (["--results", f"{mappo}:mappo", offset], "is in another of the folders"),  # the offset folder has no MAPPO
+    ):
+        with pytest.raises(SystemExit):
+            compare_results.main(argv)
+        assert message in capsys.readouterr().err
