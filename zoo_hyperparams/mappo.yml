@@ -1,5 +1,6 @@
 # MAPPO (MA3PO with the intrinsic part off), keyed by env id: `python -m sb3_ma3po.zoo train --algo mappo`.
-# Every value equals zoo_hyperparams/ma3po.yml, so the two differ only by the intrinsic part (ablation 5.1.2).
+# Every value equals zoo_hyperparams/ma3po.yml but Walker2d's learning_rate (commented there), so the two differ
+# only by the intrinsic part (ablation 5.1.2).
 # From the thesis (Section 5.0.2): learning_rate (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden
 # layer of 64 ReLU units, the budgets (n_timesteps, joint env steps). Values marked "ours": see ma3po.yml.
 
@@ -61,6 +62,7 @@ MaMuJoCo-Walker2d-2x3:
                                   # 1298) vs 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
                                   # step_bonus is not set (reward shaping, see Hopper): step_bonus 0.03 gave 1851
                                   # with 3e-4 (level) and 2605 with learning_rate 1e-3 (+1347 vs 1e-3 alone, p = 0.02)
+                                  # gamma stays 0.99: 0.995 gave 2076 vs 1682 (5 seeds, p = 0.27, eval level)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
@@ -77,6 +79,11 @@ MaMuJoCo-Hopper-3x1:
                                   # constant because the intrinsic-reward studies ran with it
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
+  gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
+                                  # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
+                                  # longer, as with step_bonus, without changing the reward (docs/results/README.md,
+                                  # "What was tried" item 13). Until 2026-12-24 Hopper ran with 0.99: add
+                                  # -params gamma:0.99 to rerun the older Hopper results as they were
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of
