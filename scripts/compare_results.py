@@ -159,8 +159,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for (folder, algo), spec in zip(folders, args.results):
         if not Path(folder).is_dir():
             parser.error(f"--results {spec}: not a folder")
-        if algo is not None and not any(key[1] == algo for key in load_results(folder)):
-            found = sorted({key[1] for key in load_results(folder)})
+        found = sorted({key[1] for key in load_results(folder)}) if algo is not None else []
+        if algo is not None and algo not in found:
             parser.error(f"--results {spec}: no runs of algorithm {algo!r} in {folder} (it has {found})")
     rows = compare_folders(args.results, labels, args.out, args.common_seeds)
     if not rows:

@@ -58,6 +58,7 @@ MaMuJoCo-Hopper-3x1:
   n_timesteps: !!float 1e6        # thesis budget
   learning_rate: !!float 1e-3     # as MAPPO's (thesis alpha; zoo_hyperparams/mappo.yml)
   batch_size: 768                 # 256 joint transitions x 3 agents
+                                  # gamma stays 0.99: MAPPO's and MA3PO's Hopper gamma 0.995 was not measured on IPPO
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task (FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark), 6 agents
