@@ -51,11 +51,18 @@ def parse_folder(spec: str) -> tuple[str, str | None]:
     return spec, None
 
 
-def _runs_of(spec: str) -> dict[tuple[str, str], list[dict]]:
-    folder, algo = parse_folder(spec)
+class MissingAlgorithm(ValueError):
+    """A ``FOLDER:ALGO`` whose folder has no runs of ``ALGO``."""
+
+
+def _runs_of(folder: str, algo: str | None) -> dict[tuple[str, str], list[dict]]:
+    """:func:`load_results` of ``folder``, only ``algo``'s runs if it is given (:class:`MissingAlgorithm` if it has none)."""
     runs = load_results(folder)
     if algo is None:
         return runs
+    found = sorted({key[1] for key in runs})
+    if algo not in found:
+        raise MissingAlgorithm(f"--results {folder}:{algo}: no runs of algorithm {algo!r} in {folder} (it has {found})")
     return {key: value for key, value in runs.items() if key[1] == algo}
 
 
@@ -64,8 +71,9 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
     ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them). A folder given as ``FOLDER:ALGO``
     (:func:`parse_folder`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
-    loaded = [_runs_of(spec) for spec in folders]
-    pinned = [parse_folder(spec)[1] for spec in folders]
+    specs = [parse_folder(spec) for spec in folders]
+    loaded = [_runs_of(folder, algo) for folder, algo in specs]
+    pinned = [algo for _, algo in specs]
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
@@ -156,13 +164,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ]
     if len(labels) != len(args.results):
         parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
-    for (folder, algo), spec in zip(folders, args.results):
+    for (folder, _), spec in zip(folders, args.results):
         if not Path(folder).is_dir():
             parser.error(f"--results {spec}: not a folder")
-        found = sorted({key[1] for key in load_results(folder)}) if algo is not None else []
-        if algo is not None and algo not in found:
-            parser.error(f"--results {spec}: no runs of algorithm {algo!r} in {folder} (it has {found})")
-    rows = compare_folders(args.results, labels, args.out, args.common_seeds)
+    try:
+        rows = compare_folders(args.results, labels, args.out, args.common_seeds)
+    except MissingAlgorithm as error:
+        parser.error(str(error))
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
     if args.out:
