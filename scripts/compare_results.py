@@ -8,7 +8,8 @@ each seed's latest 100 training episodes) and deterministic evaluations, and the
 folder with the first — the difference of the means with its 95% Welch interval, Welch's p and P(other >
 first) (:func:`sb3_ma3po.experiments.plots.compare`), of the training returns and of the evaluations. With
 ``--out``, one figure per (env, algorithm) with every folder's learning curve (mean over seeds, 95% band)
-against sampled joint env steps: ``<out>/<env>_<algo>_compared.png``, and the comparisons as a table,
+against sampled joint env steps: ``<out>/<env>_<algo>_compared.png`` (``<env>_<algo>_<other algo>_compared.png``
+when a pinned folder below brings another algorithm), and the comparisons as a table,
 ``<out>/compared.csv`` (one line per (env, algorithm, folder) and measure: ``return`` or ``eval``).
 
 By default each folder contributes every seed it has. ``--common-seeds`` keeps, for each comparison, only the
@@ -77,11 +78,14 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
+        shown = [algo]  # the algorithms of the figure's curves, in order of appearance: its name and title
         for label, runs, pin in zip(labels[1:], loaded[1:], pinned[1:]):
             algo_other = algo if pin is None else pin  # an unpinned folder compares the same algorithm
             if (env_id, algo_other) not in runs:
                 continue
             groups[label] = other = runs[(env_id, algo_other)]
+            if algo_other not in shown:
+                shown.append(algo_other)
             base = groups[labels[0]]
             if common_seeds:
                 shared = {run["seed"] for run in other} & {run["seed"] for run in base}
@@ -98,8 +102,9 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
             rows.append(row)
         if out and len(groups) > 1:
             Path(out).mkdir(parents=True, exist_ok=True)
-            path = Path(out) / f"{file_stem(env_id)}_{algo}_compared.png"
-            _figure(path, f"{env_id}: {LABELS.get(algo, algo)}", groups, ("joint_steps",))  # labels as curve names
+            path = Path(out) / f"{file_stem(env_id)}_{'_'.join(shown)}_compared.png"
+            title = f"{env_id}: {' vs '.join(LABELS.get(name, name) for name in shown)}"
+            _figure(path, title, groups, ("joint_steps",))  # labels as curve names
             print(path)
     return rows
 

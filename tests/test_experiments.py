@@ -603,6 +603,8 @@ def test_compare_results_compares_one_algorithm_with_another_across_folders(tmp_
     assert row["return"] == expected and row["return"]["difference"] == pytest.approx(106, abs=1)
     assert "| MA3PO vs MAPPO |" in capsys.readouterr().out
     assert [(r["algo"], r["algo_other"]) for r in rows(tmp_path / "compared.csv")] == [("mappo", "ma3po")] * 2
+    # the figure is named after both algorithms, not after the first folder's alone
+    assert [path.name for path in tmp_path.glob("*.png")] == ["MaMuJoCo-Hopper-3x1_reward_delay-20_mappo_ma3po_compared.png"]
     (same,) = compare_results.main(["--results", f"{mappo}:mappo", mappo])  # unpinned: MAPPO again, not MA3PO
     assert same["algo_other"] == "mappo" and same["return"]["difference"] == 0
     for argv, message in (

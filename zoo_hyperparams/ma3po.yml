@@ -83,7 +83,7 @@ MaMuJoCo-Hopper-3x1:
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
   gamma: 0.995                    # ours, as MAPPO's (zoo_hyperparams/mappo.yml: 2888 vs 1913, p = 0.004); MA3PO, 3
                                   # seeds at 1M: 2680 vs 2226 with 0.99 (5 seeds, p = 0.24), 300k 1674 vs 1028.
-                                  # Until 2026-12-24 Hopper ran with 0.99 (-params gamma:0.99 reruns those results)
+                                  # Before commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns those results)
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of

@@ -82,7 +82,7 @@ MaMuJoCo-Hopper-3x1:
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
-                                  # "What was tried" item 13). Until 2026-12-24 Hopper ran with 0.99: add
+                                  # "What was tried" item 13). Before commit d098dcc (2026-12-24) Hopper ran with 0.99: add
                                   # -params gamma:0.99 to rerun the older Hopper results as they were
 
 MaMuJoCo-HalfCheetah-6x1:
