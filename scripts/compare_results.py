@@ -8,7 +8,8 @@ each seed's latest 100 training episodes) and deterministic evaluations, and the
 folder with the first — the difference of the means with its 95% Welch interval, Welch's p and P(other >
 first) (:func:`sb3_ma3po.experiments.plots.compare`), of the training returns and of the evaluations. With
 ``--out``, one figure per (env, algorithm) with every folder's learning curve (mean over seeds, 95% band)
-against sampled joint env steps: ``<out>/<env>_<algo>_compared.png`` (``<env>_<algo>_<other algo>_compared.png``
+against sampled joint env steps and against wall time (not comparable between folders run on different machines or
+loads): ``<out>/<env>_<algo>_compared.png`` (``<env>_<algo>_<other algo>_compared.png``
 when a pinned folder below brings another algorithm), and the comparisons as a table,
 ``<out>/compared.csv`` (one line per (env, algorithm, folder) and measure: ``return`` or ``eval``).
 
@@ -104,7 +105,7 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
             Path(out).mkdir(parents=True, exist_ok=True)
             path = Path(out) / f"{file_stem(env_id)}_{'_'.join(shown)}_compared.png"
             title = f"{env_id}: {' vs '.join(LABELS.get(name, name) for name in shown)}"
-            _figure(path, title, groups, ("joint_steps",))  # labels as curve names
+            _figure(path, title, groups, ("joint_steps", "wall_time"))  # labels as curve names
             print(path)
     return rows
 

@@ -540,7 +540,8 @@ def test_compare_results_compares_a_configuration_with_the_first_folders(tmp_pat
     expected = compare(final_returns(load_results(other)[key]), final_returns(load_results(base)[key]))
     assert (row["env_id"], row["algo"], row["base"], row["other"]) == (*key, "constant", "annealed")
     assert row["return"] == expected and (len(row["eval_other"]), len(row["eval_base"])) == (5, 3)
-    assert (tmp_path / "MaMuJoCo-Hopper-3x1_mappo_compared.png").stat().st_size > 10_000
+    figure = (tmp_path / "MaMuJoCo-Hopper-3x1_mappo_compared.png").read_bytes()
+    assert len(figure) > 10_000 and int.from_bytes(figure[16:20], "big") == 2 * 6 * 110  # two panels: steps, wall time
     table = rows(tmp_path / "compared.csv")  # one line per measure, the numbers of the row
     assert [(r["algo"], r["measure"], r["base"], r["other"]) for r in table] == [
         ("mappo", "return", "constant", "annealed"),
