@@ -35,7 +35,9 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # Hopper 3x1 delayed 20, 10 seeds at 1M: 1444 vs MAPPO's 697 (p = 0.02) and 1057
                                   # with 1e-3; dense it was level or lower (Hopper 1909 vs 2226; docs/results).
                                   # A constant r_in of 0.7 (fixed_intrinsic_reward) did as well there (1593, p = 0.67),
-                                  # one of 2.0 better (Hopper 2157, Walker2d delayed 2460 vs MAPPO's 509)
+                                  # one of 2.0 better (Hopper 2157, Walker2d delayed 2460 vs MAPPO's 509). All of it
+                                  # at gamma 0.99: at Hopper's gamma 0.995 (delayed, 5 seeds) beta 1e-2 gave 2366,
+                                  # level with MAPPO's 2449 (p = 0.89), whose horizon made up the gain
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, normalize_state=True)"
                                   # net_arch, activation_fn: thesis; the critic reads the global state (against
                                   # the agent-specific state, critic_input='agent_specific', MAPPO on Hopper 3x1,
