@@ -58,11 +58,17 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis
-                                  # learning_rate 3e-4 (from Humanoid): 5 seeds at 1M, 1682 (2460, 850, 1715, 2087,
-                                  # 1298) vs 1259 with 1e-3 (5 seeds; approximate KL 0.02-2.3 per iteration)
+  learning_rate: !!float 1e-3     # thesis (alpha), with gamma 0.995 below. At gamma 0.99 3e-4 did better (1682 vs
+                                  # 1259, 5 seeds; the approximate KL 0.02-2.3 per iteration with 1e-3), and the
+                                  # YAML had 3e-4 until the gamma measurement below
+  gamma: 0.995                    # ours, with learning_rate 1e-3: 5 seeds at 1M, 3184 +- 332 (3260, 2948, 3587, 2933,
+                                  # 3193; every seed past 2500) vs 1682 with 3e-4 and gamma 0.99 (p = 0.004), vs 2076
+                                  # with 3e-4 and 0.995 (p = 0.0005); lin_1e-3 with 0.995: 2732 (3 seeds). The walker
+                                  # survives longer, as the hopper does (docs/results/README.md, "What was tried"
+                                  # item 13). Before this, Walker2d ran with 3e-4 and 0.99: add
+                                  # -params learning_rate:0.0003 gamma:0.99 to rerun the older Walker2d results
                                   # step_bonus is not set (reward shaping, see Hopper): step_bonus 0.03 gave 1851
                                   # with 3e-4 (level) and 2605 with learning_rate 1e-3 (+1347 vs 1e-3 alone, p = 0.02)
-                                  # gamma stays 0.99: 0.995 gave 2076 vs 1682 (5 seeds, p = 0.27, eval level)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
