@@ -16,10 +16,10 @@ BUDGET = 150_000
 # Measured with this setup (scripts/run_experiments.py, the zoo defaults, seeds 0, 1, 2): the mean team return of
 # the last 100 training episodes at 150k joint steps; the test trains seed 0. The random policy's team return on
 # Hopper 3x1 is 17.5, 19.1 and 18.6 (200 episodes each, evaluation seeds 1000-1002). The smallest gap to random
-# is 329 (IPPO, seed 1); the test asks for 150. MAPPO and MA3PO re-measured with Hopper's gamma 0.995 (from the
-# 1M runs of docs/results/hopper-1m-gamma0.995 and hopper-1m-ma3po-gamma0.995; with 0.99 they were 764, 678, 450
-# and 517, 564, 484).
-MEASURED = {"mappo": (655, 797, 577), "ma3po": (543, 622, 629), "ppo": (364, 348, 419)}
+# is 289 (IPPO, seed 2: 308 against 19.1); the test asks for 150. Re-measured with Hopper's gamma 0.995 (from the
+# 1M runs of docs/results/hopper-1m-gamma0.995, hopper-1m-ma3po-gamma0.995 and hopper-1m-ippo-gamma0.995; with
+# 0.99 they were 764, 678, 450; 517, 564, 484; and 364, 348, 419).
+MEASURED = {"mappo": (655, 797, 577), "ma3po": (543, 622, 629), "ppo": (370, 469, 308)}
 MARGIN = 150.0
 
 

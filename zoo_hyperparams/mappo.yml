@@ -1,6 +1,5 @@
 # MAPPO (MA3PO with the intrinsic part off), keyed by env id: `python -m sb3_ma3po.zoo train --algo mappo`.
-# Every value equals zoo_hyperparams/ma3po.yml but Walker2d's learning_rate (commented there), so the two differ
-# only by the intrinsic part (ablation 5.1.2).
+# Every value equals zoo_hyperparams/ma3po.yml, so the two differ only by the intrinsic part (ablation 5.1.2).
 # From the thesis (Section 5.0.2): learning_rate (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden
 # layer of 64 ReLU units, the budgets (n_timesteps, joint env steps). Values marked "ours": see ma3po.yml.
 

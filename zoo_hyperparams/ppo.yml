@@ -1,7 +1,7 @@
 # IPPO baseline: SB3's PPO shared by all agents of a make_ma_vec_env env (independent learners with one policy
 # and one decentralised critic, no global state): `python -m sb3_ma3po.zoo train --algo ppo`.
 # Not in the thesis: every value copies zoo_hyperparams/mappo.yml, so IPPO vs MAPPO isolates the centralised
-# critic. n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's
+# critic, but Walker2d's learning_rate and gamma (commented there). n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's
 # meaning, agent rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
 
 PredatorPrey-3a:
@@ -51,14 +51,18 @@ MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco                   # 2 agents
   n_timesteps: !!float 1e6        # thesis budget
                                   # learning_rate 3e-4 (from Humanoid): 3 seeds at 1M, 1375 (1427, 1454, 1244) vs
-                                  # 645 (613-704) with 1e-3
+                                  # 645 (613-704) with 1e-3, both at gamma 0.99
+                                  # gamma stays 0.99: MAPPO's and MA3PO's Walker2d gamma 0.995 (with 1e-3) was not
+                                  # measured on IPPO
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
   n_timesteps: !!float 1e6        # thesis budget
   learning_rate: !!float 1e-3     # as MAPPO's (thesis alpha; zoo_hyperparams/mappo.yml)
   batch_size: 768                 # 256 joint transitions x 3 agents
-                                  # gamma stays 0.99: MAPPO's and MA3PO's Hopper gamma 0.995 was not measured on IPPO
+  gamma: 0.995                    # as MAPPO's (zoo_hyperparams/mappo.yml); on IPPO, 3 seeds at 1M: 1612 (1817, 1149,
+                                  # 1869) vs 1043 with 0.99 (p = 0.12), evaluated 2079 vs 1037 (p = 0.04)
+                                  # (docs/results/README.md, "What was tried" item 13)
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task (FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark), 6 agents
