@@ -57,7 +57,7 @@ def test_train_writes_model_monitor_curve_tensorboard_and_joint_step_checkpoints
         saved = dict(yaml.load(file, Loader=yaml.UnsafeLoader))
     with open(hyperparams_folder() / "ma3po.yml") as file:
         shipped = yaml.safe_load(file)["PredatorPrey-3a"]
-    assert saved["learning_rate"] == shipped["learning_rate"] == 0.01  # from the YAML (the constructor's is 3e-4)
+    assert saved["learning_rate"] == shipped["learning_rate"] == 0.001  # from the YAML (the constructor's is 3e-4)
     assert saved["intrinsic_coef"] == shipped["intrinsic_coef"]
 
 

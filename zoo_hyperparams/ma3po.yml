@@ -7,8 +7,10 @@
 PredatorPrey-3a: &predator-prey
   policy: 'MlpPolicy'
   n_timesteps: !!float 2e6        # thesis
-  learning_rate: !!float 1e-2     # thesis (alpha). We measured 1e-3 to learn faster with Adam: after 150k steps,
-                                  # seed 0, team return 3.15 (1e-3) vs 1.90 (1e-2); the random policy gets ~0.9
+  learning_rate: !!float 1e-3     # ours (the thesis' alpha 1e-2 is in thesis/): 300k steps, 1e-3 (5 seeds) vs 1e-2
+                                  # (3 seeds): MA3PO 4.68 vs 3.57, MAPPO 4.88 vs 2.97 (p = 0.22, 0.18; evaluated
+                                  # MAPPO 4.86 vs 1.67); the random policy gets ~0.9 (docs/results/README.md,
+                                  # Predator-prey). The intrinsic-reward study's predator-prey runs used 1e-3
   intrinsic_coef: 0.1             # ours (lambda, relative to the team reward's running std, the class default;
                                   # the thesis' 1e-2 absolute is in thesis/ma3po.yml)
   intrinsic_lr: !!float 1e-3      # thesis (beta)

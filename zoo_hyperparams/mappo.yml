@@ -1,12 +1,14 @@
 # MAPPO (MA3PO with the intrinsic part off), keyed by env id: `python -m sb3_ma3po.zoo train --algo mappo`.
 # Every value equals zoo_hyperparams/ma3po.yml, so the two differ only by the intrinsic part (ablation 5.1.2).
-# From the thesis (Section 5.0.2): learning_rate (alpha) 1e-2 on predator-prey and 1e-3 on MaMuJoCo, one hidden
-# layer of 64 ReLU units, the budgets (n_timesteps, joint env steps). Values marked "ours": see ma3po.yml.
+# From the thesis (Section 5.0.2): learning_rate (alpha) 1e-3 on MaMuJoCo (its 1e-2 on predator-prey is in
+# thesis/), one hidden layer of 64 ReLU units, the budgets (n_timesteps, joint env steps). Values marked "ours":
+# see ma3po.yml.
 
 PredatorPrey-3a: &predator-prey
   policy: 'MlpPolicy'
   n_timesteps: !!float 2e6        # thesis
-  learning_rate: !!float 1e-2     # thesis (alpha)
+  learning_rate: !!float 1e-3     # ours (the thesis' 1e-2 is in thesis/): 300k steps, 4.88 (5 seeds) vs 2.97 with
+                                  # 1e-2 (3 seeds, p = 0.18); see ma3po.yml
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis
   n_envs: 8                       # ours
   n_steps: 256                    # ours

@@ -1,13 +1,14 @@
 # IPPO baseline: SB3's PPO shared by all agents of a make_ma_vec_env env (independent learners with one policy
 # and one decentralised critic, no global state): `python -m sb3_ma3po.zoo train --algo ppo`.
 # Not in the thesis: every value copies zoo_hyperparams/mappo.yml, so IPPO vs MAPPO isolates the centralised
-# critic, but Walker2d's learning_rate and gamma (commented there). n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's
-# meaning, agent rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
+# critic, but Walker2d's learning_rate and gamma and predator-prey's learning_rate (commented there).
+# n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's meaning, agent
+# rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
 
 PredatorPrey-3a:
   policy: 'MlpPolicy'
   n_timesteps: !!float 2e6        # thesis budget
-  learning_rate: !!float 1e-2     # as MAPPO (thesis alpha)
+  learning_rate: !!float 1e-2     # thesis alpha; MAPPO's and MA3PO's 1e-3 on predator-prey was not measured on IPPO
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
   n_envs: 8
   n_steps: 256
