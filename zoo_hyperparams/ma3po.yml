@@ -88,9 +88,10 @@ MaMuJoCo-Hopper-3x1:
   learning_rate: !!float 1e-3     # thesis (alpha), as MAPPO's (zoo_hyperparams/mappo.yml)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
-  gamma: 0.995                    # ours, as MAPPO's (zoo_hyperparams/mappo.yml: 2888 vs 1913, p = 0.004); MA3PO, 3
-                                  # seeds at 1M: 2680 vs 2226 with 0.99 (5 seeds, p = 0.24), 300k 1674 vs 1028.
-                                  # Before commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns those results)
+  gamma: 0.995                    # ours, as MAPPO's (zoo_hyperparams/mappo.yml: 2888 vs 1913, p = 0.004); MA3PO, 5
+                                  # seeds at 1M: 2706 vs 2226 with 0.99 (p = 0.095), 300k 1765 vs 1028. Before
+                                  # commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns
+                                  # those results)
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of

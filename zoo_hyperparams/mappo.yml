@@ -85,12 +85,15 @@ MaMuJoCo-Hopper-3x1:
                                   # without the bonus: 2291 vs 1913 (5 seeds, p = 0.19; eval 2878 vs 2090), kept
                                   # constant because the intrinsic-reward studies ran with it
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (Hopper's is 11-d;
-                                  # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993)
+                                  # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993).
+                                  # With gamma 0.995, one option each (1M): normalize_value 2512 (5 seeds, eval 3326
+                                  # vs 2996), layer_norm 1970, ortho_init=False 2465 (3 seeds) vs 2888: all off
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
-                                  # "What was tried" item 13). Before commit d098dcc (2026-12-24) Hopper ran with 0.99: add
-                                  # -params gamma:0.99 to rerun the older Hopper results as they were
+                                  # "What was tried" item 13); lin_1e-3 on top: 2636 (5 seeds), not better. Before
+                                  # commit d098dcc (2026-12-24) Hopper ran with 0.99: add -params gamma:0.99 to rerun
+                                  # the older Hopper results as they were
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of
