@@ -75,12 +75,11 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
     specs = [parse_folder(spec) for spec in folders]
     loaded = [_runs_of(folder, algo) for folder, algo in specs]
-    pinned = [algo for _, algo in specs]
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
         shown = [algo]  # the algorithms of the figure's curves, in order of appearance: its name and title
-        for label, runs, pin in zip(labels[1:], loaded[1:], pinned[1:]):
+        for label, runs, (_, pin) in zip(labels[1:], loaded[1:], specs[1:]):
             algo_other = algo if pin is None else pin  # an unpinned folder compares the same algorithm
             if (env_id, algo_other) not in runs:
                 continue
