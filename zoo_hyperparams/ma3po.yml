@@ -47,8 +47,8 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # 348-d state has entries spread up to 332 and the raw-state critic explains
                                   # nothing for 10 iterations; MAPPO, 3 seeds at 2M: 1397 vs 900 raw, evaluated
                                   # 1440 vs 940 (p = 0.02) (docs/results/README.md, Humanoid); MA3PO's critic is
-                                  # MAPPO's, so it takes the same setting (MA3PO, seed 0: 1159, where the raw
-                                  # state's seeds gave 2607, 998, 1055)
+                                  # MAPPO's, so it takes the same setting (MA3PO, 3 seeds: 1159, 772, 1450,
+                                  # where the raw state's gave 2607, 998, 1055; p = 0.51, neither way)
   n_envs: 8                       # ours
   n_steps: 512                    # ours: 4096 joint transitions per rollout
   batch_size: 256                 # ours: joint transitions per minibatch
