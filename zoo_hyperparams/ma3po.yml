@@ -33,13 +33,14 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # 1e-3 (seed 0); on Ant and Walker2d below too (docs/results/README.md)
   intrinsic_coef: 0.1             # ours (lambda, relative: the intrinsic reward's weight is 0.1 x the running
                                   # std of the team reward; the thesis' 1e-2 absolute is in thesis/ma3po.yml)
-  intrinsic_lr: !!float 1e-3      # thesis (beta). With a delayed team reward (env_kwargs reward_delay) use 1e-2:
-                                  # Hopper 3x1 delayed 20, 10 seeds at 1M: 1444 vs MAPPO's 697 (p = 0.02) and 1057
-                                  # with 1e-3; dense it was level or lower (Hopper 1909 vs 2226; docs/results).
-                                  # A constant r_in of 0.7 (fixed_intrinsic_reward) did as well there (1593, p = 0.67),
-                                  # one of 2.0 better (Hopper 2157, Walker2d delayed 2460 vs MAPPO's 509). All of it
-                                  # at gamma 0.99: at Hopper's gamma 0.995 (delayed, 5 seeds) beta 1e-2 gave 2366,
-                                  # level with MAPPO's 2449 (p = 0.89), whose horizon made up the gain
+  intrinsic_lr: !!float 1e-3      # thesis (beta). With a delayed team reward (env_kwargs reward_delay) and
+                                  # gamma 0.99, 1e-2 was better: Hopper 3x1 delayed 20, 10 seeds at 1M: 1444 vs
+                                  # MAPPO's 697 (p = 0.02) and 1057 with 1e-3; a constant r_in of 0.7
+                                  # (fixed_intrinsic_reward) did as well (1593), one of 2.0 better (Hopper 2157,
+                                  # Walker2d delayed 2460 vs MAPPO's 509). At gamma 0.995 (Hopper's and Walker2d's
+                                  # default) MAPPO's horizon makes up the gain: delayed Hopper beta 1e-2 2366 vs
+                                  # MAPPO's 2449 (p = 0.89); delayed Walker2d 1e-3 2037, 1e-2 1453, MAPPO 1926
+                                  # (5 seeds each; docs/results/README.md). Dense, 1e-2 was level or lower
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, normalize_state=True)"
                                   # net_arch, activation_fn: thesis; the critic reads the global state (against
                                   # the agent-specific state, critic_input='agent_specific', MAPPO on Hopper 3x1,
