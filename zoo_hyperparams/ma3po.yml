@@ -79,8 +79,8 @@ MaMuJoCo-Walker2d-2x3:
   learning_rate: !!float 1e-3     # thesis (alpha): 3e-4 was lower, 3 seeds at 1M 1363 vs 2079 with 1e-3 (5 seeds)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
-  gamma: 0.995                    # ours, as MAPPO's (zoo_hyperparams/mappo.yml: 3184 vs 1682, p = 0.004); MA3PO, 3
-                                  # seeds at 1M: 3017 (3460, 3114, 2479) vs 2079 with 0.99 (5 seeds, p = 0.13).
+  gamma: 0.995                    # ours, as MAPPO's (zoo_hyperparams/mappo.yml: 3184 vs 1682, p = 0.004); MA3PO, 5
+                                  # seeds at 1M: 2973 (3460, 3114, 2479, 3245, 2566) vs 2079 with 0.99 (p = 0.13).
                                   # Before this Walker2d ran with 0.99 (-params gamma:0.99 reruns those results)
 
 MaMuJoCo-Hopper-3x1:
