@@ -41,16 +41,9 @@ from sb3_ma3po.experiments.plots import (
     final_returns,
     format_p,
     load_results,
+    parse_results_spec,
     write_csv,
 )
-
-
-def parse_folder(spec: str) -> tuple[str, str | None]:
-    """``"FOLDER"`` -> ``(FOLDER, None)``, ``"FOLDER:ALGO"`` -> ``(FOLDER, ALGO)``."""
-    folder, colon, algo = spec.rpartition(":")
-    if colon and algo and "/" not in algo and "\\" not in algo:
-        return folder, algo
-    return spec, None
 
 
 class MissingAlgorithm(ValueError):
@@ -71,9 +64,9 @@ def _runs_of(folder: str, algo: str | None) -> dict[tuple[str, str], list[dict]]
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
     """One row per (env, algorithm) of the first folder and per other folder that has it too (with
     ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them). A folder given as ``FOLDER:ALGO``
-    (:func:`parse_folder`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
+    (:func:`parse_results_spec`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
-    specs = [parse_folder(spec) for spec in folders]
+    specs = [parse_results_spec(spec) for spec in folders]
     loaded = [_runs_of(folder, algo) for folder, algo in specs]
     rows = []
     for env_id, algo in sorted(loaded[0]):
@@ -162,7 +155,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
-    folders = [parse_folder(spec) for spec in args.results]
+    folders = [parse_results_spec(spec) for spec in args.results]
     labels = args.labels or [
         (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")
         for folder, algo in folders

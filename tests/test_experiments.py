@@ -467,6 +467,55 @@ def test_plot_results_runs_pattern_keeps_one_cell_of_a_grid(tmp_path):
     assert sorted(p.name for p in (out / "data").iterdir()) == sorted(p.name for p in data.iterdir())
 
 
+def _summary_rows(report: dict) -> list[tuple]:
+    return sorted((r["env_id"], r["algo"], r["seeds"], r["final_return_mean"]) for r in report["rows"])
+
+
+def test_plot_results_draws_several_folders_and_keeps_only_what_is_not_kept_already(tmp_path, capsys):
+    """A new arm is drawn next to the baseline another figure keeps (``FOLDER:ALGO`` as in compare_results.py):
+    the figures are those of one merged folder, and ``--keep-data`` copies the new runs only (the kept data held
+    byte-identical MAPPO copies in four figures' folders, 78 runs)."""
+    data = ROOT / "docs" / "results" / "predator-prey-1m-delayed" / "data"
+    plot = script("plot_results").main
+    merged = plot(["--results", str(data), "--out", str(tmp_path / "merged")])
+    baseline = tmp_path / "baseline"  # another figure, with its kept data; it also has MA3PO runs
+    shutil.copytree(data, tmp_path / "baseline-grid")
+    plot(["--results", str(tmp_path / "baseline-grid"), "--out", str(baseline), "--keep-data"])
+    assert len(list((baseline / "data").iterdir())) == 10
+    grid = tmp_path / "grid"  # the new arm: MA3PO only
+    for run in data.glob("ma3po__*"):
+        shutil.copytree(run, grid / run.name)
+    capsys.readouterr()
+    new = tmp_path / "new"
+    report = plot(["--results", str(grid), f"{baseline / 'data'}:mappo", "--out", str(new), "--keep-data"])
+    assert _summary_rows(report) == _summary_rows(merged)
+    assert sorted(p.name for p in (new / "data").iterdir()) == sorted(p.name for p in grid.iterdir())
+    assert f"drawn in place: {baseline / 'data'}:mappo" in capsys.readouterr().out
+    again = plot(["--results", str(new / "data"), f"{baseline / 'data'}:mappo", "--out", str(tmp_path / "again")])
+    assert _summary_rows(again) == _summary_rows(merged)
+    mappo_only = plot(["--results", f"{baseline / 'data'}:mappo", "--out", str(tmp_path / "mappo")])
+    assert {r["algo"] for r in mappo_only["rows"]} == {"mappo"}
+
+
+@pytest.mark.parametrize("pin", ["", ":ma3po"])
+def test_plot_results_refuses_a_run_given_twice_naming_both_folders(pin, tmp_path, capsys):
+    """The same (env, algorithm, seed) in two folders would count twice in every mean and interval."""
+    data = ROOT / "docs" / "results" / "predator-prey-1m-delayed" / "data"
+    run = "ma3po__PredatorPrey-3a:reward_delay=20__seed3"
+    shutil.copytree(data / run, tmp_path / "grid" / run)
+    with pytest.raises(SystemExit):
+        script("plot_results").main(["--results", str(tmp_path / "grid"), f"{data}{pin}", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert "seed 3, is in" in err and str(tmp_path / "grid" / run) in err and str(data / run) in err
+
+
+def test_plot_results_pinned_to_an_algorithm_the_folder_lacks_is_a_usage_error(tmp_path, capsys):
+    data = ROOT / "docs" / "results" / "predator-prey-1m-delayed" / "data"
+    with pytest.raises(SystemExit):
+        script("plot_results").main(["--results", f"{data}:ippo", "--out", str(tmp_path / "o")])
+    assert f"no runs of algorithm 'ippo' with episodes in {data}" in capsys.readouterr().err
+
+
 def test_a_single_seed_is_tabled_without_a_confidence_interval(tmp_path):
     """One seed has no interval; the table printed a zero-width one (``578.16 ± 0.00``)."""
     from sb3_ma3po.experiments.plots import make_report, markdown_table

@@ -14,6 +14,7 @@ import fnmatch
 import io
 import json
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,36 +50,79 @@ def run_folders(results: str | Path, pattern: str | None = None) -> list[Path]:
     return sorted(p for p in folders if pattern is None or fnmatch.fnmatchcase(p.name, pattern))
 
 
-def load_results(results: str, pattern: str | None = None) -> dict[tuple[str, str], list[dict]]:
+def parse_results_spec(spec: str | Path) -> tuple[str, str | None]:
+    """A results folder as given on a command line: ``"FOLDER"`` -> ``(FOLDER, None)``, ``"FOLDER:ALGO"`` ->
+    ``(FOLDER, ALGO)`` (that algorithm's runs only)."""
+    spec = str(spec)
+    folder, colon, algo = spec.rpartition(":")
+    if colon and algo and "/" not in algo and "\\" not in algo:
+        return folder, algo
+    return spec, None
+
+
+def is_kept_data(folder: str | Path) -> bool:
+    """Whether ``folder`` is the ``data/`` that ``plot_results.py --keep-data`` wrote next to a figure's
+    ``summary.csv`` (another figure's runs, to draw in place rather than copy again)."""
+    folder = Path(folder)
+    return folder.name == "data" and (folder.parent / "summary.csv").is_file()
+
+
+class DuplicateRunError(ValueError):
+    """The same run (env, algorithm, seed) in two of the folders drawn together: it would count twice."""
+
+
+def load_results(results: str | Path | Sequence[str | Path], pattern: str | None = None) -> dict[tuple[str, str], list[dict]]:
     """``{(env_id, algo): [run, ...]}`` for every run folder with episodes (finished or not) whose name matches
-    ``pattern`` (a shell pattern, e.g. ``"*reward_delay=20*"``; all if ``None``)."""
+    ``pattern`` (a shell pattern, e.g. ``"*reward_delay=20*"``; all if ``None``), in one results folder or in
+    several drawn together, each ``FOLDER`` or ``FOLDER:ALGO`` (:func:`parse_results_spec`). A run (env,
+    algorithm, seed) found in two of them is a :class:`DuplicateRunError`, and a ``FOLDER:ALGO`` without runs
+    of ``ALGO`` a :class:`NoRunsError`."""
+    specs = [results] if isinstance(results, (str, Path)) else list(results)
     runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for folder in run_folders(results, pattern):
-        config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
-        if not (config_path.is_file() and episodes_path.is_file()):
-            continue
-        config = json.loads(config_path.read_text())
-        episodes = _read_csv(episodes_path)
-        if len(episodes.get("return", [])) == 0:
-            continue
-        iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
-        evaluations = _read_csv(folder / "evaluations.csv") if (folder / "evaluations.csv").is_file() else {}
-        samples_path = folder / "intrinsic_samples.npz"
-        intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
-        done_path = folder / "done.json"
-        done = json.loads(done_path.read_text()) if done_path.is_file() else None
-        runs[(config["env_id"], config["algo"])].append(
-            {
-                "seed": config["seed"],
-                "episodes": episodes,
-                "iterations": iterations,
-                "evaluations": evaluations,
-                "done": done is not None,
-                "intrinsic_samples": intrinsic_samples,
-                "eval_return_mean": (done or {}).get("eval_return_mean"),
-                "eval_stochastic_return_mean": (done or {}).get("eval_stochastic_return_mean"),
-            }
-        )
+    found_in: dict[tuple[str, str, int], Path] = {}
+    for spec in specs:
+        results_folder, pinned = parse_results_spec(spec)
+        n_found = 0
+        for folder in run_folders(results_folder, pattern):
+            config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
+            if not (config_path.is_file() and episodes_path.is_file()):
+                continue
+            config = json.loads(config_path.read_text())
+            if pinned is not None and config["algo"] != pinned:
+                continue
+            episodes = _read_csv(episodes_path)
+            if len(episodes.get("return", [])) == 0:
+                continue
+            key = (config["env_id"], config["algo"], config["seed"])
+            if key in found_in:
+                raise DuplicateRunError(
+                    f"{config['algo']} on {config['env_id']}, seed {config['seed']}, is in {found_in[key]} and in "
+                    f"{folder}: give each run once"
+                )
+            found_in[key] = folder
+            n_found += 1
+            iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
+            evaluations = _read_csv(folder / "evaluations.csv") if (folder / "evaluations.csv").is_file() else {}
+            samples_path = folder / "intrinsic_samples.npz"
+            intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
+            done_path = folder / "done.json"
+            done = json.loads(done_path.read_text()) if done_path.is_file() else None
+            runs[(config["env_id"], config["algo"])].append(
+                {
+                    "seed": config["seed"],
+                    "episodes": episodes,
+                    "iterations": iterations,
+                    "evaluations": evaluations,
+                    "done": done is not None,
+                    "intrinsic_samples": intrinsic_samples,
+                    "eval_return_mean": (done or {}).get("eval_return_mean"),
+                    "eval_stochastic_return_mean": (done or {}).get("eval_stochastic_return_mean"),
+                }
+            )
+        if pinned is not None and n_found == 0:
+            raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder}")
+    for algo_runs in runs.values():
+        algo_runs.sort(key=lambda run: run["seed"])
     return dict(runs)
 
 
@@ -334,14 +378,16 @@ def _eta_figure(path: Path, title: str, samples: dict[str, np.ndarray], n_featur
     return str(path)
 
 
-def make_report(results: str, out: str, pattern: str | None = None) -> dict[str, list]:
+def make_report(results: str | Sequence[str], out: str, pattern: str | None = None) -> dict[str, list]:
     """Write the figures and ``summary.csv`` into ``out``; return the figure paths and the table rows (of the runs
-    whose folder name matches ``pattern``, all if ``None``)."""
+    whose folder name matches ``pattern``, all if ``None``) of one results folder or of several drawn together
+    (:func:`load_results`)."""
     out_path = Path(out)
     out_path.mkdir(parents=True, exist_ok=True)
     runs = load_results(results, pattern)
     if not runs:
-        raise NoRunsError(f"No runs with episodes under {results}" + (f" matching {pattern!r}." if pattern else "."))
+        where = results if isinstance(results, str) else " ".join(map(str, results))
+        raise NoRunsError(f"No runs with episodes under {where}" + (f" matching {pattern!r}." if pattern else "."))
     figures: list[str] = []
     rows: list[dict] = []
     for env_id in sorted({env for env, _ in runs}):
