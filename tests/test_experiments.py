@@ -377,6 +377,25 @@ def test_evaluations_during_training_need_episodes(capsys):
 
 
 @pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
+def test_advantage_share_measures_a_finished_run_without_training_it(tmp_path, capsys):
+    """``scripts/advantage_share.py``: the final MA3PO model's reward and advantage shares over frozen rollouts,
+    with no parameter moved; other algorithms' runs are not measured."""
+    from sb3_ma3po.experiments.runner import RunSpec, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    for algo in ("ma3po", "mappo"):
+        train_run(RunSpec(algo, "MaMuJoCo-Hopper-3x1", 0, n_timesteps=200, overrides=small), str(tmp_path))
+    found = script("advantage_share").main(["--results", str(tmp_path), "--rollouts", "3"])
+    ((name, row),) = found.items()
+    assert name == f"{tmp_path.name}/ma3po__MaMuJoCo-Hopper-3x1__seed0" and row["rollouts"] == 3
+    assert row["parameters_moved"] == 0.0 and 0 < row["intrinsic_advantage_share"] < np.inf
+    assert row["intrinsic_reward_share"] > 0 and -1 <= row["proxy_extrinsic_adv_corr"] <= 1
+    with pytest.raises(SystemExit):
+        script("advantage_share").main(["--results", str(tmp_path), "--runs", "mappo*"])
+    assert "no finished MA3PO run" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
 def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_path):
     """``evaluate_run`` (and ``scripts/evaluate_runs.py``) rebuild a finished run's model, its VecNormalize
     statistics and its eval envs from the run folder: the deterministic evaluation comes out as the one the

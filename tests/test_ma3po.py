@@ -652,6 +652,16 @@ def test_logged_keys_and_joint_timestep_counting():
     expected = np.corrcoef(buffer.proxy_advantages.ravel(), buffer.advantages.ravel())[0, 1]
     # (a fresh eta's rewards barely vary: the correlation is 1 - 8e-8 here, not the 1 of a correlation with itself)
     assert logged["train/proxy_extrinsic_adv_corr"] == pytest.approx(expected, abs=1e-12) and expected < 1 - 1e-9
+    added = (buffer.proxy_advantages.astype(np.float64) - buffer.advantages).std() / buffer.advantages.std(dtype=np.float64)
+    assert logged["train/intrinsic_advantage_share"] == pytest.approx(added, rel=1e-9) and added > 0
+
+
+def test_the_advantage_share_is_zero_without_the_intrinsic_reward():
+    """``train/intrinsic_advantage_share``: with λ = 0 the actors' advantage is MAPPO's, so what it adds is 0."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    model = MA3PO("MlpPolicy", env, n_steps=25, batch_size=50, n_epochs=1, seed=0, device="cpu", intrinsic_coef=0.0)
+    model.learn(100)
+    assert model.logger.name_to_value["train/intrinsic_advantage_share"] == 0.0
 
 
 @pytest.mark.parametrize("episode_length, defined", [(1, False), (5, True)])

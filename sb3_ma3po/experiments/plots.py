@@ -304,6 +304,7 @@ INTRINSIC_PANELS = (
     ("intrinsic_reward_mean", "mean intrinsic reward r_in"),
     ("intrinsic_reward_share", "intrinsic share w·std(r_in)/std(r)"),
     ("proxy_extrinsic_adv_corr", "corr(proxy advantage, MAPPO's)"),
+    ("intrinsic_advantage_share", "advantage share std(A - A_MAPPO)/std(A_MAPPO)"),  # runs since it is logged
     ("meta_coef_mean", "meta-gradient on a bonus, mean ∂J/∂r_in"),  # runs since meta_gae_lambda only
     ("intrinsic_offset", "learned offset c (intrinsic_offset_lr)"),  # runs that learn it only
 )

@@ -277,6 +277,9 @@ class MA3PO(MAPPO):
         proxy, extrinsic = buffer.proxy_advantages.ravel(), buffer.advantages.ravel()
         if proxy.std() > 0 and extrinsic.std() > 0:
             self.logger.record("train/proxy_extrinsic_adv_corr", float(np.corrcoef(proxy, extrinsic)[0, 1]))
+        if extrinsic.std() > 0:  # what the actors' advantage adds to MAPPO's, in units of MAPPO's: the share that acts
+            added = (proxy.astype(np.float64) - extrinsic).std()
+            self.logger.record("train/intrinsic_advantage_share", float(added / extrinsic.std(dtype=np.float64)))
         if self.fixed_intrinsic_reward is not None:  # a constant r_in takes no meta step: no snapshots for one
             keep: int | None = 0
         else:
