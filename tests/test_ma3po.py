@@ -656,6 +656,30 @@ def test_logged_keys_and_joint_timestep_counting():
     assert logged["train/intrinsic_advantage_share"] == pytest.approx(added, rel=1e-9) and added > 0
 
 
+@pytest.mark.parametrize("coef", [0.05, 0.3])
+def test_an_advantage_relative_lambda_is_the_intrinsic_share_of_the_actors_advantage(coef):
+    """``intrinsic_scale="advantage_std"``: ``w`` is set per rollout so that std(Â^proxy − Â) = λ·std(Â); with
+    the reward-relative λ the same η gives another share."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    shares = {}
+    for scale in ("advantage_std", "reward_std"):
+        model = MA3PO("MlpPolicy", env, n_steps=25, batch_size=50, n_epochs=1, seed=0, device="cpu",
+                      intrinsic_coef=coef, intrinsic_scale=scale)  # fmt: skip
+        model.learn(100)
+        shares[scale] = model.logger.name_to_value["train/intrinsic_advantage_share"]
+        buffer = model.rollout_buffer
+        added = (buffer.proxy_advantages.astype(np.float64) - buffer.advantages).std()
+        assert added / buffer.advantages.std(dtype=np.float64) == pytest.approx(shares[scale], rel=1e-9)
+    assert shares["advantage_std"] == pytest.approx(coef, rel=1e-5)
+    assert abs(shares["reward_std"] - coef) > 0.5 * coef
+
+
+def test_an_advantage_relative_lambda_needs_the_centralised_proxy_critic():
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    with pytest.raises(ValueError, match="intrinsic_scale='advantage_std' needs proxy_critic='centralized', got 'local'"):
+        MA3PO("MlpPolicy", env, intrinsic_scale="advantage_std", proxy_critic="local")
+
+
 def test_the_advantage_share_is_zero_without_the_intrinsic_reward():
     """``train/intrinsic_advantage_share``: with λ = 0 the actors' advantage is MAPPO's, so what it adds is 0."""
     env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)

@@ -36,7 +36,7 @@ from sb3_ma3po.mappo.mappo import MAPPO, clipped_surrogate, value_loss
 from sb3_ma3po.mappo.policies import MAPPOPolicy
 
 SelfMA3PO = TypeVar("SelfMA3PO", bound="MA3PO")
-INTRINSIC_SCALES = ("reward_std", "none")
+INTRINSIC_SCALES = ("reward_std", "advantage_std", "none")
 PROXY_VALUE_ROWS = 1 << 16  # agent samples per forward when the proxy values of a rollout are computed
 
 
@@ -63,7 +63,10 @@ class MA3PO(MAPPO):
         ``intrinsic_scale="reward_std"`` it is relative, ``w = λ · std(r)`` (running std of the team reward), so
         ``λ`` says how large the intrinsic reward may be against the task's own (default 0.1)
     :param intrinsic_lr: β, learning rate of ``η`` (float or schedule; 1e-3, the thesis')
-    :param intrinsic_scale: ``"reward_std"`` (default, ``λ`` relative) or ``"none"`` (``w = λ``, the thesis' reading)
+    :param intrinsic_scale: ``"reward_std"`` (default, ``λ`` relative to the team reward), ``"advantage_std"`` (``λ``
+        relative to MAPPO's advantage: ``w = λ · std(Â) / std(Â^in)`` over each rollout, so ``λ`` is the intrinsic
+        reward's share of the actors' advantage, ``train/intrinsic_advantage_share``; the centralised proxy critic
+        only) or ``"none"`` (``w = λ``, the thesis' reading)
     :param proxy_critic: ``"centralized"`` (default: ``V + w·U`` on the agent-specific state, so ``λ = 0`` is MAPPO) or
         ``"local"`` (the thesis' ``V^proxy(z^a)``), see :class:`~sb3_ma3po.ma3po.policies.MA3POPolicy`
     :param meta_gradient: the estimator of ``∂J^PPO/∂r_in`` (``docs/algorithm.md``, §Estimators): ``"linear"`` (the
@@ -150,6 +153,11 @@ class MA3PO(MAPPO):
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}.")
+        if self.intrinsic_scale == "advantage_std" and self.proxy_critic != "centralized":
+            raise ValueError(
+                f"intrinsic_scale='advantage_std' needs proxy_critic='centralized', got {self.proxy_critic!r}: the local "
+                "proxy critic's advantage does not split into MAPPO's and an intrinsic one."
+            )
         self.meta_unroll_steps = check_positive_integer("meta_unroll_steps", self.meta_unroll_steps)
         self.intrinsic_coef = check_number("intrinsic_coef (lambda)", self.intrinsic_coef, 0)
         self.intrinsic_lr = check_number("intrinsic_lr", self.intrinsic_lr, 0, open_low=True, schedule=True)
@@ -223,10 +231,18 @@ class MA3PO(MAPPO):
     # --- training: the hooks of MAPPO's train() -----------------------------------------------------
     def intrinsic_weight(self) -> float:
         """``w``, the intrinsic reward's weight in the proxy reward: ``λ``, times the team reward's running std if
-        ``λ`` is relative."""
+        ``λ`` is relative to it (for ``intrinsic_scale="advantage_std"`` see :meth:`_advantage_relative_weight`)."""
         if self.intrinsic_scale == "none":
             return float(self.intrinsic_coef)
         return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
+
+    def _advantage_relative_weight(self, buffer: MA3PORolloutBuffer, intrinsic_rewards: np.ndarray) -> float:
+        """``w = λ · std(Â) / std(Â^in)`` of this rollout, the weight that makes the intrinsic part of the actors'
+        advantage ``λ`` times MAPPO's (0 if ``Â^in`` does not vary). The meta step takes ``w`` as a constant, as it
+        takes the team reward's running std."""
+        buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, 1.0)  # Â^proxy = Â + Â^in
+        spread = (buffer.proxy_advantages.astype(np.float64) - buffer.advantages).std()
+        return float(self.intrinsic_coef * buffer.advantages.std(dtype=np.float64) / spread) if spread > 0 else 0.0
 
     def intrinsic_offset(self) -> float:
         """``c``, the constant added to every learned ``r_in``: the learned offset if ``intrinsic_offset_lr`` is set,
@@ -264,6 +280,8 @@ class MA3PO(MAPPO):
             intrinsic_rewards = intrinsic_rewards + np.float32(offset)
         if policy.intrinsic_offset is not None:
             self.logger.record("train/intrinsic_offset", offset)
+        if self.intrinsic_scale == "advantage_std":
+            weight = self._advantage_relative_weight(buffer, intrinsic_rewards)
         buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", output_mean)
