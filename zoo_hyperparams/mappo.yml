@@ -53,8 +53,10 @@ MaMuJoCo-Ant-4x2:
                                   # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
                                   # step_bonus 0.03 (reward shaping, not set): 1792 vs 1898, level (3 seeds)
+                                  # gamma stays 0.99 here: 0.995 gave 1672 vs 1898 (3 seeds, lower on each)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
-                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
+                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
+                                  # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
