@@ -1,7 +1,7 @@
 # IPPO baseline: SB3's PPO shared by all agents of a make_ma_vec_env env (independent learners with one policy
 # and one decentralised critic, no global state): `python -m sb3_ma3po.zoo train --algo ppo`.
 # Not in the thesis: every value copies zoo_hyperparams/mappo.yml, so IPPO vs MAPPO isolates the centralised
-# critic, but Walker2d's learning_rate and gamma and predator-prey's learning_rate (commented there).
+# critic, but predator-prey's learning_rate (commented there).
 # n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's meaning, agent
 # rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
 
@@ -51,10 +51,12 @@ MaMuJoCo-Ant-4x2:
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco                   # 2 agents
   n_timesteps: !!float 1e6        # thesis budget
-                                  # learning_rate 3e-4 (from Humanoid): 3 seeds at 1M, 1375 (1427, 1454, 1244) vs
-                                  # 645 (613-704) with 1e-3, both at gamma 0.99
-                                  # gamma stays 0.99: MAPPO's and MA3PO's Walker2d gamma 0.995 (with 1e-3) was not
-                                  # measured on IPPO
+  learning_rate: !!float 1e-3     # as MAPPO's and MA3PO's (thesis alpha), with gamma 0.995 below
+  gamma: 0.995                    # as MAPPO's and MA3PO's: 3 seeds at 1M, 3015 (3137, 3207, 2701) vs 1375 (1427,
+                                  # 1454, 1244) with 3e-4 and gamma 0.99, the values before (p = 0.004); at gamma
+                                  # 0.99, 1e-3 gave 645 (613-704). MAPPO at the same values: 3184 (docs/results/README.md,
+                                  # "What was tried" item 18). Before this, IPPO's Walker2d ran with 3e-4 and 0.99: add
+                                  # -params learning_rate:0.0003 gamma:0.99 to rerun the older IPPO Walker2d results
 
 MaMuJoCo-Hopper-3x1:
   <<: *mamujoco
