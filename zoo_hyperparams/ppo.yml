@@ -1,14 +1,17 @@
 # IPPO baseline: SB3's PPO shared by all agents of a make_ma_vec_env env (independent learners with one policy
 # and one decentralised critic, no global state): `python -m sb3_ma3po.zoo train --algo ppo`.
 # Not in the thesis: every value copies zoo_hyperparams/mappo.yml, so IPPO vs MAPPO isolates the centralised
-# critic, but predator-prey's learning_rate (commented there).
+# critic.
 # n_timesteps counts joint env steps (the zoo's `ppo` is sb3_ma3po.IPPO); batch_size keeps PPO's meaning, agent
 # rows, so it is MAPPO's batch_size times n_agents: the same agent samples per gradient step.
 
 PredatorPrey-3a:
   policy: 'MlpPolicy'
   n_timesteps: !!float 2e6        # thesis budget
-  learning_rate: !!float 1e-2     # thesis alpha; MAPPO's and MA3PO's 1e-3 on predator-prey was not measured on IPPO
+  learning_rate: !!float 1e-3     # as MAPPO's and MA3PO's: 5 seeds at 300k, 6.38 (4.7, 4.1, 8.4, 6.0, 8.7) vs 2.02
+                                  # (1.5-2.6) with the thesis' 1e-2, the value before (p = 0.009); MAPPO 4.88 at 1e-3
+                                  # (docs/results/README.md, Predator-prey). Before this, IPPO's predator-prey ran with
+                                  # 1e-2: add -params learning_rate:0.01 to rerun the older IPPO predator-prey results
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
   n_envs: 8
   n_steps: 256
