@@ -17,8 +17,6 @@ parameter moved (0: the model was measured, not trained).
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 from pathlib import Path
 
@@ -28,7 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_ma3po.experiments.plots import run_folders
-from sb3_ma3po.experiments.runner import RunSpec, _manager, read_checkpoint
+from sb3_ma3po.experiments.runner import load_finished_run
 from sb3_ma3po.ma3po import MA3PO
 
 KEYS = ("intrinsic_reward_share", "intrinsic_advantage_share", "proxy_extrinsic_adv_corr")
@@ -57,22 +55,16 @@ class _Logged(BaseCallback):
 
 def measure(folder: Path, rollouts: int) -> dict[str, float]:
     """The mean over ``rollouts`` frozen iterations of :data:`KEYS` for the run in ``folder``."""
-    config = json.loads((folder / "config.json").read_text())
-    checkpoint = read_checkpoint(folder)
-    if checkpoint is None:
-        raise ValueError(f"{folder}: no checkpoint (a raw results folder is needed, not its data/ copy)")
-    spec = RunSpec(**{key: config[key] for key in RunSpec.__dataclass_fields__ if key in config})
-    with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints the hyperparameters it reads
-        manager, _, _ = _manager(spec, folder)
-    env = manager.create_envs(manager.n_envs, no_log=True)
-    if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
-        env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
+    model, env, manager, _ = load_finished_run(folder)
+    if not isinstance(model, MA3PO):
+        raise ValueError(f"{folder}: not an MA3PO run")
+    if isinstance(env, VecNormalize):
         env.training = False  # the observation and return statistics stay those of the end of training
-    model = MA3PO.load(checkpoint.model, env=env, device="cpu")
     model.lr_schedule = model.intrinsic_lr_schedule = lambda _: 0.0  # Adam with lr 0 moves nothing
     before = [p.detach().clone() for p in model.policy.parameters()]
     logged = _Logged()
-    model.learn(rollouts * model.n_steps * manager.n_envs, callback=logged, log_interval=None)  # joint steps: copies
+    joint_steps = rollouts * model.n_steps * manager.n_envs  # manager.n_envs: the env copies, not the agent rows
+    model.learn(joint_steps, callback=logged, log_interval=None)  # type: ignore[arg-type]  # None: no dumps (SB3 types int)
     logged.read()  # the last iteration's
     env.close()
     moved = max(float((p.detach() - old).abs().max()) for p, old in zip(model.policy.parameters(), before))

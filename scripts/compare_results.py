@@ -34,6 +34,7 @@ import numpy as np
 from sb3_ma3po.experiments.plots import (
     COMPARISON_KEYS,
     LABELS,
+    NoRunsError,
     _figure,
     compare,
     eval_scores,
@@ -46,28 +47,13 @@ from sb3_ma3po.experiments.plots import (
 )
 
 
-class MissingAlgorithm(ValueError):
-    """A ``FOLDER:ALGO`` whose folder has no runs of ``ALGO``."""
-
-
-def _runs_of(folder: str, algo: str | None) -> dict[tuple[str, str], list[dict]]:
-    """:func:`load_results` of ``folder``, only ``algo``'s runs if it is given (:class:`MissingAlgorithm` if it has none)."""
-    runs = load_results(folder)
-    if algo is None:
-        return runs
-    found = sorted({key[1] for key in runs})
-    if algo not in found:
-        raise MissingAlgorithm(f"--results {folder}:{algo}: no runs of algorithm {algo!r} in {folder} (it has {found})")
-    return {key: value for key, value in runs.items() if key[1] == algo}
-
-
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
     """One row per (env, algorithm) of the first folder and per other folder that has it too (with
     ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them). A folder given as ``FOLDER:ALGO``
     (:func:`parse_results_spec`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
     specs = [parse_results_spec(spec) for spec in folders]
-    loaded = [_runs_of(folder, algo) for folder, algo in specs]
+    loaded = [load_results(spec) for spec in folders]  # a FOLDER:ALGO without ALGO's runs: NoRunsError
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
@@ -167,8 +153,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
             parser.error(f"--results {spec}: not a folder")
     try:
         rows = compare_folders(args.results, labels, args.out, args.common_seeds)
-    except MissingAlgorithm as error:
-        parser.error(str(error))
+    except NoRunsError as error:
+        parser.error(f"--results: {error}")
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")
     if args.out:

@@ -82,12 +82,13 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
     found_in: dict[tuple[str, str, int], Path] = {}
     for spec in specs:
         results_folder, pinned = parse_results_spec(spec)
-        n_found = 0
+        n_found, algos_in_folder = 0, set()
         for folder in run_folders(results_folder, pattern):
             config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
             if not (config_path.is_file() and episodes_path.is_file()):
                 continue
             config = json.loads(config_path.read_text())
+            algos_in_folder.add(config["algo"])
             if pinned is not None and config["algo"] != pinned:
                 continue
             episodes = _read_csv(episodes_path)
@@ -120,7 +121,9 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
                 }
             )
         if pinned is not None and n_found == 0:
-            raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder}")
+            raise NoRunsError(
+                f"no runs of algorithm {pinned!r} with episodes in {results_folder} (it has {sorted(algos_in_folder)})"
+            )
     for algo_runs in runs.values():
         algo_runs.sort(key=lambda run: run["seed"])
     return dict(runs)

@@ -628,10 +628,22 @@ def evaluate_run(folder: str | Path, n_episodes: int = 10) -> dict[str, Any]:
     The final checkpoint (written when training finished) is the model ``done.json`` reports on; the run's
     ``config.json`` gives the env, hyperparameters and seed, so the eval envs are the ones training made.
     """
-    from stable_baselines3.common.vec_env import VecNormalize
-
     if n_episodes <= 0:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    folder = Path(folder)
+    model, env, manager, done = load_finished_run(folder)
+    done.update(final_evaluation(model, manager, n_episodes))
+    env.close()
+    _write_json(folder / "done.json", done)
+    return done
+
+
+def load_finished_run(folder: str | Path) -> tuple[Any, Any, Any, dict[str, Any]]:
+    """A finished run's final model and the training envs it is loaded on, those the run's ``config.json`` makes
+    (the env, the hyperparameters and the seed) with its VecNormalize statistics; then the zoo's experiment manager
+    and ``done.json``. A ``ValueError`` if ``folder`` is not a finished run with the checkpoint of that final model."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
     folder = Path(folder)
     done = _read_json(folder / "done.json")
     config = _read_json(folder / "config.json")
@@ -647,11 +659,7 @@ def evaluate_run(folder: str | Path, n_episodes: int = 10) -> dict[str, Any]:
     env = manager.create_envs(manager.n_envs, no_log=True)
     if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
         env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
-    model = get_algorithm(spec.algo).cls.load(checkpoint.model, env=env, device="cpu")
-    done.update(final_evaluation(model, manager, n_episodes))
-    env.close()
-    _write_json(folder / "done.json", done)
-    return done
+    return get_algorithm(spec.algo).cls.load(checkpoint.model, env=env, device="cpu"), env, manager, done
 
 
 def _host() -> dict[str, Any]:

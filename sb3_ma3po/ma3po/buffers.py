@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -70,14 +71,19 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
         self.last_proxy_values = last_values["proxy_value"].cpu().numpy().astype(np.float32)
         super().compute_returns_and_advantage(last_values, dones)
 
-    def compute_proxy_returns_and_advantage(self, intrinsic_rewards: np.ndarray, intrinsic_weight: float) -> None:
+    def compute_proxy_returns_and_advantage(
+        self, intrinsic_rewards: np.ndarray, intrinsic_weight: float | Callable[[np.ndarray], float]
+    ) -> None:
         """The proxy advantage (eq. 3.2-4.3) and the proxy critic's regression targets.
 
         :param intrinsic_rewards: ``(buffer_size, n_envs, n_agents)`` ``r_in = η(z, u)`` of the stored samples
-        :param intrinsic_weight: ``w``, the intrinsic reward's weight in the proxy reward
+        :param intrinsic_weight: ``w``, the intrinsic reward's weight in the proxy reward, or (the centralised proxy
+            critic) a function of the intrinsic advantage ``Â^in`` that gives it; ``w`` is kept as
+            :attr:`intrinsic_weight`
         """
         self.intrinsic_rewards = intrinsic_rewards.astype(np.float32)
-        w = self.intrinsic_weight = float(intrinsic_weight)
+        if callable(intrinsic_weight) and self.proxy_critic != "centralized":
+            raise ValueError("A weight that depends on the intrinsic advantage needs the centralised proxy critic.")
         nnt, zeros, last_zeros = (
             self.next_non_terminal(),
             np.zeros_like(self.proxy_values),
@@ -91,17 +97,20 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
             base = generalized_advantages(
                 self.proxy_bootstrap, self.proxy_values, nnt, self.last_proxy_values, self.gamma, self.gae_lambda
             )
+            w = float(intrinsic_weight(base + intrinsic) if callable(intrinsic_weight) else intrinsic_weight)
             self.proxy_base_advantages = self.advantages + w * base
             self.proxy_base_returns = base + self.proxy_values
             self.proxy_returns = self.proxy_base_returns + intrinsic
         else:
             # Â^proxy = GAE(r + w r_in; V^proxy) = GAE(r; V^proxy) + w L(r_in); V^proxy regresses onto Â^proxy + V^proxy
+            w = float(intrinsic_weight)  # type: ignore[arg-type]  # a float: checked above
             rewards = self.rewards[..., None] + self.proxy_bootstrap
             base = generalized_advantages(rewards, self.proxy_values, nnt, self.last_proxy_values, self.gamma, self.gae_lambda)
             self.proxy_base_advantages = base
             self.proxy_base_returns = base + self.proxy_values
             self.proxy_returns = self.proxy_base_returns + w * intrinsic
         self.proxy_advantages = self.proxy_base_advantages + w * intrinsic
+        self.intrinsic_weight = w
         self._flat = None
 
     @property

@@ -236,13 +236,13 @@ class MA3PO(MAPPO):
             return float(self.intrinsic_coef)
         return float(self.intrinsic_coef * th.sqrt(self.policy.reward_stats.var).item())
 
-    def _advantage_relative_weight(self, buffer: MA3PORolloutBuffer, intrinsic_rewards: np.ndarray) -> float:
-        """``w = λ · std(Â) / std(Â^in)`` of this rollout, the weight that makes the intrinsic part of the actors'
-        advantage ``λ`` times MAPPO's (0 if ``Â^in`` does not vary). The meta step takes ``w`` as a constant, as it
-        takes the team reward's running std."""
-        buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, 1.0)  # Â^proxy = Â + Â^in
-        spread = (buffer.proxy_advantages.astype(np.float64) - buffer.advantages).std()
-        return float(self.intrinsic_coef * buffer.advantages.std(dtype=np.float64) / spread) if spread > 0 else 0.0
+    def _advantage_relative_weight(self, intrinsic_advantages: np.ndarray) -> float:
+        """``w = λ · std(Â) / std(Â^in)`` of this rollout (``Â^in``: ``intrinsic_advantages``), the weight that makes
+        the intrinsic part of the actors' advantage ``λ`` times MAPPO's (0 if ``Â^in`` does not vary). The meta step
+        takes ``w`` as a constant, as it takes the team reward's running std."""
+        spread = intrinsic_advantages.std(dtype=np.float64)
+        extrinsic_spread = self.rollout_buffer.advantages.std(dtype=np.float64)
+        return float(self.intrinsic_coef * extrinsic_spread / spread) if spread > 0 else 0.0
 
     def intrinsic_offset(self) -> float:
         """``c``, the constant added to every learned ``r_in``: the learned offset if ``intrinsic_offset_lr`` is set,
@@ -267,7 +267,6 @@ class MA3PO(MAPPO):
         if self.meta_samples == "fresh":
             self._meta_step()
         policy.reward_stats.update(th.as_tensor(buffer.rewards, device=self.device))
-        weight = self.intrinsic_weight()
         with th.no_grad():
             observations = th.as_tensor(buffer.observations, device=self.device)
             actions = th.as_tensor(buffer.actions, device=self.device)
@@ -280,9 +279,11 @@ class MA3PO(MAPPO):
             intrinsic_rewards = intrinsic_rewards + np.float32(offset)
         if policy.intrinsic_offset is not None:
             self.logger.record("train/intrinsic_offset", offset)
-        if self.intrinsic_scale == "advantage_std":
-            weight = self._advantage_relative_weight(buffer, intrinsic_rewards)
-        buffer.compute_proxy_returns_and_advantage(intrinsic_rewards, weight)
+        relative_to_advantage = self.intrinsic_scale == "advantage_std"
+        buffer.compute_proxy_returns_and_advantage(
+            intrinsic_rewards, self._advantage_relative_weight if relative_to_advantage else self.intrinsic_weight()
+        )
+        weight = buffer.intrinsic_weight
         team_std = float(buffer.rewards.std())
         self.logger.record("train/intrinsic_reward_mean", output_mean)
         intrinsic_std = float(intrinsic_rewards.std(dtype=np.float64))  # exactly 0 for a constant r_in
