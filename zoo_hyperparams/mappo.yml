@@ -54,9 +54,11 @@ MaMuJoCo-Ant-4x2:
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
                                   # step_bonus 0.03 (reward shaping, not set): 1792 vs 1898, level (3 seeds)
                                   # gamma stays 0.99 here: 0.995 gave 1672 vs 1898 (3 seeds, lower on each)
+                                  # 1e-3 with target_kl 0.02: 1383 vs 1898 (3 seeds, p = 0.02)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
-                                  # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004)
+                                  # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate
+                                  # 1e-4 507, net_arch=[64, 64] 1313 (seed 0 screens; the default's seed 0: 1732)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
@@ -90,6 +92,8 @@ MaMuJoCo-Hopper-3x1:
                                   # normalize_state was measured there only with ValueNorm, one seed: 690 vs 993).
                                   # With gamma 0.995, one option each (1M): normalize_value 2512 (5 seeds, eval 3326
                                   # vs 2996), layer_norm 1970, ortho_init=False 2465 (3 seeds) vs 2888: all off
+                                  # net_arch=[64, 64]: 2847 vs 2888 (5 seeds, p = 0.84; eval 3383 vs 2996; 300k
+                                  # 1525 vs 2066): not adopted (docs/results/README.md, "What was tried" item 19)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
