@@ -120,6 +120,7 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
         for r in rows(folder / "iterations.csv"):
             assert float(r["approx_kl"]) >= 0 and 0 <= float(r["clip_fraction"]) <= 1 and float(r["std"]) > 0, r
             assert np.isfinite([float(r[k]) for k in ("entropy_loss", "value_loss", "explained_variance")]).all(), r
+            assert float(r["policy_steps"]) == 2, r  # 1 epoch of 2 minibatches of 50 joint transitions
     done = json.loads((ma3po / "done.json").read_text())  # the final evaluations (10 team episodes each)
     assert done["eval_episodes"] == 10 and np.isfinite(done["eval_return_mean"]) and done["eval_return_std"] >= 0
     assert np.isfinite(done["eval_stochastic_return_mean"]) and done["eval_stochastic_return_std"] >= 0

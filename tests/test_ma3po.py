@@ -1027,15 +1027,18 @@ def test_the_critic_reads_the_state_or_the_agent_specific_state(hopper, critic_i
 def test_target_kl_stops_the_policy_phase_at_the_first_step_past_it(predator_prey):
     """SB3's rule: a minibatch whose approximate KL to the rollout's policy is above 1.5 x target_kl stops the phase
     before its step. The first minibatch's KL is 0 (nothing has moved), the second's is not: with a tiny target_kl
-    every iteration makes one optimizer step, without it n_epochs x minibatches (4 x 2)."""
-    steps = {}
+    every iteration makes one optimizer step, without it n_epochs x minibatches (4 x 2). ``train/policy_steps`` is
+    the last iteration's count (recorded, not yet dumped)."""
+    steps, logged = {}, {}
     for target_kl in (None, 1e-12):
         model = MAPPO(
             "MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=4, target_kl=target_kl, seed=0, device="cpu"
         )
         model.learn(64)  # 2 iterations of 16 steps x 2 copies: 32 joint transitions, 2 minibatches
         steps[target_kl] = {int(state["step"]) for state in model.policy.optimizer.state.values()}
+        logged[target_kl] = model.logger.name_to_value["train/policy_steps"]
     assert steps == {None: {2 * 4 * 2}, 1e-12: {2}}
+    assert logged == {None: 4 * 2, 1e-12: 1}
 
 
 def test_value_normalisation_tracks_every_rollouts_returns(predator_prey):

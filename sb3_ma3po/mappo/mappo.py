@@ -452,6 +452,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
 
         losses: list[th.Tensor] = []  # per minibatch: policy, value and entropy losses, clip fraction (no syncs)
         approx_kl_divs: list[th.Tensor] = []
+        policy_steps = 0  # optimizer steps taken: n_epochs x minibatches, fewer when target_kl stops the phase
         continue_training = True
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
@@ -480,6 +481,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
                 grad_norms = clip_grad_norms_(policy.clip_groups, self.max_grad_norm)
                 self._before_optimizer_step(indices, grad_norms)
                 policy.optimizer.step()
+                policy_steps += 1
             self._n_updates += 1
             if not continue_training:
                 break
@@ -496,6 +498,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.logger.record("train/explained_variance", explained_variance(buffer.values.ravel(), buffer.returns.ravel()))
         self.logger.record("train/std", th.exp(policy.actor.log_std).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/policy_steps", policy_steps)
         self.logger.record("train/clip_range", clip_range)
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
