@@ -94,6 +94,7 @@ MaMuJoCo-Hopper-3x1:
                                   # vs 2996), layer_norm 1970, ortho_init=False 2465 (3 seeds) vs 2888: all off
                                   # net_arch=[64, 64]: 2847 vs 2888 (5 seeds, p = 0.84; eval 3383 vs 2996; 300k
                                   # 1525 vs 2066): not adopted (docs/results/README.md, "What was tried" item 19)
+                                  # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
