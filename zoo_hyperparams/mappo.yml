@@ -55,6 +55,7 @@ MaMuJoCo-Ant-4x2:
                                   # step_bonus 0.03 (reward shaping, not set): 1792 vs 1898, level (3 seeds)
                                   # gamma stays 0.99 here: 0.995 gave 1672 vs 1898 (3 seeds, lower on each)
                                   # 1e-3 with target_kl 0.02: 1383 vs 1898 (3 seeds, p = 0.02)
+                                  # n_epochs 5: 1198, normalize_value: 1404 (seed 0 screens; the default's seed 0: 1732)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
                                   # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate
