@@ -117,7 +117,9 @@ def test_runner_writes_results_skips_finished_runs_resumes_interrupted_ones_and_
     assert "meta_coef_mean" in logged and "intrinsic_offset" not in logged  # ∂J/∂c, a fixed offset
     assert panels == pytest.approx(len(logged))  # one panel per quantity the run logged, none of NaN only
     for folder in (ma3po, mappo):  # the PPO family's train/ values of every iteration
+        alpha = float(json.loads((folder / "config.json").read_text())["hyperparams"]["learning_rate"])
         for r in rows(folder / "iterations.csv"):
+            assert float(r["learning_rate"]) == pytest.approx(alpha), r  # the YAML's constant α (no lr_target_kl)
             assert float(r["approx_kl"]) >= 0 and 0 <= float(r["clip_fraction"]) <= 1 and float(r["std"]) > 0, r
             assert np.isfinite([float(r[k]) for k in ("entropy_loss", "value_loss", "explained_variance")]).all(), r
             assert float(r["policy_steps"]) == 2, r  # 1 epoch of 2 minibatches of 50 joint transitions

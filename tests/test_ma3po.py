@@ -1041,6 +1041,53 @@ def test_target_kl_stops_the_policy_phase_at_the_first_step_past_it(predator_pre
     assert logged == {None: 4 * 2, 1e-12: 1}
 
 
+def record_step_sizes(model) -> list[float]:
+    """The α of each of ``model``'s MA3PO phase records from now on (``_phase_record`` wrapped, its records kept)."""
+    step_sizes, make = [], model._phase_record
+
+    def phase_record(recorder):
+        record = make(recorder)
+        step_sizes.append(record.step_size)
+        return record
+
+    model._phase_record = phase_record
+    return step_sizes
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_lr_target_kl_moves_the_step_size_by_the_phase_kl_within_its_range(cls, predator_prey, tmp_path):
+    """``lr_target_kl``: after a phase whose KL is above 2x the target, α is divided by 1.5; below half, multiplied
+    by 1.5; within 1/100 and 10 times learning_rate. The α logged and set on the optimizer at each phase follows it,
+    MA3PO's phase record (what its meta-gradient replays) has the α the phase used, and the factor is saved."""
+    lrs, records = {}, {}
+    for target in (None, 1e6, 1e-12):  # no adaptation; every KL below half; every KL above twice
+        model = cls("MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=2, learning_rate=1e-3,
+                    lr_target_kl=target, seed=0, device="cpu")  # fmt: skip
+        logs = capture_logs(model)
+        if cls is MA3PO:  # the α of every phase record the meta step replays
+            records[target] = record_step_sizes(model)
+        model.learn(16 * 2 * 8)  # 8 iterations of 16 steps x 2 copies
+        # every phase's α: those dumped, and the last phase's (recorded, not yet dumped)
+        lrs[target] = [*logs.values["train/learning_rate"], model.logger.name_to_value["train/learning_rate"]]
+        assert {group["lr"] for group in model.policy.optimizer.param_groups} == {lrs[target][-1]}
+    assert lrs[None] == pytest.approx([1e-3] * 8)
+    assert lrs[1e6] == pytest.approx([1e-3 * min(1.5**k, 10) for k in range(8)])  # capped at 10x from the 6th on
+    assert lrs[1e-12] == pytest.approx([1e-3 * max(1.5**-k, 0.01) for k in range(8)])
+    if cls is MA3PO:
+        for target, step_sizes in records.items():
+            assert step_sizes == pytest.approx(lrs[target])
+    model.save(tmp_path / "m.zip")  # the factor goes on from where it was: 1e-3 / 1.5^8, then / 1.5 again
+    loaded = cls.load(tmp_path / "m.zip", env=predator_prey, device="cpu")
+    logs = capture_logs(loaded)
+    loaded.learn(16 * 2, reset_num_timesteps=False)
+    assert loaded.logger.name_to_value["train/learning_rate"] == pytest.approx(1e-3 * 1.5**-8)
+
+
+def test_lr_target_kl_must_be_positive(predator_prey):
+    with pytest.raises(ValueError, match="lr_target_kl"):
+        MAPPO("MlpPolicy", predator_prey, lr_target_kl=0.0, device="cpu")
+
+
 def test_value_normalisation_tracks_every_rollouts_returns(predator_prey):
     """``normalize_value`` (ValueNorm): the running statistics are those of every rollout's returns so far, and the
     critic's values are the network's output mapped back into reward units by them."""

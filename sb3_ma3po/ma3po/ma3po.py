@@ -361,7 +361,7 @@ class MA3PO(MAPPO):
             decay=self.gamma * self.gae_lambda,
             intrinsic_weight=buffer.intrinsic_weight,
             proxy_returns_weight=buffer.proxy_returns_weight,
-            step_size=self.lr_schedule(self._current_progress_remaining),
+            step_size=self._policy_learning_rate(),
             n_steps=len(recorder.batch_indices),
             clip_factor=float(np.mean(recorder.clip_factors)) if recorder.clip_factors else 1.0,
             preconditioner=preconditioner,

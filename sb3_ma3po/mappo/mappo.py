@@ -12,7 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, explained_variance
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
@@ -32,6 +32,7 @@ from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma3po.mappo.policies import MAPPOPolicy, MlpPolicy
 
 SelfMAPPO = TypeVar("SelfMAPPO", bound="MAPPO")
+LR_FACTOR_RANGE = (0.01, 10.0)  # how far lr_target_kl may move α from learning_rate's value
 
 
 def clipped_surrogate(log_prob: th.Tensor, old_log_prob: th.Tensor, advantages: th.Tensor, clip_range: float) -> th.Tensor:
@@ -83,6 +84,11 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         (:class:`~sb3_ma3po.mappo.buffers.MAPPORolloutBuffer`; MA3PO's :class:`~sb3_ma3po.ma3po.buffers.MA3PORolloutBuffer`)
     :param rollout_buffer_kwargs: its extra keyword arguments
     :param target_kl: early stopping of the policy phase at this approximate KL
+    :param lr_target_kl: a KL-adaptive step size (``None``, the default: the learning rate is ``learning_rate``'s
+        value). After each policy phase α is divided by 1.5 when the phase's approximate KL (``train/approx_kl``)
+        passed twice this value and multiplied by 1.5 when it stayed below half of it (the rule of PPO's adaptive
+        KL penalty, Schulman et al. 2017, and of rsl_rl's ``schedule="adaptive"``), within 1/100 and 10 times
+        ``learning_rate``'s value (a schedule's, if it is one); ``train/learning_rate`` logs the α in use
     :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` (team returns)
     :param tensorboard_log: tensorboard log folder
     :param policy_kwargs: extra arguments of the policy (see :class:`~sb3_ma3po.mappo.policies.MAPPOPolicy`)
@@ -127,6 +133,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         rollout_buffer_class: type[MAPPORolloutBuffer] | None = None,
         rollout_buffer_kwargs: dict[str, Any] | None = None,
         target_kl: float | None = None,
+        lr_target_kl: float | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -170,6 +177,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.clip_range_vf = clip_range_vf
         self.normalize_advantage = normalize_advantage
         self.target_kl = target_kl
+        self.lr_target_kl = lr_target_kl
+        self._lr_factor = 1.0  # α's factor on learning_rate's value: lr_target_kl moves it (saved with the model)
         self.share_parameters = share_parameters
         self.step_bonus = step_bonus
         self._set_team(ma_env)
@@ -198,6 +207,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.vf_coef = check_number("vf_coef", self.vf_coef, 0)
         self.max_grad_norm = check_number("max_grad_norm", self.max_grad_norm, 0, open_low=True, finite=False)
         self.target_kl = check_number("target_kl", self.target_kl, 0, open_low=True, none=True)
+        self.lr_target_kl = check_number("lr_target_kl", self.lr_target_kl, 0, open_low=True, none=True)
         self.normalize_advantage = check_bool("normalize_advantage", self.normalize_advantage)
         self.step_bonus = check_number("step_bonus", self.step_bonus)
         default_buffer = self.default_rollout_buffer_class
@@ -387,6 +397,27 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         return True
 
     # --- training ---------------------------------------------------------------------------------
+    def _policy_learning_rate(self) -> float:
+        """α of this policy phase: ``learning_rate``'s value times the factor ``lr_target_kl`` adapts (1 without it)."""
+        return self.lr_schedule(self._current_progress_remaining) * self._lr_factor
+
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        """SB3's, with the adaptive factor: every group of the optimizer(s) gets :meth:`_policy_learning_rate`."""
+        learning_rate = self._policy_learning_rate()
+        self.logger.record("train/learning_rate", learning_rate)
+        for optimizer in optimizers if isinstance(optimizers, list) else [optimizers]:
+            update_learning_rate(optimizer, learning_rate)
+
+    def _adapt_learning_rate(self, approx_kl: float) -> None:
+        """``lr_target_kl``'s rule, after a phase whose approximate KL was ``approx_kl``: the next phase's α."""
+        if self.lr_target_kl is None or not np.isfinite(approx_kl):
+            return
+        if approx_kl > 2.0 * self.lr_target_kl:
+            self._lr_factor /= 1.5
+        elif approx_kl < 0.5 * self.lr_target_kl:
+            self._lr_factor *= 1.5
+        self._lr_factor = float(np.clip(self._lr_factor, LR_FACTOR_RANGE[0], LR_FACTOR_RANGE[1]))
+
     def _before_policy_phase(self) -> None:
         """Hook: runs at the start of :meth:`train`, before the PPO epochs (MA3PO: intrinsic rewards, proxy GAE)."""
 
@@ -487,12 +518,14 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
                 break
 
         self._after_policy_phase()
+        approx_kl = th.stack(approx_kl_divs).mean().item() if approx_kl_divs else float("nan")
+        self._adapt_learning_rate(approx_kl)
 
         pg_loss, critic_loss_mean, entropy_loss_mean, clip_fraction_mean = th.stack(losses).mean(0).tolist()
         self.logger.record("train/entropy_loss", entropy_loss_mean)
         self.logger.record("train/policy_gradient_loss", pg_loss)
         self.logger.record("train/value_loss", critic_loss_mean)
-        self.logger.record("train/approx_kl", th.stack(approx_kl_divs).mean().item() if approx_kl_divs else float("nan"))
+        self.logger.record("train/approx_kl", approx_kl)
         self.logger.record("train/clip_fraction", clip_fraction_mean)
         self.logger.record("train/loss", loss.item())
         self.logger.record("train/explained_variance", explained_variance(buffer.values.ravel(), buffer.returns.ravel()))
