@@ -686,3 +686,22 @@ def test_compare_results_compares_one_algorithm_with_another_across_folders(tmp_
         with pytest.raises(SystemExit):
             compare_results.main(argv)
         assert message in capsys.readouterr().err
+
+
+def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
+    """``scripts/kl_spikes.py`` on a committed grid (HARL's setting at γ = 0.995, MAPPO, 3 seeds): seed 2's collapse
+    from ≈ 3500 to ≈ 50 follows one phase of KL ≈ 1.1, a hundred times its median; the largest fall of each run is
+    that of its best-so-far return, here seed 2's."""
+    data = ROOT / "docs" / "results" / "hopper-harl-2m-gamma0.995" / "data"
+    found = script("kl_spikes").main(["--results", f"{data}:mappo"])
+    assert len(found) == 3
+    row = found[str(data / "mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed2")]
+    (broke,) = [spike for spike in row["spikes"] if spike["kl"] > 1.0]
+    assert broke["kl"] > 100 * row["median_kl"] and broke["ret"] > 3000 and broke["ret_after"] < 100
+    assert row["fall"]["from_ret"] > 3500 and row["fall"]["to_ret"] < 100
+    assert row["fall"]["from_steps"] < broke["joint_steps"] < row["fall"]["to_steps"]
+    assert all(spike["kl"] > 10 * r["median_kl"] for r in found.values() for spike in r["spikes"])
+    for argv, message in ((["--factor", "1"], "--factor must be > 1"), (["--after", "-1"], "--after must be >= 0")):
+        with pytest.raises(SystemExit):
+            script("kl_spikes").main(["--results", str(data), *argv])
+        assert message in capsys.readouterr().err
