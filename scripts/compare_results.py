@@ -22,6 +22,14 @@ another)::
 
     python scripts/compare_results.py --results docs/results/hopper-delayed-1m-10seeds/data:mappo \
         docs/results/hopper-delayed-1m-learned-offset/data:ma3po --labels MAPPO "learned offset"
+
+One configuration can come from several folders joined by ``+`` (each ``FOLDER`` or ``FOLDER:ALGO``; a run found
+in two of them is an error): the seeds of one setting that ran as two grids. It is matched by env alone if every
+part is pinned to the same algorithm, else by env and algorithm::
+
+    R=docs/results/hopper-delayed-1m
+    python scripts/compare_results.py --results $R-beta1e-2/data:ma3po+$R-10seeds/data:ma3po $R-bonus/data \
+        --labels "learned eta" "constant r_in 0.7"
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import numpy as np
 from sb3_ma3po.experiments.plots import (
     COMPARISON_KEYS,
     LABELS,
+    DuplicateRunError,
     NoRunsError,
     _figure,
     compare,
@@ -47,13 +56,27 @@ from sb3_ma3po.experiments.plots import (
 )
 
 
+def configuration_parts(spec: str) -> list[str]:
+    """The folders (each ``FOLDER`` or ``FOLDER:ALGO``) of one configuration: ``A+B`` joins two, unless the whole
+    spec is itself a folder (whose name has a ``+``)."""
+    folder, _ = parse_results_spec(spec)
+    return [spec] if Path(folder).is_dir() or "+" not in spec else spec.split("+")
+
+
+def configuration_pin(spec: str) -> str | None:
+    """The algorithm a configuration is pinned to: that of every part if they all have the same, else ``None``."""
+    pins = {parse_results_spec(part)[1] for part in configuration_parts(spec)}
+    return pins.pop() if len(pins) == 1 else None
+
+
 def compare_folders(folders: list[str], labels: list[str], out: str | None = None, common_seeds: bool = False) -> list[dict]:
     """One row per (env, algorithm) of the first folder and per other folder that has it too (with
     ``common_seeds``, of the seeds both ran; the row's ``seeds`` lists them). A folder given as ``FOLDER:ALGO``
     (:func:`parse_results_spec`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
-    specs = [parse_results_spec(spec) for spec in folders]
-    loaded = [load_results(spec) for spec in folders]  # a FOLDER:ALGO without ALGO's runs: NoRunsError
+    parts = [configuration_parts(spec) for spec in folders]
+    specs = [(spec, configuration_pin(spec)) for spec in folders]
+    loaded = [load_results(spec) for spec in parts]  # a FOLDER:ALGO without ALGO's runs: NoRunsError
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
@@ -131,7 +154,10 @@ def csv_rows(rows: list[dict]) -> list[dict]:
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
-        "--results", nargs="+", required=True, help="results folders, each FOLDER or FOLDER:ALGO; the first is the baseline"
+        "--results",
+        nargs="+",
+        required=True,
+        help="results folders, each FOLDER or FOLDER:ALGO or several joined by + (one configuration); the first: the baseline",
     )
     parser.add_argument("--labels", nargs="+", default=None, help="one per folder (default: the folders' names)")
     parser.add_argument("--out", default=None, help="a folder for the figures (default: none)")
@@ -141,19 +167,23 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
-    folders = [parse_results_spec(spec) for spec in args.results]
+    parts = [[parse_results_spec(part) for part in configuration_parts(spec)] for spec in args.results]
     labels = args.labels or [
-        (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")
-        for folder, algo in folders
+        "+".join(
+            (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")
+            for folder, algo in configuration
+        )
+        for configuration in parts
     ]
     if len(labels) != len(args.results):
         parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
-    for (folder, _), spec in zip(folders, args.results):
-        if not Path(folder).is_dir():
-            parser.error(f"--results {spec}: not a folder")
+    for configuration, spec in zip(parts, args.results):
+        for folder, _ in configuration:
+            if not Path(folder).is_dir():
+                parser.error(f"--results {spec}: {folder} is not a folder")
     try:
         rows = compare_folders(args.results, labels, args.out, args.common_seeds)
-    except NoRunsError as error:
+    except (NoRunsError, DuplicateRunError) as error:
         parser.error(f"--results: {error}")
     if not rows:
         parser.error(f"no (env, algorithm) of {args.results[0]} is in another of the folders")

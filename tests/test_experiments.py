@@ -688,6 +688,34 @@ def test_compare_results_compares_one_algorithm_with_another_across_folders(tmp_
         assert message in capsys.readouterr().err
 
 
+def test_compare_results_joins_folders_into_one_configuration(tmp_path, capsys):
+    """``A+B``: the learned η's 10 delayed-Hopper seeds, 0-4 in one folder and 5-9 in another, are one configuration
+    (pinned to MA3PO, so matched with the other folder's MA3PO), equal to the runs of both loaded together; parts
+    of different algorithms match by algorithm; a run in two parts, or a part that is not a folder, is refused."""
+    from sb3_ma3po.experiments.plots import compare, final_returns, load_results
+
+    first, second, bonus = (
+        str(ROOT / "docs" / "results" / f"hopper-delayed-1m{name}" / "data") for name in ("-beta1e-2", "-10seeds", "-bonus")
+    )
+    compare_results = script("compare_results")
+    (row,) = compare_results.main(["--results", f"{first}:ma3po+{second}:ma3po", bonus, "--labels", "learned", "0.7"])
+    env_id = "MaMuJoCo-Hopper-3x1:reward_delay=20"
+    joined = load_results([f"{first}:ma3po", f"{second}:ma3po"])[(env_id, "ma3po")]
+    assert sorted(run["seed"] for run in joined) == list(range(10)) and row["seeds"] == list(range(10))
+    assert row["return"] == compare(final_returns(load_results(bonus)[(env_id, "ma3po")]), final_returns(joined))
+    walker = [str(ROOT / "docs" / "results" / name / "data") for name in ("walker-1m", "walker-1m-lr3e-4", "walker-1m-bonus")]
+    both = compare_results.main(["--results", f"{walker[0]}:ma3po+{walker[1]}:mappo", walker[2]])
+    assert sorted((r["algo"], r["algo_other"]) for r in both) == [("ma3po", "ma3po"), ("mappo", "mappo")]
+    assert {r["other"] for r in both} == {"walker-1m-bonus"}
+    for argv, message in (
+        (["--results", f"{first}+{first}", bonus], "give each run once"),
+        (["--results", f"{first}+{tmp_path / 'missing'}", bonus], "missing is not a folder"),
+    ):
+        with pytest.raises(SystemExit):
+            compare_results.main(argv)
+        assert message in capsys.readouterr().err
+
+
 def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
     """``scripts/kl_spikes.py`` on a committed grid (HARL's setting at γ = 0.995, MAPPO, 3 seeds): seed 2's collapse
     from ≈ 3500 to ≈ 50 follows one phase of KL ≈ 1.1, a hundred times its median; the largest fall of each run is
