@@ -1057,30 +1057,41 @@ def record_step_sizes(model) -> list[float]:
 @pytest.mark.parametrize("cls", [MAPPO, MA3PO])
 def test_lr_target_kl_moves_the_step_size_by_the_phase_kl_within_its_range(cls, predator_prey, tmp_path):
     """``lr_target_kl``: after a phase whose KL is above 2x the target, α is divided by 1.5; below half, multiplied
-    by 1.5; within 1/100 and 10 times learning_rate. The α logged and set on the optimizer at each phase follows it,
+    by 1.5; within 1/100 and 1 times learning_rate. The α logged and set on the optimizer at each phase follows it,
     MA3PO's phase record (what its meta-gradient replays) has the α the phase used, and the factor is saved."""
-    lrs, records = {}, {}
-    for target in (None, 1e6, 1e-12):  # no adaptation; every KL below half; every KL above twice
+    lrs, records, models = {}, {}, {}
+    for target in (None, 1e6, 1e-12, "down-up"):  # none; every KL below half; every KL above twice; cut, then back
         model = cls("MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=2, learning_rate=1e-3,
-                    lr_target_kl=target, seed=0, device="cpu")  # fmt: skip
+                    lr_target_kl=1e-12 if target == "down-up" else target, seed=0, device="cpu")  # fmt: skip
         logs = capture_logs(model)
         if cls is MA3PO:  # the α of every phase record the meta step replays
             records[target] = record_step_sizes(model)
-        model.learn(16 * 2 * 8)  # 8 iterations of 16 steps x 2 copies
+        if target == "down-up":  # 3 phases above twice the target, then 5 below half of it
+            model.learn(16 * 2 * 3)
+            model.lr_target_kl = 1e6
+            model.learn(16 * 2 * 5, reset_num_timesteps=False)
+        else:
+            model.learn(16 * 2 * 8)  # 8 iterations of 16 steps x 2 copies
         # every phase's α: those dumped, and the last phase's (recorded, not yet dumped)
         lrs[target] = [*logs.values["train/learning_rate"], model.logger.name_to_value["train/learning_rate"]]
+        models[target] = model
         assert {group["lr"] for group in model.policy.optimizer.param_groups} == {lrs[target][-1]}
     assert lrs[None] == pytest.approx([1e-3] * 8)
-    assert lrs[1e6] == pytest.approx([1e-3 * min(1.5**k, 10) for k in range(8)])  # capped at 10x from the 6th on
-    assert lrs[1e-12] == pytest.approx([1e-3 * max(1.5**-k, 0.01) for k in range(8)])
+    assert lrs[1e6] == pytest.approx([1e-3] * 8)  # never above learning_rate
+    assert lrs[1e-12] == pytest.approx([1e-3 * 1.5**-k for k in range(8)])
+    assert lrs["down-up"] == pytest.approx([1e-3 * 1.5**-k for k in (0, 1, 2, 3, 2, 1, 0, 0)])
     if cls is MA3PO:
         for target, step_sizes in records.items():
             assert step_sizes == pytest.approx(lrs[target])
-    model.save(tmp_path / "m.zip")  # the factor goes on from where it was: 1e-3 / 1.5^8, then / 1.5 again
+    models[1e-12].save(tmp_path / "m.zip")  # the factor goes on from where it was: 1e-3 / 1.5^8
     loaded = cls.load(tmp_path / "m.zip", env=predator_prey, device="cpu")
     logs = capture_logs(loaded)
     loaded.learn(16 * 2, reset_num_timesteps=False)
     assert loaded.logger.name_to_value["train/learning_rate"] == pytest.approx(1e-3 * 1.5**-8)
+    for _ in range(20):  # the floor: 1/100 of learning_rate; a phase without a KL (NaN) leaves α as it is
+        loaded._adapt_learning_rate(1.0)
+    loaded._adapt_learning_rate(float("nan"))
+    assert loaded._policy_learning_rate() == pytest.approx(1e-5)
 
 
 def test_lr_target_kl_must_be_positive(predator_prey):

@@ -32,7 +32,10 @@ from sb3_ma3po.mappo.buffers import MAPPORolloutBuffer
 from sb3_ma3po.mappo.policies import MAPPOPolicy, MlpPolicy
 
 SelfMAPPO = TypeVar("SelfMAPPO", bound="MAPPO")
-LR_FACTOR_RANGE = (0.01, 10.0)  # how far lr_target_kl may move α from learning_rate's value
+# How far lr_target_kl may move α from learning_rate's value: down to 1/100, never above it. Measured: with room up
+# to 10x, on Hopper 3x1 in HARL's setting α rose from 1e-3 to 2.25e-3 within 40k steps (the early phases' KL is
+# under 0.005) and the run learned more slowly (seed 0: 1145 at 300k against 2334 with a constant 1e-3).
+LR_FACTOR_RANGE = (0.01, 1.0)
 
 
 def clipped_surrogate(log_prob: th.Tensor, old_log_prob: th.Tensor, advantages: th.Tensor, clip_range: float) -> th.Tensor:
@@ -87,8 +90,9 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
     :param lr_target_kl: a KL-adaptive step size (``None``, the default: the learning rate is ``learning_rate``'s
         value). After each policy phase α is divided by 1.5 when the phase's approximate KL (``train/approx_kl``)
         passed twice this value and multiplied by 1.5 when it stayed below half of it (the rule of PPO's adaptive
-        KL penalty, Schulman et al. 2017, and of rsl_rl's ``schedule="adaptive"``), within 1/100 and 10 times
-        ``learning_rate``'s value (a schedule's, if it is one); ``train/learning_rate`` logs the α in use
+        KL penalty, Schulman et al. 2017, and of rsl_rl's ``schedule="adaptive"``), between 1/100 of
+        ``learning_rate``'s value (a schedule's, if it is one) and that value: the rule cuts the step where phases
+        overshoot and gives it back when they no longer do; ``train/learning_rate`` logs the α in use
     :param stats_window_size: episodes averaged in ``rollout/ep_rew_mean`` (team returns)
     :param tensorboard_log: tensorboard log folder
     :param policy_kwargs: extra arguments of the policy (see :class:`~sb3_ma3po.mappo.policies.MAPPOPolicy`)
