@@ -56,6 +56,8 @@ MaMuJoCo-Ant-4x2:
                                   # gamma stays 0.99 here: 0.995 gave 1672 vs 1898 (3 seeds, lower on each)
                                   # 1e-3 with target_kl 0.02: 1383 vs 1898 (3 seeds, p = 0.02)
                                   # n_epochs 5: 1198, normalize_value: 1404 (seed 0 screens; the default's seed 0: 1732)
+                                  # ent_coef 0.003: 1677 (evaluated 2438 against 1909), 0.01: -18 at 300k (seed 0
+                                  # screens; item 24)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
                                   # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate
