@@ -93,6 +93,9 @@ MaMuJoCo-Hopper-3x1:
                                   # seeds at 1M: 2706 vs 2226 with 0.99 (p = 0.095), 300k 1765 vs 1028. Before
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns
                                   # those results)
+  lr_target_kl: 0.01              # ours, as MAPPO's (zoo_hyperparams/mappo.yml: HARL's setting 3292 vs 2329 at 2M);
+                                  # MA3PO's Hopper results before it ran without (-params lr_target_kl:None); of its
+                                  # dense 1M seeds only 1 and 4 pass the KL of 0.02 at which it acts
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of

@@ -104,6 +104,11 @@ MaMuJoCo-Hopper-3x1:
                                   # "What was tried" item 13); lin_1e-3 on top: 2636 (5 seeds), not better. Before
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99: add -params gamma:0.99 to rerun
                                   # the older Hopper results as they were
+  lr_target_kl: 0.01              # ours: alpha /1.5 after a phase of KL > 0.02, x1.5 back up to 1e-3 under 0.005. In
+                                  # HARL's setting (observe_state) 3292 +- 1058 vs 2329 at 2M (3 seeds, p = 0.30; no
+                                  # seed falls more than 750, the constant alpha's fell 2044-3501); dense, 2899 vs 2888
+                                  # (5 seeds; it acts only after 900k, on 2 seeds) ("What was tried" item 25). Hopper's
+                                  # results before item 25 ran without it: -params lr_target_kl:None reruns them
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of
