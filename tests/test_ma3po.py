@@ -1088,6 +1088,9 @@ def test_lr_target_kl_moves_the_step_size_by_the_phase_kl_within_its_range(cls, 
     logs = capture_logs(loaded)
     loaded.learn(16 * 2, reset_num_timesteps=False)
     assert loaded.logger.name_to_value["train/learning_rate"] == pytest.approx(1e-3 * 1.5**-8)
+    off = cls.load(tmp_path / "m.zip", env=predator_prey, device="cpu", lr_target_kl=None)  # α is learning_rate's
+    off.learn(16 * 2, reset_num_timesteps=False)
+    assert off.logger.name_to_value["train/learning_rate"] == pytest.approx(1e-3)
     for _ in range(20):  # the floor: 1/100 of learning_rate; a phase without a KL (NaN) leaves α as it is
         loaded._adapt_learning_rate(1.0)
     loaded._adapt_learning_rate(float("nan"))

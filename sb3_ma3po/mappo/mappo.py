@@ -402,8 +402,10 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
 
     # --- training ---------------------------------------------------------------------------------
     def _policy_learning_rate(self) -> float:
-        """α of this policy phase: ``learning_rate``'s value times the factor ``lr_target_kl`` adapts (1 without it)."""
-        return self.lr_schedule(self._current_progress_remaining) * self._lr_factor
+        """α of this policy phase: ``learning_rate``'s value times the factor ``lr_target_kl`` adapts (without
+        ``lr_target_kl``, e.g. a model loaded with ``lr_target_kl=None``, the value itself)."""
+        factor = self._lr_factor if self.lr_target_kl is not None else 1.0
+        return self.lr_schedule(self._current_progress_remaining) * factor
 
     def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
         """SB3's, with the adaptive factor: every group of the optimizer(s) gets :meth:`_policy_learning_rate`."""
