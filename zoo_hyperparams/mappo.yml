@@ -77,6 +77,7 @@ MaMuJoCo-Walker2d-2x3:
                                   # -params learning_rate:0.0003 gamma:0.99 to rerun the older Walker2d results
                                   # step_bonus is not set (reward shaping, see Hopper): step_bonus 0.03 gave 1851
                                   # with 3e-4 (level) and 2605 with learning_rate 1e-3 (+1347 vs 1e-3 alone, p = 0.02)
+                                  # lr_target_kl 0.01 (not set, unlike Hopper): 3069 vs 3184 (5 seeds, p = 0.60; item 25)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 
