@@ -94,8 +94,9 @@ MaMuJoCo-Hopper-3x1:
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns
                                   # those results)
   lr_target_kl: 0.01              # ours, as MAPPO's (zoo_hyperparams/mappo.yml: HARL's setting 3292 vs 2329 at 2M);
-                                  # MA3PO's Hopper results before it ran without (-params lr_target_kl:None); of its
-                                  # dense 1M seeds only 1 and 4 pass the KL of 0.02 at which it acts
+                                  # MA3PO: dense 1M 2715 vs 2706 (5 seeds; it acts on seeds 1 and 4 only), HARL's
+                                  # setting 2548 vs 3005 (3 seeds, p = 0.55; one seed slides to 1266) ("What was
+                                  # tried" item 25). Earlier MA3PO Hopper results ran without (-params lr_target_kl:None)
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of
