@@ -34,7 +34,7 @@ from sb3_ma3po.mappo.policies import MAPPOPolicy, MlpPolicy
 SelfMAPPO = TypeVar("SelfMAPPO", bound="MAPPO")
 # How far lr_target_kl may move α from learning_rate's value: down to 1/100, never above it. Measured: with room up
 # to 10x, on Hopper 3x1 in HARL's setting α rose from 1e-3 to 2.25e-3 within 40k steps (the early phases' KL is
-# under 0.005) and the run learned more slowly (seed 0: 1145 at 300k against 2334 with a constant 1e-3).
+# under 0.005) and the run learned more slowly (seed 0: 1145 at 300k against 2244 with a constant 1e-3).
 LR_FACTOR_RANGE = (0.01, 1.0)
 
 
