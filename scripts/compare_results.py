@@ -63,9 +63,9 @@ def configuration_parts(spec: str) -> list[str]:
     return [spec] if Path(folder).is_dir() or "+" not in spec else spec.split("+")
 
 
-def configuration_pin(spec: str) -> str | None:
-    """The algorithm a configuration is pinned to: that of every part if they all have the same, else ``None``."""
-    pins = {parse_results_spec(part)[1] for part in configuration_parts(spec)}
+def configuration_pin(parts: list[str]) -> str | None:
+    """The algorithm a configuration of ``parts`` is pinned to: that of every part if they all have one, else ``None``."""
+    pins = {parse_results_spec(part)[1] for part in parts}
     return pins.pop() if len(pins) == 1 else None
 
 
@@ -75,13 +75,13 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
     (:func:`parse_results_spec`) has only ``ALGO``'s runs and matches by env alone; an unpinned one, by env and
     algorithm. The row's ``algo_other`` names the other folder's algorithm."""
     parts = [configuration_parts(spec) for spec in folders]
-    specs = [(spec, configuration_pin(spec)) for spec in folders]
-    loaded = [load_results(spec) for spec in parts]  # a FOLDER:ALGO without ALGO's runs: NoRunsError
+    pins = [configuration_pin(configuration) for configuration in parts]
+    loaded = [load_results(configuration) for configuration in parts]  # a FOLDER:ALGO without ALGO's runs: NoRunsError
     rows = []
     for env_id, algo in sorted(loaded[0]):
         groups = {labels[0]: loaded[0][(env_id, algo)]}
         shown = [algo]  # the algorithms of the figure's curves, in order of appearance: its name and title
-        for label, runs, (_, pin) in zip(labels[1:], loaded[1:], specs[1:]):
+        for label, runs, pin in zip(labels[1:], loaded[1:], pins[1:]):
             algo_other = algo if pin is None else pin  # an unpinned folder compares the same algorithm
             if (env_id, algo_other) not in runs:
                 continue

@@ -2,7 +2,8 @@
 
     python scripts/kl_spikes.py --results docs/results/hopper-harl-2m-gamma0.995/data
 
-Reads each run's ``iterations.csv`` (the runner's per-iteration ``train/`` values) and prints, per run, the median
+Reads each run's ``iterations.csv`` (the runner's per-iteration ``train/`` values; runs too old to have
+``approx_kl`` are left out) and prints, per run, the median
 approximate KL of its policy phases, every phase whose KL passed ``--factor`` times that median (a *spike*: its
 joint steps, its KL, and the mean return of the last 100 episodes at it and ``--after`` joint steps later), and the
 run's largest *fall*: the largest drop of that return from its best so far, with where the best and the lowest
@@ -13,23 +14,11 @@ from phases of ordinary size.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import parse_results_spec, run_folders
-
-
-def read_iterations(folder: Path) -> dict[str, np.ndarray]:
-    """The run's ``joint_steps``, ``approx_kl`` and ``return_mean_100`` columns (NaN where a line has none)."""
-    with open(folder / "iterations.csv") as file:
-        lines = list(csv.DictReader(file))
-
-    def column(name: str) -> np.ndarray:
-        return np.array([float(line[name]) if line.get(name) not in (None, "") else np.nan for line in lines])
-
-    return {name: column(name) for name in ("joint_steps", "approx_kl", "return_mean_100")}
+from sb3_ma3po.experiments.plots import _read_csv, parse_results_spec, run_folders
 
 
 def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -> dict:
@@ -65,10 +54,12 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
         if not Path(folder).is_dir():
             parser.error(f"--results: {folder} is not a folder")
         for run in run_folders(folder, None if algo is None else f"{algo}__*"):
-            if (run / "iterations.csv").is_file():
-                found[str(run)] = spikes_and_fall(read_iterations(run), args.factor, args.after)
+            # the runner's columns (a half-written last line left out); runs of versions before approx_kl have none
+            columns = _read_csv(run / "iterations.csv") if (run / "iterations.csv").is_file() else {}
+            if "approx_kl" in columns:
+                found[str(run)] = spikes_and_fall(columns, args.factor, args.after)
     if not found:
-        parser.error(f"--results: no run folder with an iterations.csv in {' '.join(args.results)}")
+        parser.error(f"--results: no run folder with an approx_kl column in its iterations.csv in {' '.join(args.results)}")
     for name, row in found.items():
         fall = row["fall"]
         print(f"{name}: {row['iterations']} phases, median KL {row['median_kl']:.4f}; largest fall {fall['size']:.0f} "
