@@ -970,6 +970,58 @@ def test_vec_normalize(predator_prey):
     assert model.get_vec_normalize_env() is env and env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
 
 
+class _RecordStates(BaseCallback):
+    """The global states of every rollout step, as ``collect_rollouts`` read them for the critic."""
+
+    def __init__(self):
+        super().__init__()
+        self.states: list[np.ndarray] = []
+
+    def _on_step(self) -> bool:
+        self.states.append(np.array(self.locals["states"]))
+        return True
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+@pytest.mark.parametrize("vec_normalize", [False, True])
+def test_state_normalisation_tracks_the_rollouts_states_and_is_saved_with_the_model(cls, vec_normalize, hopper, tmp_path):
+    """``normalize_state``: the critic's running statistics are those of every global state the rollouts read,
+    with VecNormalize (which normalises the observations only, not these states) as without; they are saved with
+    the model, and a loaded model goes on counting from them instead of starting again."""
+    env = VecNormalize(hopper) if vec_normalize else hopper
+    model = cls("MlpPolicy", env, n_steps=16, batch_size=32, policy_kwargs=dict(normalize_state=True), seed=0,
+                device="cpu")  # fmt: skip
+    first = _RecordStates()
+    model.learn(64, callback=first)  # 2 rollouts of 16 steps x 2 copies
+    normalizer = model.policy.centralized_critic.state_normalizer
+
+    def assert_statistics_of(states):
+        # the statistics start as a pseudo-sample of count 1e-4, mean 0 and variance 1; merging is exact
+        states, n, prior = states.astype(np.float64), len(states), 1e-4
+        mean, var, total = states.mean(0), states.var(0), len(states) + prior
+        assert normalizer.count.item() == pytest.approx(total, rel=1e-12)
+        np.testing.assert_allclose(normalizer.mean.numpy(), mean * n / total, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(normalizer.var.numpy(), (prior + n * var + mean**2 * prior * n / total) / total,
+                                   rtol=1e-9, atol=1e-12)  # fmt: skip
+
+    states = np.concatenate(first.states)
+    assert states.shape == (64, hopper.state_dim)
+    assert_statistics_of(states)
+    if vec_normalize:  # VecNormalize normalised the observations (its own statistics), not the critic's states
+        assert env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
+
+    path = tmp_path / "model.zip"
+    model.save(path)
+    loaded = cls.load(path, env=env, device="cpu")
+    restored = loaded.policy.centralized_critic.state_normalizer
+    for name in ("mean", "var", "count"):
+        assert th.equal(getattr(restored, name), getattr(normalizer, name)), name
+    second = _RecordStates()
+    loaded.learn(32, reset_num_timesteps=False, callback=second)
+    normalizer = restored
+    assert_statistics_of(np.concatenate([states, *second.states]))
+
+
 def test_value_clipping_bounds_the_critics_move_from_the_rollouts_values():
     """SB3's ``clip_range_vf``: the prediction is clipped to ``old ± clip`` before the squared error, and a clipped
     prediction gets no gradient."""
