@@ -247,10 +247,14 @@ def test_intrinsic_lr_schedule():
 
 
 def yaml_entries():
-    for algo in ALGORITHMS:
-        with open(hyperparams_folder() / f"{algo}.yml") as file:
-            for env_id in yaml.safe_load(file):
-                yield algo, env_id
+    """Every entry of the tuned YAMLs and of the thesis' (``-conf zoo_hyperparams/thesis/<algo>.yml``)."""
+    for folder in (hyperparams_folder(), hyperparams_folder() / "thesis"):
+        for algo in ALGORITHMS:
+            config = folder / f"{algo}.yml"
+            if config.exists():
+                with open(config) as file:
+                    for env_id in yaml.safe_load(file):
+                        yield pytest.param(algo, env_id, config, id=f"{config.relative_to(hyperparams_folder())}-{env_id}")
 
 
 def test_yamls_cover_the_thesis_envs_and_halfcheetah():
@@ -267,17 +271,23 @@ def model_value(model, key: str):
     return value(1.0) if callable(value) else value
 
 
-@pytest.mark.parametrize("algo, env_id", list(yaml_entries()))
-def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
+def test_the_thesis_yamls_cover_the_thesis_envs():
+    for algo in ("ma3po", "mappo", "ppo"):
+        with open(hyperparams_folder() / "thesis" / f"{algo}.yml") as file:
+            assert set(yaml.safe_load(file)) == set(THESIS_ENV_IDS), algo
+
+
+@pytest.mark.parametrize("algo, env_id, config", list(yaml_entries()))
+def test_every_yaml_entry_instantiates_its_model(algo, env_id, config, tmp_path):
     register()
     args = argparse.Namespace(env_kwargs=None)
     manager = MultiAgentExperimentManager(
-        args, algo, env_id, str(tmp_path), n_eval_episodes=1, eval_freq=-1, config=str(hyperparams_folder() / f"{algo}.yml")
+        args, algo, env_id, str(tmp_path), n_eval_episodes=1, eval_freq=-1, config=str(config)
     )
     model, _ = manager.setup_experiment()
     assert isinstance(model, ALGORITHMS[algo]) and isinstance(find_ma_vec_env(model.env), MultiAgentVecEnv)
     # The YAML entry, read here on its own (anchors and merge keys resolved by PyYAML), against what the model uses.
-    with open(hyperparams_folder() / f"{algo}.yml") as file:
+    with open(config) as file:
         entry = yaml.safe_load(file)[env_id]
     assert find_ma_vec_env(model.env).n_envs == entry.get("n_envs", 1)
     assert manager.n_timesteps == int(entry["n_timesteps"])
@@ -286,6 +296,9 @@ def test_every_yaml_entry_instantiates_its_model(algo, env_id, tmp_path):
     assert len(scalars) >= 4, entry
     for key, value in scalars.items():
         assert model_value(model, key) == pytest.approx(value), key
+    for key in ("intrinsic_scale", "proxy_critic", "meta_gradient"):  # the thesis' reading of MA3PO
+        if key in entry:
+            assert getattr(model, key) == entry[key], key
     model.env.close()
 
 
