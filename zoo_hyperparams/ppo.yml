@@ -13,12 +13,12 @@ PredatorPrey-3a:
                                   # (docs/results/README.md, Predator-prey). Before this, IPPO's predator-prey ran with
                                   # 1e-2: add -params learning_rate:0.01 to rerun the older IPPO predator-prey results
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
-  n_envs: 8
-  n_steps: 256
+  n_envs: 8                       # as MAPPO's (zoo_hyperparams/mappo.yml)
+  n_steps: 256                    # as MAPPO's (zoo_hyperparams/mappo.yml)
   batch_size: 1536                # 512 joint transitions x 3 predators
-  n_epochs: 5
-  gamma: 0.99
-  gae_lambda: 0.95
+  n_epochs: 5                     # as MAPPO's (zoo_hyperparams/mappo.yml)
+  gamma: 0.99                     # as MAPPO's (zoo_hyperparams/mappo.yml)
+  gae_lambda: 0.95                # as MAPPO's (zoo_hyperparams/mappo.yml)
   env_kwargs:
     view_radius: 1.5
 
@@ -31,13 +31,13 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # below too
                                   # (docs/results/README.md)
   policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size
-  n_envs: 8
-  n_steps: 512
+  n_envs: 8                       # as MAPPO's (zoo_hyperparams/mappo.yml)
+  n_steps: 512                    # as MAPPO's (zoo_hyperparams/mappo.yml)
   batch_size: 512                 # 256 joint transitions x 2 agents
-  n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
-  normalize: true
+  n_epochs: 10                    # as MAPPO's (zoo_hyperparams/mappo.yml)
+  gamma: 0.99                     # as MAPPO's (zoo_hyperparams/mappo.yml)
+  gae_lambda: 0.95                # as MAPPO's (zoo_hyperparams/mappo.yml)
+  normalize: true                 # as MAPPO's (zoo_hyperparams/mappo.yml)
   env_kwargs:
     agent_obsk: 1
 
