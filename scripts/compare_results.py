@@ -30,6 +30,12 @@ part is pinned to the same algorithm, else by env and algorithm::
     R=docs/results/hopper-delayed-1m
     python scripts/compare_results.py --results $R-beta1e-2/data:ma3po+$R-10seeds/data:ma3po $R-bonus/data \
         --labels "learned eta" "constant r_in 0.7"
+
+``@SEEDS`` at the end of a folder (``FOLDER@0-4``, ``FOLDER:ALGO@0,2,3``; ranges inclusive) takes those seeds only,
+and it is an error if the folder lacks one of them: the first five seeds of a ten-seed cell, say::
+
+    python scripts/compare_results.py --results docs/results/hopper-delayed-1m-bonus2/data:ma3po@0-4 \
+        docs/results/hopper-delayed-1m-offset2/data --labels "constant r_in 2.0" "2.0 + learned eta"
 """
 
 from __future__ import annotations
@@ -157,7 +163,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "--results",
         nargs="+",
         required=True,
-        help="results folders, each FOLDER or FOLDER:ALGO or several joined by + (one configuration); the first: the baseline",
+        help="results folders, each FOLDER or FOLDER:ALGO, optionally @SEEDS (@0-4, @0,2,3), or several joined by + "
+        "(one configuration); the first: the baseline",
     )
     parser.add_argument("--labels", nargs="+", default=None, help="one per folder (default: the folders' names)")
     parser.add_argument("--out", default=None, help="a folder for the figures (default: none)")
@@ -167,7 +174,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
-    parts = [[parse_results_spec(part) for part in configuration_parts(spec)] for spec in args.results]
+    try:
+        parts = [[parse_results_spec(part) for part in configuration_parts(spec)] for spec in args.results]
+    except ValueError as error:  # a seed selection that runs backwards
+        parser.error(f"--results: {error}")
     labels = args.labels or [
         "+".join(
             (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")

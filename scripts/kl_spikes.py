@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import _read_csv, parse_results_spec, run_folders
+from sb3_ma3po.experiments.plots import NoRunsError, _read_csv, parse_results_spec, spec_runs
 
 
 def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -> dict:
@@ -40,7 +40,7 @@ def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -
 
 def main(argv: list[str] | None = None) -> dict[str, dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", nargs="+", required=True, help="results folders (FOLDER or FOLDER:ALGO)")
+    parser.add_argument("--results", nargs="+", required=True, help="results folders (FOLDER[:ALGO][@SEEDS])")
     parser.add_argument("--factor", type=float, default=10.0, help="a spike's KL, in medians of the run's (10)")
     parser.add_argument("--after", type=int, default=32768, help="joint steps after a spike to read the return at")
     args = parser.parse_args(argv)
@@ -50,10 +50,17 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
         parser.error(f"--after must be >= 0 joint steps, got {args.after}")
     found = {}
     for spec in args.results:
-        folder, algo = parse_results_spec(spec)
+        try:
+            folder, _ = parse_results_spec(spec)
+        except ValueError as error:  # a seed selection that runs backwards
+            parser.error(f"--results: {error}")
         if not Path(folder).is_dir():
             parser.error(f"--results: {folder} is not a folder")
-        for run in run_folders(folder, None if algo is None else f"{algo}__*"):
+        try:
+            runs = spec_runs(spec)
+        except NoRunsError as error:
+            parser.error(f"--results: {error}")
+        for run, _ in runs:
             # the runner's columns (a half-written last line left out); runs of versions before approx_kl have none
             columns = _read_csv(run / "iterations.csv") if (run / "iterations.csv").is_file() else {}
             if "approx_kl" in columns:

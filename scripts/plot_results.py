@@ -29,7 +29,6 @@ runs are still going: ``--runs '*reward_delay=20*'``.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,27 +41,25 @@ from sb3_ma3po.experiments.plots import (
     markdown_comparisons,
     markdown_table,
     parse_results_spec,
-    run_folders,
+    spec_runs,
 )
 
 KEPT = ("config.json", "done.json", "episodes.csv", "iterations.csv", "evaluations.csv", "intrinsic_samples.npz")
 
 
 def keep_data(results: str | Path | Sequence[str | Path], out: Path, pattern: str | None = None) -> tuple[int, list[str]]:
-    """Copy each run's small files from the results folders (each ``FOLDER`` or ``FOLDER:ALGO``) to
+    """Copy each run's small files from the results folders (each ``FOLDER[:ALGO][@SEEDS]``) to
     ``out/data/<run>/`` (the runs matching ``pattern``), except from another figure's kept data
     (:func:`~sb3_ma3po.experiments.plots.is_kept_data`), which is referenced, not copied again; the number of runs
     copied and the folders left in place."""
     specs = [results] if isinstance(results, (str, Path)) else list(results)
     copied, in_place = 0, []
     for spec in specs:
-        folder, pinned = parse_results_spec(spec)
+        folder, _ = parse_results_spec(spec)
         if is_kept_data(folder) and Path(folder).resolve() != (out / "data").resolve():
             in_place.append(str(spec))
             continue
-        for run in (p for p in run_folders(folder, pattern) if (p / "config.json").is_file()):
-            if pinned is not None and json.loads((run / "config.json").read_text())["algo"] != pinned:
-                continue
+        for run, _ in spec_runs(spec, pattern):
             target = out / "data" / run.name
             if target.resolve() == run.resolve():
                 continue
@@ -77,7 +74,7 @@ def keep_data(results: str | Path | Sequence[str | Path], out: Path, pattern: st
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
-        "--results", nargs="+", default=["results"], help="results folders drawn together, each FOLDER or FOLDER:ALGO"
+        "--results", nargs="+", default=["results"], help="results folders drawn together, each FOLDER[:ALGO][@SEEDS]"
     )
     parser.add_argument("--out", default="docs/results")
     parser.add_argument(
@@ -86,7 +83,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--runs", default=None, metavar="PATTERN", help="only run folders matching this shell pattern")
     args = parser.parse_args(argv)
     for spec in args.results:
-        if not Path(parse_results_spec(spec)[0]).is_dir():
+        try:
+            folder, _ = parse_results_spec(spec)
+        except ValueError as error:  # a seed selection that runs backwards
+            parser.error(f"--results: {error}")
+        if not Path(folder).is_dir():
             parser.error(f"--results {spec}: not a folder")
     try:
         report = make_report(args.results, args.out, args.runs)

@@ -716,6 +716,54 @@ def test_compare_results_joins_folders_into_one_configuration(tmp_path, capsys):
         assert message in capsys.readouterr().err
 
 
+def test_a_seed_selection_takes_those_seeds_of_a_folder(tmp_path):
+    """``FOLDER[:ALGO]@SEEDS``: lists and inclusive ranges; a folder whose own name has an ``@`` is that folder; a
+    selected seed the folder lacks, or a range that runs backwards, is refused by name."""
+    from sb3_ma3po.experiments.plots import NoRunsError, load_results, parse_results_spec, split_seed_selection
+
+    assert split_seed_selection("a/b:ma3po@0-2,5") == ("a/b:ma3po", {0, 1, 2, 5})
+    assert split_seed_selection("a/b@3") == ("a/b", {3}) and split_seed_selection("a/b") == ("a/b", None)
+    assert split_seed_selection("a/b@x") == ("a/b@x", None)  # not a selection: a name
+    assert parse_results_spec("a/b:ma3po@0-4") == ("a/b", "ma3po")
+    named = tmp_path / "run@2"
+    named.mkdir()
+    assert split_seed_selection(named) == (str(named), None)
+    with pytest.raises(ValueError, match="the seed range 4-1 runs backwards"):
+        split_seed_selection("a/b@0,4-1")
+    data = ROOT / "docs" / "results" / "hopper-delayed-1m-bonus2" / "data"  # MA3PO, seeds 0-9
+    key = ("MaMuJoCo-Hopper-3x1:reward_delay=20", "ma3po")
+    every = load_results(data)[key]
+    assert [run["seed"] for run in load_results(f"{data}:ma3po@0-4")[key]] == [0, 1, 2, 3, 4]
+    chosen = load_results(f"{data}@1,3,8-9")[key]
+    assert [run["seed"] for run in chosen] == [1, 3, 8, 9]
+    assert all(np.array_equal(run["episodes"]["return"], every[run["seed"]]["episodes"]["return"]) for run in chosen)
+    with pytest.raises(NoRunsError, match=r"no runs of seed\(s\) \[10, 11\] in .* of ma3po"):
+        load_results(f"{data}:ma3po@8-11")
+    # plot_results.py --keep-data copies the selected runs only (of a grid; another figure's data is drawn in place)
+    shutil.copytree(data, tmp_path / "grid")
+    copied, in_place = script("plot_results").keep_data([f"{tmp_path / 'grid'}@2-3"], tmp_path / "figure")
+    assert (copied, in_place) == (2, []) and sorted(p.name[-5:] for p in (tmp_path / "figure" / "data").iterdir()) == [
+        "seed2", "seed3"]  # fmt: skip
+
+
+def test_compare_results_with_a_seed_selection_matches_a_copy_of_those_seeds(tmp_path, capsys):
+    """The constant bonus's first five seeds against the learned offset (the committed comparison, which was made from a
+    copy of those five runs): ``@0-4`` gives the same ``compared.csv`` byte for byte; a bad selection is refused."""
+    R = ROOT / "docs" / "results"
+    compare_results = script("compare_results")
+    args = [f"{R / 'hopper-delayed-1m-offset2' / 'data'}", f"{R / 'hopper-delayed-1m-offset2-centred' / 'data'}",
+            "--labels", "constant r_in 2.0", "2.0 + learned eta", "2.0 + centred eta"]  # fmt: skip
+    first_five = f"{R / 'hopper-delayed-1m-bonus2' / 'data'}:ma3po@0-4"
+    rows = compare_results.main(["--results", first_five, *args, "--out", str(tmp_path)])
+    assert [row["seeds"] for row in rows] == [[0, 1, 2, 3, 4]] * 2
+    committed = R / "hopper-delayed-1m-offset2" / "compared.csv"
+    assert (tmp_path / "compared.csv").read_bytes() == committed.read_bytes()
+    for spec, message in (("@4-0", "the seed range 4-0 runs backwards"), (":ma3po@9-10", r"no runs of seed(s) [10]")):
+        with pytest.raises(SystemExit):
+            compare_results.main(["--results", f"{R / 'hopper-delayed-1m-bonus2' / 'data'}{spec}", *args])
+        assert message in capsys.readouterr().err
+
+
 def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
     """``scripts/kl_spikes.py`` on a committed grid (HARL's setting at γ = 0.995, MAPPO, 3 seeds): seed 2's collapse
     from ≈ 3500 to ≈ 50 follows one phase of KL ≈ 1.1, a hundred times its median; the largest fall of each run is

@@ -13,6 +13,7 @@ import csv
 import fnmatch
 import io
 import json
+import re
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -50,14 +51,52 @@ def run_folders(results: str | Path, pattern: str | None = None) -> list[Path]:
     return sorted(p for p in folders if pattern is None or fnmatch.fnmatchcase(p.name, pattern))
 
 
+_SEEDS = re.compile(r"\d+(-\d+)?(,\d+(-\d+)?)*")
+
+
+def split_seed_selection(spec: str | Path) -> tuple[str, set[int] | None]:
+    """A results spec and the seeds it selects: ``"SPEC@0-4"`` or ``"SPEC@0,2,3"`` -> ``(SPEC, {seeds})``
+    (ranges inclusive); without a selection, or if the whole spec is a folder, ``(spec, None)``."""
+    spec = str(spec)
+    head, at, tail = spec.rpartition("@")
+    if not at or Path(spec).is_dir() or not _SEEDS.fullmatch(tail):
+        return spec, None
+    seeds: set[int] = set()
+    for part in tail.split(","):
+        low, _, high = part.partition("-")
+        if int(high or low) < int(low):
+            raise ValueError(f"{spec}: the seed range {part} runs backwards")
+        seeds.update(range(int(low), int(high or low) + 1))
+    return head, seeds
+
+
 def parse_results_spec(spec: str | Path) -> tuple[str, str | None]:
     """A results folder as given on a command line: ``"FOLDER"`` -> ``(FOLDER, None)``, ``"FOLDER:ALGO"`` ->
-    ``(FOLDER, ALGO)`` (that algorithm's runs only)."""
-    spec = str(spec)
+    ``(FOLDER, ALGO)`` (that algorithm's runs only); a seed selection ``@SEEDS`` at the end
+    (:func:`split_seed_selection`) is left out."""
+    spec, _ = split_seed_selection(spec)
     folder, colon, algo = spec.rpartition(":")
     if colon and algo and "/" not in algo and "\\" not in algo:
         return folder, algo
     return spec, None
+
+
+def spec_runs(spec: str | Path, pattern: str | None = None) -> list[tuple[Path, dict]]:
+    """``(run folder, its config)`` for the runs a results spec (``FOLDER[:ALGO][@SEEDS]``) names, among those
+    whose folder name matches ``pattern``: every folder with a ``config.json``, of ``ALGO`` and of the selected
+    seeds. Selected seeds the folder does not have (of ``ALGO``, if pinned) are a :class:`NoRunsError`."""
+    folder, pinned = parse_results_spec(spec)
+    _, seeds = split_seed_selection(spec)
+    runs = []
+    for run in run_folders(folder, pattern):
+        if not (run / "config.json").is_file():
+            continue
+        config = json.loads((run / "config.json").read_text())
+        if (pinned is None or config["algo"] == pinned) and (seeds is None or config["seed"] in seeds):
+            runs.append((run, config))
+    if seeds is not None and (missing := seeds - {config["seed"] for _, config in runs}):
+        raise NoRunsError(f"{spec}: no runs of seed(s) {sorted(missing)} in {folder}" + (f" of {pinned}" if pinned else ""))
+    return runs
 
 
 def is_kept_data(folder: str | Path) -> bool:
@@ -74,22 +113,19 @@ class DuplicateRunError(ValueError):
 def load_results(results: str | Path | Sequence[str | Path], pattern: str | None = None) -> dict[tuple[str, str], list[dict]]:
     """``{(env_id, algo): [run, ...]}`` for every run folder with episodes (finished or not) whose name matches
     ``pattern`` (a shell pattern, e.g. ``"*reward_delay=20*"``; all if ``None``), in one results folder or in
-    several drawn together, each ``FOLDER`` or ``FOLDER:ALGO`` (:func:`parse_results_spec`). A run (env,
-    algorithm, seed) found in two of them is a :class:`DuplicateRunError`, and a ``FOLDER:ALGO`` without runs
-    of ``ALGO`` a :class:`NoRunsError`."""
+    several drawn together, each ``FOLDER``, ``FOLDER:ALGO`` (:func:`parse_results_spec`) and optionally
+    ``@SEEDS`` (some seeds only, :func:`split_seed_selection`). A run (env, algorithm, seed) found in two of them
+    is a :class:`DuplicateRunError`; a ``FOLDER:ALGO`` without runs of ``ALGO``, or selected seeds it does not
+    have, a :class:`NoRunsError`."""
     specs = [results] if isinstance(results, (str, Path)) else list(results)
     runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
     found_in: dict[tuple[str, str, int], Path] = {}
     for spec in specs:
         results_folder, pinned = parse_results_spec(spec)
-        n_found, algos_in_folder = 0, set()
-        for folder in run_folders(results_folder, pattern):
-            config_path, episodes_path = folder / "config.json", folder / "episodes.csv"
-            if not (config_path.is_file() and episodes_path.is_file()):
-                continue
-            config = json.loads(config_path.read_text())
-            algos_in_folder.add(config["algo"])
-            if pinned is not None and config["algo"] != pinned:
+        n_found = 0
+        for folder, config in spec_runs(spec, pattern):
+            episodes_path = folder / "episodes.csv"
+            if not episodes_path.is_file():
                 continue
             episodes = _read_csv(episodes_path)
             if len(episodes.get("return", [])) == 0:
@@ -121,9 +157,8 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
                 }
             )
         if pinned is not None and n_found == 0:
-            raise NoRunsError(
-                f"no runs of algorithm {pinned!r} with episodes in {results_folder} (it has {sorted(algos_in_folder)})"
-            )
+            algos_in_folder = sorted({config["algo"] for _, config in spec_runs(results_folder, pattern)})
+            raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder} (it has {algos_in_folder})")
     for algo_runs in runs.values():
         algo_runs.sort(key=lambda run: run["seed"])
     return dict(runs)
