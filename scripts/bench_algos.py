@@ -28,7 +28,14 @@ torch thread, so that is the work itself): steadier on a machine whose other cor
 
     python scripts/bench_algos.py --algos ma3po mappo ppo --rounds 5 --clock cpu
 
-Targets (throughput issue): MA3PO >= 1.0x and MAPPO >= 1.15x ``sb3-ppo``; MA3PO >= 0.9x MAPPO.
+``ma3po:<estimator>`` is MA3PO with that meta-gradient estimator (``linear``, ``preconditioned``, the default,
+or ``unrolled`` with its default ``meta_unroll_steps``); ``iteration vs MAPPO`` is the time of one iteration
+(a rollout and a training phase of the same joint steps) over MAPPO's, the inverse of the throughput ratio:
+
+    python scripts/bench_algos.py --algos mappo ma3po:linear ma3po:preconditioned ma3po:unrolled --clock cpu
+
+Targets (throughput issue): MA3PO >= 1.0x and MAPPO >= 1.15x ``sb3-ppo``; MA3PO >= 0.9x MAPPO. Intrinsic-reward
+issue: MA3PO's iteration <= 1.3x MAPPO's.
 """
 
 from __future__ import annotations
@@ -50,8 +57,10 @@ from sb3_ma3po import MAPPO, make_ma_vec_env
 from sb3_ma3po.algorithms import ALGORITHMS
 from sb3_ma3po.common.off_policy.base import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.envs import parse_mamujoco_id
+from sb3_ma3po.ma3po.meta_gradient import META_GRADIENTS
 
 BASELINE = "sb3-ppo"
+ESTIMATORS = [f"ma3po:{name}" for name in META_GRADIENTS]  # MA3PO with one meta-gradient estimator
 
 
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
@@ -100,6 +109,7 @@ def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[
             raise SystemExit(f"{BASELINE} needs a MaMuJoCo env (it trains the single-agent robot); {env_id!r} is not one")
         env = make_vec_env(robot, n_envs=args.n_envs, seed=seed)
         return PPO("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=small, **common), joint_steps, joint_steps
+    algo, _, estimator = algo.partition(":")
     entry = ALGORITHMS[algo]
     cls = entry.cls  # the registry's type[BaseAlgorithm]: narrowed below to the class whose arguments are passed
     env = make_ma_vec_env(env_id, n_envs=args.n_envs, seed=seed)
@@ -119,7 +129,8 @@ def build(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> tuple[
             joint_steps,
         )
     assert issubclass(cls, MAPPO), cls  # MA3PO's and MAPPO's entries
-    model = cls("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common, **entry.overrides)
+    overrides = {**entry.overrides, **({"meta_gradient": estimator} if estimator else {})}
+    model = cls("MlpPolicy", env, batch_size=args.batch_size, policy_kwargs=dict(net_arch=[64]), **common, **overrides)
     return model, joint_steps, joint_steps
 
 
@@ -136,10 +147,10 @@ def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str
     return {"total": joint_steps / elapsed, "rollout": clock["rollout"], "train": clock["train"]}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1"])
-    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=[*ALGORITHMS, BASELINE])
+    parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=[*ALGORITHMS, BASELINE, *ESTIMATORS])
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--n-steps", type=int, default=512)
     parser.add_argument("--batch-size", type=int, default=256, help="joint transitions (x n_agents rows for IPPO)")
@@ -149,7 +160,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=1, help="untimed iterations before the timed ones (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--clock", choices=list(CLOCKS), default="wall", help="wall or this process' CPU time")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     th.set_num_threads(1)
     global now
     now = CLOCKS[args.clock]
@@ -159,8 +170,11 @@ def main() -> None:
         f"iterations={args.iterations} (after {args.warmup} untimed) rounds={args.rounds}, one torch thread, "
         f"{args.clock} clock\n"
     )
-    print(f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO "
+        "| iteration vs MAPPO |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         algos = ([BASELINE] if single_agent_id(env_id) and BASELINE not in args.algos else []) + list(args.algos)
         results: dict[str, list[dict[str, float]]] = {algo: [] for algo in algos}
@@ -168,11 +182,11 @@ def main() -> None:
             for algo in algos:
                 results[algo].append(run(algo, env_id, args, args.seed + round_))
 
-        def ratio(algo: str, baseline: str, best: bool = False, results: dict = results) -> str:
+        def ratio(algo: str, baseline: str, best: bool = False, results: dict = results, inverse: bool = False) -> str:
             if baseline not in results:
                 return "-"
             per_round = [a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])]
-            text = f"{np.median(per_round):.2f}"
+            text = f"{np.median(np.reciprocal(per_round) if inverse else per_round):.2f}"
             if best:
                 text += f" ({max(r['total'] for r in results[algo]) / max(r['total'] for r in results[baseline]):.2f})"
             return text
@@ -182,7 +196,8 @@ def main() -> None:
             print(
                 f"| {env_id} | {algo} | {np.median([r['total'] for r in runs]):.0f} "
                 f"| {np.median([r['rollout'] for r in runs]):.1f} | {np.median([r['train'] for r in runs]):.1f} "
-                f"| {ratio(algo, BASELINE, best=True)} | {ratio(algo, 'mappo')} | {ratio(algo, 'ma3po')} |",
+                f"| {ratio(algo, BASELINE, best=True)} | {ratio(algo, 'mappo')} | {ratio(algo, 'ma3po')} "
+                f"| {ratio(algo, 'mappo', inverse=True)} |",
                 flush=True,
             )
 

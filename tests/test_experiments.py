@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import importlib.util
 import json
@@ -12,7 +13,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from sb3_ma3po import MA3PO
 from sb3_ma3po.experiments.plots import INTRINSIC_PANELS, format_p
+from sb3_ma3po.ma3po.meta_gradient import META_GRADIENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -762,6 +765,29 @@ def test_compare_results_with_a_seed_selection_matches_a_copy_of_those_seeds(tmp
         with pytest.raises(SystemExit):
             compare_results.main(["--results", f"{R / 'hopper-delayed-1m-bonus2' / 'data'}{spec}", *args])
         assert message in capsys.readouterr().err
+
+
+def test_bench_algos_times_each_meta_gradient_estimator_against_mappo(capsys):
+    """``scripts/bench_algos.py`` with ``ma3po:<estimator>`` variants: one row each, MAPPO's own ratios exactly 1,
+    and an iteration-time ratio that is the inverse of the throughput ratio."""
+    script("bench_algos").main(
+        ["--envs", "PredatorPrey-3a", "--algos", "mappo", "ma3po:linear", "ma3po:unrolled", "--n-envs", "2",
+         "--n-steps", "32", "--batch-size", "32", "--n-epochs", "2", "--iterations", "1", "--rounds", "1"]
+    )  # fmt: skip
+    rows = {line.split(" | ")[1]: line.strip("| \n").split(" | ") for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| PredatorPrey-3a")}  # fmt: skip
+    assert list(rows) == ["mappo", "ma3po:linear", "ma3po:unrolled"]
+    assert rows["mappo"][6] == "1.00" and rows["mappo"][8] == "1.00"
+    for name in ("ma3po:linear", "ma3po:unrolled"):
+        assert float(rows[name][8]) == pytest.approx(1 / float(rows[name][6]), rel=0.02)
+    settings = argparse.Namespace(iterations=1, n_steps=8, n_envs=1, n_epochs=1, batch_size=8)
+    for name in META_GRADIENTS:  # the variant is MA3PO with that estimator
+        model, _, _ = script("bench_algos").build(f"ma3po:{name}", "PredatorPrey-3a", settings, 0)
+        assert type(model) is MA3PO and model.meta_gradient == name
+        model.env.close()
+    with pytest.raises(SystemExit):
+        script("bench_algos").main(["--algos", "ma3po:exact"])
+    assert "invalid choice: 'ma3po:exact'" in capsys.readouterr().err
 
 
 def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
