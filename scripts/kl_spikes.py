@@ -9,6 +9,14 @@ joint steps, its KL, and the mean return of the last 100 episodes at it and ``--
 run's largest *fall*: the largest drop of that return from its best so far, with where the best and the lowest
 point after it were. A spike followed by a fall is one update that broke the policy; a fall without a spike came
 from phases of ordinary size.
+
+``--windows STEPS`` also prints how the largest fall unfolds, in windows of ``STEPS`` joint steps from two windows
+before its best point to one after its lowest: the return of the episodes that ended in the window, the share of
+them that ran to the time limit (the run's longest episode), the largest KL of its phases, the critic's mean value
+loss and lowest explained variance, the actors' mean action std, and the deterministic evaluation if one fell in it
+(``evaluations.csv``):
+
+    python scripts/kl_spikes.py --results docs/results/hopper-harl-2m-gamma0.995/data@0-1 --windows 50000
 """
 
 from __future__ import annotations
@@ -38,16 +46,48 @@ def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -
     return dict(iterations=len(steps), median_kl=median, spikes=spikes, fall=fall)
 
 
+def fall_windows(columns: dict[str, np.ndarray], episodes: dict[str, np.ndarray], evaluations: dict[str, np.ndarray],
+                 fall: dict, width: int) -> list[dict]:  # fmt: skip
+    """The largest fall in windows of ``width`` joint steps (:func:`spikes_and_fall`'s ``fall``; module docstring)."""
+    nan = np.full(len(columns["joint_steps"]), np.nan)
+    full_length = episodes["length"].max()
+    rows = []
+    for start in range(max(fall["from_steps"] - 2 * width, 0), fall["to_steps"] + width, width):
+        phase = (columns["joint_steps"] > start) & (columns["joint_steps"] <= start + width)
+        ended = (episodes["joint_steps"] > start) & (episodes["joint_steps"] <= start + width)
+        evaluated = (evaluations.get("joint_steps", np.array([])) > start) & (
+            evaluations.get("joint_steps", np.array([])) <= start + width
+        )
+        if not phase.any():
+            continue
+        rows.append(
+            dict(
+                start=start, episodes=int(ended.sum()),
+                ret=float(episodes["return"][ended].mean()) if ended.any() else np.nan,
+                full=float((episodes["length"][ended] >= full_length).mean()) if ended.any() else np.nan,
+                max_kl=float(np.nanmax(columns["approx_kl"][phase])),
+                value_loss=float(np.nanmean(columns.get("value_loss", nan)[phase])),
+                min_explained_variance=float(np.nanmin(columns.get("explained_variance", nan)[phase])),
+                std=float(np.nanmean(columns.get("std", nan)[phase])),
+                eval=float(evaluations["return_mean"][evaluated][0]) if evaluated.any() else np.nan,
+            )
+        )  # fmt: skip
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict[str, dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", nargs="+", required=True, help="results folders (FOLDER[:ALGO][@SEEDS])")
     parser.add_argument("--factor", type=float, default=10.0, help="a spike's KL, in medians of the run's (10)")
     parser.add_argument("--after", type=int, default=32768, help="joint steps after a spike to read the return at")
+    parser.add_argument("--windows", type=int, default=0, metavar="STEPS", help="the largest fall in windows (0: not)")
     args = parser.parse_args(argv)
     if not args.factor > 1:
         parser.error(f"--factor must be > 1 (a multiple of the median KL), got {args.factor}")
     if args.after < 0:
         parser.error(f"--after must be >= 0 joint steps, got {args.after}")
+    if args.windows < 0:
+        parser.error(f"--windows must be >= 0 joint steps (0: no windows), got {args.windows}")
     found = {}
     for spec in args.results:
         try:
@@ -64,7 +104,11 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
             # the runner's columns (a half-written last line left out); runs of versions before approx_kl have none
             columns = _read_csv(run / "iterations.csv") if (run / "iterations.csv").is_file() else {}
             if "approx_kl" in columns:
-                found[str(run)] = spikes_and_fall(columns, args.factor, args.after)
+                found[str(run)] = row = spikes_and_fall(columns, args.factor, args.after)
+                if args.windows:
+                    evaluations = _read_csv(run / "evaluations.csv") if (run / "evaluations.csv").is_file() else {}
+                    episodes = _read_csv(run / "episodes.csv")
+                    row["windows"] = fall_windows(columns, episodes, evaluations, row["fall"], args.windows)
     if not found:
         parser.error(f"--results: no run folder with an approx_kl column in its iterations.csv in {' '.join(args.results)}")
     for name, row in found.items():
@@ -75,6 +119,12 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
             times = spike["kl"] / row["median_kl"]
             print(f"    spike at {spike['joint_steps']}: KL {spike['kl']:.3f} ({times:.0f}x the median), "
                   f"return {spike['ret']:.0f} -> {spike['ret_after']:.0f} {args.after} joint steps later")  # fmt: skip
+        if row.get("windows"):
+            print("    from      | episodes | return | full length | max KL | value loss | min expl. var. | std   | eval")
+            for w in row["windows"]:
+                print(f"    {w['start']:>9} | {w['episodes']:>8} | {w['ret']:>6.0f} | {w['full']:>11.0%} "
+                      f"| {w['max_kl']:.4f} | {w['value_loss']:>10.4f} | {w['min_explained_variance']:>14.2f} "
+                      f"| {w['std']:.3f} | {w['eval']:.0f}")  # fmt: skip
     return found
 
 

@@ -803,7 +803,34 @@ def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
     assert row["fall"]["from_ret"] > 3500 and row["fall"]["to_ret"] < 100
     assert row["fall"]["from_steps"] < broke["joint_steps"] < row["fall"]["to_steps"]
     assert all(spike["kl"] > 10 * r["median_kl"] for r in found.values() for spike in r["spikes"])
-    for argv, message in ((["--factor", "1"], "--factor must be > 1"), (["--after", "-1"], "--after must be >= 0")):
+    for argv, message in (
+        (["--factor", "1"], "--factor must be > 1"),
+        (["--after", "-1"], "--after must be >= 0"),
+        (["--windows", "-5"], "--windows must be >= 0"),
+    ):
         with pytest.raises(SystemExit):
             script("kl_spikes").main(["--results", str(data), *argv])
         assert message in capsys.readouterr().err
+
+
+def test_kl_spikes_windows_show_a_slow_slide_of_the_sampled_policy(capsys):
+    """``--windows``: seed 1's slide in HARL's setting (3312 -> 1268 over 500k joint steps) in windows of 50k, from
+    two before its best to one after its lowest. The windows' returns and shares of full-length episodes are those
+    of the episodes that ended in them; the slide is in the episodes that run to the time limit (98% at the start,
+    22% at the bottom), while the deterministic evaluations in the windows stay above 3300 but one."""
+    from sb3_ma3po.experiments.plots import _read_csv
+
+    data = ROOT / "docs" / "results" / "hopper-harl-2m-gamma0.995" / "data"
+    (row,) = script("kl_spikes").main(["--results", f"{data}:mappo@1", "--windows", "50000"]).values()
+    windows, fall = row["windows"], row["fall"]
+    assert windows[0]["start"] == fall["from_steps"] - 100_000
+    assert windows[-2]["start"] < fall["to_steps"] <= windows[-2]["start"] + 50_000 == windows[-1]["start"]
+    episodes = _read_csv(data / "mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed1" / "episodes.csv")
+    for window in windows:
+        ended = (episodes["joint_steps"] > window["start"]) & (episodes["joint_steps"] <= window["start"] + 50_000)
+        assert window["episodes"] == ended.sum() and window["ret"] == pytest.approx(episodes["return"][ended].mean())
+        assert window["full"] == pytest.approx((episodes["length"][ended] == 1000).mean())
+    assert windows[0]["full"] > 0.95 and min(w["full"] for w in windows) < 0.25
+    evaluated = [w["eval"] for w in windows if not np.isnan(w["eval"])]
+    assert len(evaluated) >= 6 and sum(e < 3300 for e in evaluated) == 1
+    assert "| full length |" in capsys.readouterr().out
