@@ -32,7 +32,8 @@ part is pinned to the same algorithm, else by env and algorithm::
         --labels "learned eta" "constant r_in 0.7"
 
 ``@SEEDS`` at the end of a folder (``FOLDER@0-4``, ``FOLDER:ALGO@0,2,3``; ranges inclusive) takes those seeds only,
-and it is an error if the folder lacks one of them: the first five seeds of a ten-seed cell, say::
+and it is an error if the folder lacks one of them; in a join it belongs to its own part (``A+B@0-4`` takes every
+seed of ``A`` and seeds 0-4 of ``B``). The first five seeds of a ten-seed cell, say::
 
     python scripts/compare_results.py --results docs/results/hopper-delayed-1m-bonus2/data:ma3po@0-4 \
         docs/results/hopper-delayed-1m-offset2/data --labels "constant r_in 2.0" "2.0 + learned eta"
@@ -58,6 +59,8 @@ from sb3_ma3po.experiments.plots import (
     format_p,
     load_results,
     parse_results_spec,
+    results_spec_error,
+    split_seed_selection,
     write_csv,
 )
 
@@ -67,6 +70,14 @@ def configuration_parts(spec: str) -> list[str]:
     spec is itself a folder (whose name has a ``+``)."""
     folder, _ = parse_results_spec(spec)
     return [spec] if Path(folder).is_dir() or "+" not in spec else spec.split("+")
+
+
+def default_label(part: str) -> str:
+    """A folder's label: its name (that of the figure for another figure's ``data/``), pin and seed selection."""
+    folder, algo = parse_results_spec(part)
+    _, seeds = split_seed_selection(part)
+    name = Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name
+    return name + (f" {algo}" if algo else "") + (f"@{part.rpartition('@')[2]}" if seeds is not None else "")
 
 
 def configuration_pin(parts: list[str]) -> str | None:
@@ -174,23 +185,20 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parser.parse_args(argv)
     if len(args.results) < 2:
         parser.error(f"--results needs at least 2 folders, got {len(args.results)}")
-    try:
-        parts = [[parse_results_spec(part) for part in configuration_parts(spec)] for spec in args.results]
-    except ValueError as error:  # a seed selection that runs backwards
-        parser.error(f"--results: {error}")
-    labels = args.labels or [
-        "+".join(
-            (Path(folder).name if Path(folder).name != "data" else Path(folder).parent.name) + (f" {algo}" if algo else "")
-            for folder, algo in configuration
-        )
-        for configuration in parts
-    ]
+    parts: list[list[str]] = []
+    for spec in args.results:
+        try:
+            parts.append(configuration_parts(spec))
+        except ValueError as error:  # a seed selection that runs backwards
+            parser.error(f"--results {error}")
+        for part in parts[-1]:
+            if error := results_spec_error(part):
+                parser.error(f"--results {error}")
+    labels = args.labels or ["+".join(default_label(part) for part in configuration) for configuration in parts]
     if len(labels) != len(args.results):
         parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
-    for configuration, spec in zip(parts, args.results):
-        for folder, _ in configuration:
-            if not Path(folder).is_dir():
-                parser.error(f"--results {spec}: {folder} is not a folder")
+    if len(set(labels)) < len(labels):
+        parser.error(f"--labels: each configuration needs its own label, got {labels}")
     try:
         rows = compare_folders(args.results, labels, args.out, args.common_seeds)
     except (NoRunsError, DuplicateRunError) as error:

@@ -13,8 +13,8 @@ from phases of ordinary size.
 ``--windows STEPS`` also prints how the largest fall unfolds, in windows of ``STEPS`` joint steps from two windows
 before its best point to one after its lowest: the return of the episodes that ended in the window, the share of
 them that ran to the time limit (the run's longest episode), the largest KL of its phases, the critic's mean value
-loss and lowest explained variance, the actors' mean action std, and the deterministic evaluation if one fell in it
-(``evaluations.csv``):
+loss and lowest explained variance, the actors' mean action std, and the mean of the deterministic evaluations that
+fell in it (``evaluations.csv``):
 
     python scripts/kl_spikes.py --results docs/results/hopper-harl-2m-gamma0.995/data@0-1 --windows 50000
 """
@@ -22,11 +22,10 @@ loss and lowest explained variance, the actors' mean action std, and the determi
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import NoRunsError, _read_csv, parse_results_spec, spec_runs
+from sb3_ma3po.experiments.plots import NoRunsError, _read_csv, results_spec_error, spec_runs
 
 
 def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -> dict:
@@ -48,16 +47,19 @@ def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -
 
 def fall_windows(columns: dict[str, np.ndarray], episodes: dict[str, np.ndarray], evaluations: dict[str, np.ndarray],
                  fall: dict, width: int) -> list[dict]:  # fmt: skip
-    """The largest fall in windows of ``width`` joint steps (:func:`spikes_and_fall`'s ``fall``; module docstring)."""
-    nan = np.full(len(columns["joint_steps"]), np.nan)
+    """The largest fall in windows of ``width`` joint steps (:func:`spikes_and_fall`'s ``fall``; module docstring):
+    none without episodes."""
+    if len(episodes.get("length", [])) == 0:
+        return []
+    eval_steps = evaluations.get("joint_steps", np.array([]))
     full_length = episodes["length"].max()
     rows = []
     for start in range(max(fall["from_steps"] - 2 * width, 0), fall["to_steps"] + width, width):
-        phase = (columns["joint_steps"] > start) & (columns["joint_steps"] <= start + width)
-        ended = (episodes["joint_steps"] > start) & (episodes["joint_steps"] <= start + width)
-        evaluated = (evaluations.get("joint_steps", np.array([])) > start) & (
-            evaluations.get("joint_steps", np.array([])) <= start + width
-        )
+
+        def inside(steps: np.ndarray, start: int = start) -> np.ndarray:
+            return (steps > start) & (steps <= start + width)
+
+        phase, ended, evaluated = inside(columns["joint_steps"]), inside(episodes["joint_steps"]), inside(eval_steps)
         if not phase.any():
             continue
         rows.append(
@@ -66,10 +68,12 @@ def fall_windows(columns: dict[str, np.ndarray], episodes: dict[str, np.ndarray]
                 ret=float(episodes["return"][ended].mean()) if ended.any() else np.nan,
                 full=float((episodes["length"][ended] >= full_length).mean()) if ended.any() else np.nan,
                 max_kl=float(np.nanmax(columns["approx_kl"][phase])),
-                value_loss=float(np.nanmean(columns.get("value_loss", nan)[phase])),
-                min_explained_variance=float(np.nanmin(columns.get("explained_variance", nan)[phase])),
-                std=float(np.nanmean(columns.get("std", nan)[phase])),
-                eval=float(evaluations["return_mean"][evaluated][0]) if evaluated.any() else np.nan,
+                value_loss=float(np.nanmean(columns["value_loss"][phase])) if "value_loss" in columns else np.nan,
+                min_explained_variance=(
+                    float(np.nanmin(columns["explained_variance"][phase])) if "explained_variance" in columns else np.nan
+                ),
+                std=float(np.nanmean(columns["std"][phase])) if "std" in columns else np.nan,
+                eval=float(evaluations["return_mean"][evaluated].mean()) if evaluated.any() else np.nan,
             )
         )  # fmt: skip
     return rows
@@ -90,12 +94,8 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
         parser.error(f"--windows must be >= 0 joint steps (0: no windows), got {args.windows}")
     found = {}
     for spec in args.results:
-        try:
-            folder, _ = parse_results_spec(spec)
-        except ValueError as error:  # a seed selection that runs backwards
-            parser.error(f"--results: {error}")
-        if not Path(folder).is_dir():
-            parser.error(f"--results: {folder} is not a folder")
+        if error := results_spec_error(spec):
+            parser.error(f"--results {error}")
         try:
             runs = spec_runs(spec)
         except NoRunsError as error:
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
                 found[str(run)] = row = spikes_and_fall(columns, args.factor, args.after)
                 if args.windows:
                     evaluations = _read_csv(run / "evaluations.csv") if (run / "evaluations.csv").is_file() else {}
-                    episodes = _read_csv(run / "episodes.csv")
+                    episodes = _read_csv(run / "episodes.csv") if (run / "episodes.csv").is_file() else {}
                     row["windows"] = fall_windows(columns, episodes, evaluations, row["fall"], args.windows)
     if not found:
         parser.error(f"--results: no run folder with an approx_kl column in its iterations.csv in {' '.join(args.results)}")

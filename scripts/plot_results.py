@@ -41,6 +41,7 @@ from sb3_ma3po.experiments.plots import (
     markdown_comparisons,
     markdown_table,
     parse_results_spec,
+    results_spec_error,
     spec_runs,
 )
 
@@ -83,12 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--runs", default=None, metavar="PATTERN", help="only run folders matching this shell pattern")
     args = parser.parse_args(argv)
     for spec in args.results:
-        try:
-            folder, _ = parse_results_spec(spec)
-        except ValueError as error:  # a seed selection that runs backwards
-            parser.error(f"--results: {error}")
-        if not Path(folder).is_dir():
-            parser.error(f"--results {spec}: not a folder")
+        if error := results_spec_error(spec):
+            parser.error(f"--results {error}")
     try:
         report = make_report(args.results, args.out, args.runs)
     except (NoRunsError, DuplicateRunError) as error:

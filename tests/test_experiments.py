@@ -462,13 +462,13 @@ def test_a_run_begun_by_an_older_version_resumes_with_its_iteration_columns(tmp_
     assert [int(line[0]) for line in lines[1:]][-1] >= 300  # lines written after the resume
 
 
-@pytest.mark.parametrize(("folder", "message"), [("missing", "not a folder"), ("empty", "No runs with episodes")])
+@pytest.mark.parametrize(("folder", "message"), [("missing", "is not a folder"), ("empty", "No runs with episodes")])
 def test_plot_results_on_a_folder_without_runs_is_a_usage_error_naming_the_flag(folder, message, tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit):  # was a FileNotFoundError / ValueError traceback
         script("plot_results").main(["--results", str(tmp_path / folder), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert f"--results {tmp_path / folder}: {message}" in err
+    assert f"--results {tmp_path / folder}: " in err and message in err
 
 
 def test_plot_results_runs_pattern_keeps_one_cell_of_a_grid(tmp_path):
@@ -538,7 +538,7 @@ def test_plot_results_pinned_to_an_algorithm_the_folder_lacks_is_a_usage_error(t
     data = ROOT / "docs" / "results" / "predator-prey-1m-delayed" / "data"
     with pytest.raises(SystemExit):
         script("plot_results").main(["--results", f"{data}:ippo", "--out", str(tmp_path / "o")])
-    assert f"no runs of algorithm 'ippo' with episodes in {data}" in capsys.readouterr().err
+    assert f"no runs of algorithm 'ippo' in {data} (it has ['ma3po', 'mappo'])" in capsys.readouterr().err
 
 
 def test_a_single_seed_is_tabled_without_a_confidence_interval(tmp_path):
@@ -742,6 +742,13 @@ def test_a_seed_selection_takes_those_seeds_of_a_folder(tmp_path):
     assert all(np.array_equal(run["episodes"]["return"], every[run["seed"]]["episodes"]["return"]) for run in chosen)
     with pytest.raises(NoRunsError, match=r"no runs of seed\(s\) \[10, 11\] in .* of ma3po"):
         load_results(f"{data}:ma3po@8-11")
+    # a selected seed whose run has no episodes (yet) is missing too
+    shutil.copytree(data, tmp_path / "emptied")
+    (tmp_path / "emptied" / "ma3po__MaMuJoCo-Hopper-3x1:reward_delay=20__seed3" / "episodes.csv").write_text(
+        "joint_steps,wall_time,return,length\n"
+    )
+    with pytest.raises(NoRunsError, match=r"no runs with episodes of seed\(s\) \[3\]"):
+        load_results(f"{tmp_path / 'emptied'}@3-4")
     # plot_results.py --keep-data copies the selected runs only (of a grid; another figure's data is drawn in place)
     shutil.copytree(data, tmp_path / "grid")
     copied, in_place = script("plot_results").keep_data([f"{tmp_path / 'grid'}@2-3"], tmp_path / "figure")
@@ -765,6 +772,13 @@ def test_compare_results_with_a_seed_selection_matches_a_copy_of_those_seeds(tmp
         with pytest.raises(SystemExit):
             compare_results.main(["--results", f"{R / 'hopper-delayed-1m-bonus2' / 'data'}{spec}", *args])
         assert message in capsys.readouterr().err
+    # two selections of one folder: labelled apart by default, so that neither replaces the other
+    (row,) = compare_results.main(["--results", first_five, f"{R / 'hopper-delayed-1m-bonus2' / 'data'}:ma3po@5-9"])
+    assert (row["base"], row["other"]) == ("hopper-delayed-1m-bonus2 ma3po@0-4", "hopper-delayed-1m-bonus2 ma3po@5-9")
+    assert row["seeds"] == list(range(10)) and row["return"]["difference"] != 0
+    with pytest.raises(SystemExit):
+        compare_results.main(["--results", first_five, first_five, "--labels", "same", "same"])
+    assert "each configuration needs its own label" in capsys.readouterr().err
 
 
 def test_bench_algos_times_each_meta_gradient_estimator_against_mappo(capsys):
@@ -778,8 +792,9 @@ def test_bench_algos_times_each_meta_gradient_estimator_against_mappo(capsys):
             if line.startswith("| PredatorPrey-3a")}  # fmt: skip
     assert list(rows) == ["mappo", "ma3po:linear", "ma3po:unrolled"]
     assert rows["mappo"][6] == "1.00" and rows["mappo"][8] == "1.00"
-    for name in ("ma3po:linear", "ma3po:unrolled"):
-        assert float(rows[name][8]) == pytest.approx(1 / float(rows[name][6]), rel=0.02)
+    for name in ("ma3po:linear", "ma3po:unrolled"):  # each printed to 2 decimals: the inverse up to their rounding
+        ratio = float(rows[name][6])
+        assert float(rows[name][8]) == pytest.approx(1 / ratio, abs=0.005 + 0.005 / ratio**2)
     settings = argparse.Namespace(iterations=1, n_steps=8, n_envs=1, n_epochs=1, batch_size=8)
     for name in META_GRADIENTS:  # the variant is MA3PO with that estimator
         model, _, _ = script("bench_algos").build(f"ma3po:{name}", "PredatorPrey-3a", settings, 0)
@@ -830,6 +845,19 @@ def test_kl_spikes_windows_show_a_slow_slide_of_the_sampled_policy(capsys):
         ended = (episodes["joint_steps"] > window["start"]) & (episodes["joint_steps"] <= window["start"] + 50_000)
         assert window["episodes"] == ended.sum() and window["ret"] == pytest.approx(episodes["return"][ended].mean())
         assert window["full"] == pytest.approx((episodes["length"][ended] == 1000).mean())
+    iterations = _read_csv(data / "mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed1" / "iterations.csv")
+    evaluations = _read_csv(data / "mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed1" / "evaluations.csv")
+    for window in windows:
+        phases = (iterations["joint_steps"] > window["start"]) & (iterations["joint_steps"] <= window["start"] + 50_000)
+        assert window["max_kl"] == iterations["approx_kl"][phases].max()
+        assert window["value_loss"] == pytest.approx(iterations["value_loss"][phases].mean())
+        assert window["min_explained_variance"] == iterations["explained_variance"][phases].min()
+        assert window["std"] == pytest.approx(iterations["std"][phases].mean())
+        evaluated = (evaluations["joint_steps"] > window["start"]) & (evaluations["joint_steps"] <= window["start"] + 50_000)
+        if evaluated.any():
+            assert window["eval"] == pytest.approx(evaluations["return_mean"][evaluated].mean())
+        else:
+            assert np.isnan(window["eval"])
     assert windows[0]["full"] > 0.95 and min(w["full"] for w in windows) < 0.25
     evaluated = [w["eval"] for w in windows if not np.isnan(w["eval"])]
     assert len(evaluated) >= 6 and sum(e < 3300 for e in evaluated) == 1

@@ -81,21 +81,42 @@ def parse_results_spec(spec: str | Path) -> tuple[str, str | None]:
     return spec, None
 
 
+def results_spec_error(spec: str | Path) -> str | None:
+    """Why a results spec given on a command line cannot be read (a seed range that runs backwards, a folder that
+    does not exist), or ``None``."""
+    try:
+        folder, _ = parse_results_spec(spec)
+    except ValueError as error:
+        return str(error)
+    return None if Path(folder).is_dir() else f"{spec}: {folder} is not a folder"
+
+
+def _missing_seeds_error(spec: str | Path, found: set[int], what: str = "runs") -> NoRunsError | None:
+    """The error for the selected seeds of ``spec`` not among ``found`` (``None`` if none is missing)."""
+    folder, pinned = parse_results_spec(spec)
+    _, seeds = split_seed_selection(spec)
+    if seeds is None or not (missing := seeds - found):
+        return None
+    return NoRunsError(f"{spec}: no {what} of seed(s) {sorted(missing)} in {folder}" + (f" of {pinned}" if pinned else ""))
+
+
 def spec_runs(spec: str | Path, pattern: str | None = None) -> list[tuple[Path, dict]]:
     """``(run folder, its config)`` for the runs a results spec (``FOLDER[:ALGO][@SEEDS]``) names, among those
     whose folder name matches ``pattern``: every folder with a ``config.json``, of ``ALGO`` and of the selected
-    seeds. Selected seeds the folder does not have (of ``ALGO``, if pinned) are a :class:`NoRunsError`."""
+    seeds. A ``FOLDER:ALGO`` without runs of ``ALGO``, or selected seeds it does not have, is a :class:`NoRunsError`."""
     folder, pinned = parse_results_spec(spec)
     _, seeds = split_seed_selection(spec)
-    runs = []
+    configs = []
     for run in run_folders(folder, pattern):
-        if not (run / "config.json").is_file():
-            continue
-        config = json.loads((run / "config.json").read_text())
-        if (pinned is None or config["algo"] == pinned) and (seeds is None or config["seed"] in seeds):
-            runs.append((run, config))
-    if seeds is not None and (missing := seeds - {config["seed"] for _, config in runs}):
-        raise NoRunsError(f"{spec}: no runs of seed(s) {sorted(missing)} in {folder}" + (f" of {pinned}" if pinned else ""))
+        if (run / "config.json").is_file():
+            configs.append((run, json.loads((run / "config.json").read_text())))
+    if pinned is not None and not any(config["algo"] == pinned for _, config in configs):
+        algos = sorted({config["algo"] for _, config in configs})
+        raise NoRunsError(f"no runs of algorithm {pinned!r} in {folder} (it has {algos})")
+    runs = [(run, config) for run, config in configs if pinned is None or config["algo"] == pinned]
+    runs = [(run, config) for run, config in runs if seeds is None or config["seed"] in seeds]
+    if error := _missing_seeds_error(spec, {config["seed"] for _, config in runs}):
+        raise error
     return runs
 
 
@@ -115,14 +136,14 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
     ``pattern`` (a shell pattern, e.g. ``"*reward_delay=20*"``; all if ``None``), in one results folder or in
     several drawn together, each ``FOLDER``, ``FOLDER:ALGO`` (:func:`parse_results_spec`) and optionally
     ``@SEEDS`` (some seeds only, :func:`split_seed_selection`). A run (env, algorithm, seed) found in two of them
-    is a :class:`DuplicateRunError`; a ``FOLDER:ALGO`` without runs of ``ALGO``, or selected seeds it does not
-    have, a :class:`NoRunsError`."""
+    is a :class:`DuplicateRunError`; a ``FOLDER:ALGO`` without runs of ``ALGO``, or a selected seed without a run
+    with episodes, a :class:`NoRunsError`."""
     specs = [results] if isinstance(results, (str, Path)) else list(results)
     runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
     found_in: dict[tuple[str, str, int], Path] = {}
     for spec in specs:
         results_folder, pinned = parse_results_spec(spec)
-        n_found = 0
+        seeds_found: set[int] = set()
         for folder, config in spec_runs(spec, pattern):
             episodes_path = folder / "episodes.csv"
             if not episodes_path.is_file():
@@ -137,7 +158,7 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
                     f"{folder}: give each run once"
                 )
             found_in[key] = folder
-            n_found += 1
+            seeds_found.add(config["seed"])
             iterations = _read_csv(folder / "iterations.csv") if (folder / "iterations.csv").is_file() else {}
             evaluations = _read_csv(folder / "evaluations.csv") if (folder / "evaluations.csv").is_file() else {}
             samples_path = folder / "intrinsic_samples.npz"
@@ -156,9 +177,10 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
                     "eval_stochastic_return_mean": (done or {}).get("eval_stochastic_return_mean"),
                 }
             )
-        if pinned is not None and n_found == 0:
-            algos_in_folder = sorted({config["algo"] for _, config in spec_runs(results_folder, pattern)})
-            raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder} (it has {algos_in_folder})")
+        if pinned is not None and not seeds_found:
+            raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder}")
+        if error := _missing_seeds_error(spec, seeds_found, "runs with episodes"):
+            raise error
     for algo_runs in runs.values():
         algo_runs.sort(key=lambda run: run["seed"])
     return dict(runs)
