@@ -1009,6 +1009,11 @@ def test_state_normalisation_tracks_the_rollouts_states_and_is_saved_with_the_mo
     assert_statistics_of(states)
     if vec_normalize:  # VecNormalize normalised the observations (its own statistics), not the critic's states
         assert env.obs_rms.count == pytest.approx(6 * (1 + 32) + 1e-4)
+    raw = make_ma_vec_env("MaMuJoCo-Hopper-3x1", n_envs=2, seed=0)  # the same seeds, no wrapper: the reset's states
+    raw.seed(0)
+    raw.reset()
+    np.testing.assert_array_equal(states[:2], raw.states)
+    raw.close()
 
     path = tmp_path / "model.zip"
     model.save(path)

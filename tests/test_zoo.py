@@ -17,6 +17,7 @@ import torch as th
 import yaml
 from rl_zoo3.utils import SimpleLinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
+from torch import nn
 
 from sb3_ma3po import MA3PO, THESIS_ENV_IDS, MultiAgentVecEnv, evaluate_policy, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
@@ -299,6 +300,10 @@ def test_every_yaml_entry_instantiates_its_model(algo, env_id, config, tmp_path)
     for key in ("intrinsic_scale", "proxy_critic", "meta_gradient"):  # the thesis' reading of MA3PO
         if key in entry:
             assert getattr(model, key) == entry[key], key
+    if "policy_kwargs" in entry:  # the networks: every key of the YAML's dict reaches the policy's arguments
+        expected = eval(entry["policy_kwargs"], {"nn": nn, "th": th, "np": np})
+        assert {key: model.policy_kwargs[key] for key in expected} == expected
+    assert {key: manager.env_kwargs[key] for key in entry.get("env_kwargs", {})} == entry.get("env_kwargs", {})
     model.env.close()
 
 
