@@ -93,7 +93,7 @@ MaMuJoCo-Hopper-3x1:
                                   # seeds at 1M: 2706 vs 2226 with 0.99 (p = 0.095), 300k 1765 vs 1028. Before
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99 (-params gamma:0.99 reruns
                                   # those results)
-  lr_target_kl: 0.01              # ours, as MAPPO's (zoo_hyperparams/mappo.yml: HARL's setting 3292 vs 2329 at 2M);
+  lr_target_kl: 0.01              # ours, as MAPPO's (zoo_hyperparams/mappo.yml: HARL's setting 2874 vs 2329 at 2M);
                                   # MA3PO: dense 1M 2716 vs 2706 (5 seeds; it acts on seeds 1 and 4 only), HARL's
                                   # setting 2548 vs 3005 (3 seeds, p = 0.55; one seed slides to 1266) ("What was
                                   # tried" item 25). Earlier MA3PO Hopper results ran without (-params lr_target_kl:None)

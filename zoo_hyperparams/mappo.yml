@@ -106,8 +106,9 @@ MaMuJoCo-Hopper-3x1:
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99: add -params gamma:0.99 to rerun
                                   # the older Hopper results as they were
   lr_target_kl: 0.01              # ours: alpha /1.5 after a phase of KL > 0.02, x1.5 back up to 1e-3 under 0.005. In
-                                  # HARL's setting (observe_state) 3292 +- 1058 vs 2329 at 2M (3 seeds, p = 0.30; no
-                                  # seed falls more than 750, the constant alpha's fell 2044-3501); dense, 2899 vs 2888
+                                  # HARL's setting (observe_state) 2874 +- 845 (5 seeds; 3292 on seeds 0-2) vs 2329
+                                  # (3 seeds) at 2M, p = 0.53, evaluated 3471 vs 2680; no one-phase collapse (the
+                                  # constant alpha's seed 2: one phase of KL 1.1); dense, 2899 vs 2888
                                   # (5 seeds; it acts only after 900k, on 2 seeds) ("What was tried" item 25). Hopper's
                                   # results before item 25 ran without it: -params lr_target_kl:None reruns them
 
