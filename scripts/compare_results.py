@@ -189,11 +189,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for spec in args.results:
         try:
             parts.append(configuration_parts(spec))
-        except ValueError as error:  # a seed selection that runs backwards
-            parser.error(f"--results {error}")
+        except ValueError as backwards:  # a seed selection that runs backwards
+            parser.error(f"--results {backwards}")
         for part in parts[-1]:
-            if error := results_spec_error(part):
-                parser.error(f"--results {error}")
+            if unreadable := results_spec_error(part):
+                parser.error(f"--results {unreadable}")
     labels = args.labels or ["+".join(default_label(part) for part in configuration) for configuration in parts]
     if len(labels) != len(args.results):
         parser.error(f"--labels needs one label per --results folder: {len(args.results)}, got {len(labels)}")
