@@ -22,6 +22,7 @@ fell in it (``evaluations.csv``):
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
 import numpy as np
 
@@ -53,13 +54,15 @@ def fall_windows(columns: dict[str, np.ndarray], episodes: dict[str, np.ndarray]
         return []
     eval_steps = evaluations.get("joint_steps", np.array([]))
     full_length = episodes["length"].max()
+
+    def over(reduce: Callable, name: str, phase: np.ndarray) -> float:
+        """``reduce`` of an iterations column over the window's phases (NaN for a run without the column)."""
+        return float(reduce(columns[name][phase])) if name in columns else np.nan
+
     rows = []
     for start in range(max(fall["from_steps"] - 2 * width, 0), fall["to_steps"] + width, width):
-
-        def inside(steps: np.ndarray, start: int = start) -> np.ndarray:
-            return (steps > start) & (steps <= start + width)
-
-        phase, ended, evaluated = inside(columns["joint_steps"]), inside(episodes["joint_steps"]), inside(eval_steps)
+        phase, ended, evaluated = ((steps > start) & (steps <= start + width)
+                                   for steps in (columns["joint_steps"], episodes["joint_steps"], eval_steps))  # fmt: skip
         if not phase.any():
             continue
         rows.append(
@@ -67,12 +70,8 @@ def fall_windows(columns: dict[str, np.ndarray], episodes: dict[str, np.ndarray]
                 start=start, episodes=int(ended.sum()),
                 ret=float(episodes["return"][ended].mean()) if ended.any() else np.nan,
                 full=float((episodes["length"][ended] >= full_length).mean()) if ended.any() else np.nan,
-                max_kl=float(np.nanmax(columns["approx_kl"][phase])),
-                value_loss=float(np.nanmean(columns["value_loss"][phase])) if "value_loss" in columns else np.nan,
-                min_explained_variance=(
-                    float(np.nanmin(columns["explained_variance"][phase])) if "explained_variance" in columns else np.nan
-                ),
-                std=float(np.nanmean(columns["std"][phase])) if "std" in columns else np.nan,
+                max_kl=over(np.nanmax, "approx_kl", phase), value_loss=over(np.nanmean, "value_loss", phase),
+                min_explained_variance=over(np.nanmin, "explained_variance", phase), std=over(np.nanmean, "std", phase),
                 eval=float(evaluations["return_mean"][evaluated].mean()) if evaluated.any() else np.nan,
             )
         )  # fmt: skip

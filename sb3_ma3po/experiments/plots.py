@@ -70,15 +70,21 @@ def split_seed_selection(spec: str | Path) -> tuple[str, set[int] | None]:
     return head, seeds
 
 
+def _parse_spec(spec: str | Path) -> tuple[str, str | None, set[int] | None]:
+    """``FOLDER[:ALGO][@SEEDS]`` -> ``(FOLDER, ALGO or None, the selected seeds or None)``."""
+    spec, seeds = split_seed_selection(spec)
+    folder, colon, algo = spec.rpartition(":")
+    if colon and algo and "/" not in algo and "\\" not in algo:
+        return folder, algo, seeds
+    return spec, None, seeds
+
+
 def parse_results_spec(spec: str | Path) -> tuple[str, str | None]:
     """A results folder as given on a command line: ``"FOLDER"`` -> ``(FOLDER, None)``, ``"FOLDER:ALGO"`` ->
     ``(FOLDER, ALGO)`` (that algorithm's runs only); a seed selection ``@SEEDS`` at the end
     (:func:`split_seed_selection`) is left out."""
-    spec, _ = split_seed_selection(spec)
-    folder, colon, algo = spec.rpartition(":")
-    if colon and algo and "/" not in algo and "\\" not in algo:
-        return folder, algo
-    return spec, None
+    folder, algo, _ = _parse_spec(spec)
+    return folder, algo
 
 
 def results_spec_error(spec: str | Path) -> str | None:
@@ -91,32 +97,32 @@ def results_spec_error(spec: str | Path) -> str | None:
     return None if Path(folder).is_dir() else f"{spec}: {folder} is not a folder"
 
 
-def _missing_seeds_error(spec: str | Path, found: set[int], what: str = "runs") -> NoRunsError | None:
-    """The error for the selected seeds of ``spec`` not among ``found`` (``None`` if none is missing)."""
-    folder, pinned = parse_results_spec(spec)
-    _, seeds = split_seed_selection(spec)
-    if seeds is None or not (missing := seeds - found):
-        return None
-    return NoRunsError(f"{spec}: no {what} of seed(s) {sorted(missing)} in {folder}" + (f" of {pinned}" if pinned else ""))
+def _check_seeds_found(spec: str | Path, found: set[int], what: str = "runs") -> None:
+    """A :class:`NoRunsError` if a seed ``spec`` selects is not among ``found``."""
+    folder, pinned, seeds = _parse_spec(spec)
+    if seeds is not None and (missing := seeds - found):
+        raise NoRunsError(f"{spec}: no {what} of seed(s) {sorted(missing)} in {folder}" + (f" of {pinned}" if pinned else ""))
 
 
 def spec_runs(spec: str | Path, pattern: str | None = None) -> list[tuple[Path, dict]]:
     """``(run folder, its config)`` for the runs a results spec (``FOLDER[:ALGO][@SEEDS]``) names, among those
     whose folder name matches ``pattern``: every folder with a ``config.json``, of ``ALGO`` and of the selected
     seeds. A ``FOLDER:ALGO`` without runs of ``ALGO``, or selected seeds it does not have, is a :class:`NoRunsError`."""
-    folder, pinned = parse_results_spec(spec)
-    _, seeds = split_seed_selection(spec)
-    configs = []
-    for run in run_folders(folder, pattern):
-        if (run / "config.json").is_file():
-            configs.append((run, json.loads((run / "config.json").read_text())))
+    folder, pinned, seeds = _parse_spec(spec)
+    configs = [
+        (run, json.loads((run / "config.json").read_text()))
+        for run in run_folders(folder, pattern)
+        if (run / "config.json").is_file()
+    ]
     if pinned is not None and not any(config["algo"] == pinned for _, config in configs):
         algos = sorted({config["algo"] for _, config in configs})
         raise NoRunsError(f"no runs of algorithm {pinned!r} in {folder} (it has {algos})")
-    runs = [(run, config) for run, config in configs if pinned is None or config["algo"] == pinned]
-    runs = [(run, config) for run, config in runs if seeds is None or config["seed"] in seeds]
-    if error := _missing_seeds_error(spec, {config["seed"] for _, config in runs}):
-        raise error
+    runs = [
+        (run, config)
+        for run, config in configs
+        if (pinned is None or config["algo"] == pinned) and (seeds is None or config["seed"] in seeds)
+    ]
+    _check_seeds_found(spec, {config["seed"] for _, config in runs})
     return runs
 
 
@@ -179,8 +185,7 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
             )
         if pinned is not None and not seeds_found:
             raise NoRunsError(f"no runs of algorithm {pinned!r} with episodes in {results_folder}")
-        if error := _missing_seeds_error(spec, seeds_found, "runs with episodes"):
-            raise error
+        _check_seeds_found(spec, seeds_found, "runs with episodes")
     for algo_runs in runs.values():
         algo_runs.sort(key=lambda run: run["seed"])
     return dict(runs)
