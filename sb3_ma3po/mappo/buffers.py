@@ -192,7 +192,11 @@ class MAPPORolloutBuffer(RolloutBuffer):
     def flat_tensors(self) -> dict[str, th.Tensor]:
         """Every sample field as a tensor over the ``N = buffer_size * n_envs`` joint transitions (cached).
 
-        They are views into one packed ``(N, features)`` tensor, so a minibatch is one gather (:meth:`get`).
+        The fields are also packed side by side in one ``(N, features)`` tensor, so a minibatch is one gather
+        (:meth:`samples`). The full-batch tensors returned here are contiguous copies, not views into it: a
+        column slice of the packed tensor cannot be folded into one matrix product, and on a ``(N, n_agents, ·)``
+        view PyTorch's forward-mode products (the meta-gradient's Jacobian-vector products over the rollout)
+        expand the weights to one copy per sample, which took most of MA3PO's meta step.
         """
         if self._flat is None:
             n = self.buffer_size * self.n_envs
@@ -200,7 +204,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
             widths = [int(np.prod(a.shape[1:], dtype=np.int64)) for a in arrays.values()]
             self._packed = self.to_torch(np.concatenate([a.reshape(n, -1) for a in arrays.values()], axis=1))
             self._layout = [(name, a.shape[1:], width) for (name, a), width in zip(arrays.items(), widths)]
-            self._flat = self._unpack(self._packed)
+            self._flat = {name: field.contiguous() for name, field in self._unpack(self._packed).items()}
         return self._flat
 
     def _unpack(self, packed: th.Tensor) -> dict[str, th.Tensor]:
