@@ -153,6 +153,24 @@ def test_proxy_values_of_a_rollout_use_its_final_state_statistics(hopper):
     assert not np.allclose(buffer.values, values, rtol=1e-3, atol=1e-4)  # the statistics moved during the rollout
 
 
+def test_full_batch_tensors_are_contiguous_and_are_the_minibatch_gathers_fields(hopper):
+    """``flat_tensors`` (what the meta step reads over the whole rollout) holds contiguous copies, not column
+    views of the packed tensor, whose forward-mode products run per sample; minibatches (one gather of the
+    packed rows) and the stored arrays hold the same values."""
+    model = MA3PO("MlpPolicy", hopper, n_steps=32, batch_size=32, seed=0, device="cpu")
+    model._setup_learn(32, None)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, model.n_steps)
+    buffer = model.rollout_buffer
+    buffer.compute_proxy_returns_and_advantage(np.zeros_like(buffer.proxy_values), 0.1)
+    flat = buffer.flat_tensors()
+    n = buffer.buffer_size * buffer.n_envs
+    everything = buffer.samples(th.arange(n))
+    for name, array in buffer._flat_arrays().items():
+        assert flat[name].is_contiguous(), name
+        np.testing.assert_array_equal(flat[name].numpy(), array.reshape(n, *array.shape[2:]), err_msg=name)
+        assert th.equal(getattr(everything, name), flat[name]), name
+
+
 def test_clipping_all_groups_at_once_is_clip_grad_norm_per_group():
     from sb3_ma3po.common.utils import clip_grad_norms_
 
