@@ -306,11 +306,16 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_RE
 BAND = "shaded: 95% t-interval over seeds"
 
 
+def seed_count(n: int) -> str:
+    """``"1 seed"``, ``"3 seeds"``: a legend's count of runs."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
     for algo, runs in runs_by_algo.items():
         grid, curves = _curves(runs, x_key)
         mean, half = mean_and_ci(curves)
-        (line,) = axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({len(runs)} seeds)")
+        (line,) = axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({seed_count(len(runs))})")
         axes.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)  # also a cycle colour
     axes.set_xlabel({"joint_steps": "sampled joint env steps", "wall_time": "wall time (s)"}[x_key])
     axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")
@@ -352,7 +357,7 @@ def _eval_figure(path: Path, title: str, runs_by_algo: dict[str, list[dict]]) ->
             continue
         values = [np.interp(steps, r["evaluations"]["joint_steps"], r["evaluations"]["return_mean"]) for r in runs]
         mean, half = mean_and_ci(np.stack(values))
-        label = f"{LABELS.get(algo, algo)} ({len(runs)} seeds)"
+        label = f"{LABELS.get(algo, algo)} ({seed_count(len(runs))})"
         (line,) = axes.plot(steps, mean, marker=".", color=COLORS.get(algo), label=label)
         axes.fill_between(steps, mean - half, mean + half, color=line.get_color(), alpha=0.2)
     axes.set_xlabel("sampled joint env steps")
