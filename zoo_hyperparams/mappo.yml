@@ -58,6 +58,10 @@ MaMuJoCo-Ant-4x2:
                                   # n_epochs 5: 1198, normalize_value: 1404 (seed 0 screens; the default's seed 0: 1732)
                                   # ent_coef 0.003: 1677 (evaluated 2438 against 1909), 0.01: -18 at 300k (seed 0
                                   # screens; item 24)
+                                  # batch_size 128 (twice the minibatches per epoch): 2049 vs 1865 (5 seeds each,
+                                  # p = 0.16), not adopted yet: MA3PO and IPPO have not run with it (item 26)
+                                  # n_epochs 20 / clip_range 0.1 / 5e-4 / a critic of 128x128 / of 256x256: 1721 /
+                                  # 1181 / 1762 / 1927 / 1582 (seed 0 screens; item 26)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
                                   # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate
@@ -99,6 +103,7 @@ MaMuJoCo-Hopper-3x1:
                                   # net_arch=[64, 64]: 2847 vs 2888 (5 seeds, p = 0.84; eval 3383 vs 2996; 300k
                                   # 1525 vs 2066): not adopted (docs/results/README.md, "What was tried" item 19)
                                   # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
+                                  # clip_range 0.1 (not set): 2039 vs 2899 (3 seeds, p = 0.23; item 26)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
