@@ -70,6 +70,8 @@ MaMuJoCo-Ant-4x2:
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.03-0.75 per
                                   # iteration, 21-33% of the samples clipped); 3 seeds at 1M, 3e-4 vs 1e-3: MAPPO
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
+  batch_size: 128                 # ours, as MAPPO's: at 1M MA3PO 1949 vs 1597 with 256 (3 seeds, p = 0.048), MAPPO
+                                  # 2049 vs 1865 (5 seeds, p = 0.16) (docs/results/README.md, "What was tried" item 26)
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
 

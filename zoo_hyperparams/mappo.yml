@@ -58,10 +58,13 @@ MaMuJoCo-Ant-4x2:
                                   # n_epochs 5: 1198, normalize_value: 1404 (seed 0 screens; the default's seed 0: 1732)
                                   # ent_coef 0.003: 1677 (evaluated 2438 against 1909), 0.01: -18 at 300k (seed 0
                                   # screens; item 24)
-                                  # batch_size 128 (twice the minibatches per epoch): 2049 vs 1865 (5 seeds each,
-                                  # p = 0.16), not adopted yet: MA3PO and IPPO have not run with it (item 26)
                                   # n_epochs 20 / clip_range 0.1 / 5e-4 / a critic of 128x128 / of 256x256: 1721 /
                                   # 1181 / 1762 / 1927 / 1582 (seed 0 screens; item 26)
+  batch_size: 128                 # ours: twice the minibatches per epoch of the other MaMuJoCo tasks' 256. At 1M:
+                                  # MAPPO 2049 vs 1865 (5 seeds, p = 0.16; evaluated 2503 vs 2260), MA3PO 1949 vs
+                                  # 1597 (3 seeds, p = 0.048, every seed above every seed at 256) ("What was tried"
+                                  # item 26). Until 2026-12-25 Ant ran with 256: add -params batch_size:256 to rerun
+                                  # the older Ant results
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
                                   # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
                                   # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate

@@ -46,7 +46,9 @@ MaMuJoCo-HumanoidStandup-9_8:
 
 MaMuJoCo-Ant-4x2:
   <<: *mamujoco
-  batch_size: 1024                # 256 joint transitions x 4 agents
+  batch_size: 1024                # 256 joint transitions x 4 agents: not MAPPO's 128 here, because IPPO with the
+                                  # same 128 x 4 = 512 was lower on both seeds run, 1484 and 1367 vs 1896 and 1512
+                                  # (1M; docs/results/README.md, "What was tried" item 26)
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.02-9.6 per
                                   # iteration, 19-35% of the samples clipped); 3 seeds at 1M: 1668 vs 1446
                                   # (docs/results/README.md, Ant 4x2)
