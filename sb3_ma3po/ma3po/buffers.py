@@ -111,7 +111,7 @@ class MA3PORolloutBuffer(MAPPORolloutBuffer):
             self.proxy_returns = self.proxy_base_returns + w * intrinsic
         self.proxy_advantages = self.proxy_base_advantages + w * intrinsic
         self.intrinsic_weight = w
-        self._flat = None
+        self._fields_changed()
 
     @property
     def proxy_returns_weight(self) -> float:

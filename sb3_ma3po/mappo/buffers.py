@@ -107,7 +107,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
         self.returns = np.zeros(per_agent, dtype=np.float32)
         self.last_dones = np.zeros(self.n_envs, dtype=np.float32)
         self.last_values = np.zeros((self.n_envs, self.n_agents), dtype=np.float32)  # V after the last step
-        self._flat: dict[str, th.Tensor] | None = None
+        self._fields_changed()
         self.generator_ready = False
         self.pos = 0
         self.full = False
@@ -162,7 +162,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
         self.last_values = last_values["value"].cpu().numpy().astype(np.float32)
         self.advantages = self.extrinsic_advantages(self.gae_lambda)
         self.returns = self.advantages + self.values
-        self._flat = None
+        self._fields_changed()
 
     def extrinsic_advantages(self, gae_lambda: float) -> np.ndarray:
         """``(T, n_envs, n_agents)`` the centralised critic's GAE of the stored rollout at ``gae_lambda`` (the
@@ -189,22 +189,31 @@ class MAPPORolloutBuffer(RolloutBuffer):
             "returns": self.returns,
         }
 
-    def flat_tensors(self) -> dict[str, th.Tensor]:
-        """Every sample field as a tensor over the ``N = buffer_size * n_envs`` joint transitions (cached).
+    def _fields_changed(self) -> None:
+        """Drop the tensors made from the sample fields (call after any of :meth:`_flat_arrays` changes)."""
+        self._packed: th.Tensor | None = None
+        self._flat: dict[str, th.Tensor] | None = None
 
-        The fields are also packed side by side in one ``(N, features)`` tensor, so a minibatch is one gather
-        (:meth:`samples`). The full-batch tensors returned here are contiguous copies, not views into it: a
-        column slice of the packed tensor cannot be folded into one matrix product, and on a ``(N, n_agents, ·)``
-        view PyTorch's forward-mode products (the meta-gradient's Jacobian-vector products over the rollout)
-        expand the weights to one copy per sample, which took most of MA3PO's meta step.
-        """
-        if self._flat is None:
+    def _packed_fields(self) -> th.Tensor:
+        """Every sample field side by side in one ``(N, features)`` tensor over the ``N = buffer_size * n_envs``
+        joint transitions (cached), so a minibatch is one gather (:meth:`samples`)."""
+        if self._packed is None:
             n = self.buffer_size * self.n_envs
             arrays = {name: a.reshape(n, *a.shape[2:]) for name, a in self._flat_arrays().items()}
             widths = [int(np.prod(a.shape[1:], dtype=np.int64)) for a in arrays.values()]
             self._packed = self.to_torch(np.concatenate([a.reshape(n, -1) for a in arrays.values()], axis=1))
             self._layout = [(name, a.shape[1:], width) for (name, a), width in zip(arrays.items(), widths)]
-            self._flat = {name: field.contiguous() for name, field in self._unpack(self._packed).items()}
+        return self._packed
+
+    def flat_tensors(self) -> dict[str, th.Tensor]:
+        """Every sample field as a tensor over the ``N`` joint transitions (cached; MA3PO's meta step reads them).
+
+        They are contiguous copies, not column views of :meth:`_packed_fields`: on a ``(N, n_agents, ·)`` column view
+        PyTorch's forward-mode products (the meta-gradient's Jacobian-vector products over the rollout) expand the
+        weights to one copy per sample, which took most of MA3PO's meta step. The minibatches do not need them.
+        """
+        if self._flat is None:
+            self._flat = {name: field.contiguous() for name, field in self._unpack(self._packed_fields()).items()}
         return self._flat
 
     def _unpack(self, packed: th.Tensor) -> dict[str, th.Tensor]:
@@ -219,7 +228,6 @@ class MAPPORolloutBuffer(RolloutBuffer):
         """The joint transitions of each minibatch of ``batch_size``, in a random order (one batch if ``None``)."""
         assert self.full, "The rollout buffer is not full"
         n = self.buffer_size * self.n_envs
-        self.flat_tensors()
         indices = th.randperm(n, device=self.device)
         batch_size = n if batch_size is None else batch_size
         for start in range(0, n, batch_size):
@@ -233,8 +241,7 @@ class MAPPORolloutBuffer(RolloutBuffer):
     def samples(self, indices: th.Tensor, **replace: th.Tensor) -> Any:
         """The samples of the joint transitions ``indices``: one gather for every field. ``replace`` gives fields
         computed elsewhere over the whole rollout (``(N, ...)``; a replay of the phase substitutes advantages)."""
-        self.flat_tensors()
-        fields = self._unpack(self._packed[indices])
+        fields = self._unpack(self._packed_fields()[indices])
         fields.update({name: value[indices] for name, value in replace.items()})
         return self.samples_class(*(fields[name] for name in self.samples_class._fields))
 
