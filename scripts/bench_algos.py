@@ -5,8 +5,12 @@ and networks (one hidden layer of 64 ReLU units, the thesis' size); the baseline
 PPO on the single-agent Gymnasium robot the MaMuJoCo task splits up (``Hopper-v5`` for
 ``MaMuJoCo-Hopper-3x1``), with the same settings and ``batch_size`` samples per minibatch. Figures are joint env
 steps per second (one step of one env copy, all agents; for ``sb3-ppo`` one env step), end to end, split into
-rollout and training time. Each round trains every algorithm once, one after the other; ratios are medians of
-per-round ratios (noise on this shared machine hits all alike), and ``best`` is the best round's.
+rollout and training time. Each round trains every algorithm once, one after the other, the order rotated by one
+algorithm each round (so that none always runs first, or right after the same one); ratios are medians of per-round
+ratios (noise on this shared machine hits all alike), and ``best`` is the best round's. The two interval columns give
+a distribution-free 95% interval of the median per-round ratio against ``sb3-ppo`` and against MAPPO (order
+statistics of the rounds: it needs at least 6 rounds, and with 9 it is the 2nd to the 8th of them): a target
+inside the interval is not settled by the invocation.
 
 ``batch_size`` means joint transitions for MA3PO/MAPPO (a minibatch of 256 holds 256 * n_agents agent samples);
 IPPO (``ppo``, SB3's PPO on the agent rows) gets ``batch_size * n_agents`` rows, so every algorithm makes the
@@ -41,8 +45,9 @@ issue: MA3PO's iteration <= 1.3x MAPPO's.
 from __future__ import annotations
 
 import argparse
+import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium
@@ -86,6 +91,21 @@ def timed(model: Any) -> dict[str, float]:
     wrap("collect_rollouts", "rollout")
     wrap("train", "train")
     return clock
+
+
+def median_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float] | None:
+    """A distribution-free interval of the median: the ``k``-th smallest and largest of ``values``, ``k`` the largest
+    whose coverage ``1 - 2 P(Binomial(n, 1/2) < k)`` is at least ``level`` (``None`` when even the range falls short,
+    fewer than 6 values at 95%)."""
+    n = len(values)
+    ordered = sorted(values)
+    interval = None
+    for k in range(1, n // 2 + 1):
+        tail = sum(math.comb(n, i) for i in range(k)) / 2**n  # P(Binomial(n, 1/2) <= k - 1)
+        if 1 - 2 * tail < level:
+            break
+        interval = (ordered[k - 1], ordered[n - k])
+    return interval
 
 
 def single_agent_id(env_id: str) -> str | None:
@@ -172,15 +192,22 @@ def main(argv: list[str] | None = None) -> None:
     )
     print(
         f"| env | algorithm | joint steps/s | rollout s | train s | vs {BASELINE} (best) | vs MAPPO | vs MA3PO "
-        "| iteration vs MAPPO |"
+        f"| iteration vs MAPPO | vs {BASELINE}, 95% interval | vs MAPPO, 95% interval |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         algos = ([BASELINE] if single_agent_id(env_id) and BASELINE not in args.algos else []) + list(args.algos)
         results: dict[str, list[dict[str, float]]] = {algo: [] for algo in algos}
         for round_ in range(args.rounds):
-            for algo in algos:
+            shift = round_ % len(algos)
+            for algo in algos[shift:] + algos[:shift]:
                 results[algo].append(run(algo, env_id, args, args.seed + round_))
+
+        def interval(algo: str, baseline: str, results: dict = results) -> str:
+            if baseline not in results:
+                return "-"
+            bounds = median_interval([a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])])
+            return "-" if bounds is None else f"{bounds[0]:.2f}-{bounds[1]:.2f}"
 
         def ratio(algo: str, baseline: str, best: bool = False, results: dict = results, inverse: bool = False) -> str:
             if baseline not in results:
@@ -197,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
                 f"| {env_id} | {algo} | {np.median([r['total'] for r in runs]):.0f} "
                 f"| {np.median([r['rollout'] for r in runs]):.1f} | {np.median([r['train'] for r in runs]):.1f} "
                 f"| {ratio(algo, BASELINE, best=True)} | {ratio(algo, 'mappo')} | {ratio(algo, 'ma3po')} "
-                f"| {ratio(algo, 'mappo', inverse=True)} |",
+                f"| {ratio(algo, 'mappo', inverse=True)} | {interval(algo, BASELINE)} | {interval(algo, 'mappo')} |",
                 flush=True,
             )
 

@@ -792,6 +792,7 @@ def test_bench_algos_times_each_meta_gradient_estimator_against_mappo(capsys):
             if line.startswith("| PredatorPrey-3a")}  # fmt: skip
     assert list(rows) == ["mappo", "ma3po:linear", "ma3po:unrolled"]
     assert rows["mappo"][6] == "1.00" and rows["mappo"][8] == "1.00"
+    assert all(row[9:] == ["-", "-"] for row in rows.values())  # no sb3-ppo row here, and one round has no interval
     for name in ("ma3po:linear", "ma3po:unrolled"):  # each printed to 2 decimals: the inverse up to their rounding
         ratio = float(rows[name][6])
         assert float(rows[name][8]) == pytest.approx(1 / ratio, abs=0.005 + 0.005 / ratio**2)
@@ -803,6 +804,38 @@ def test_bench_algos_times_each_meta_gradient_estimator_against_mappo(capsys):
     with pytest.raises(SystemExit):
         script("bench_algos").main(["--algos", "ma3po:exact"])
     assert "invalid choice: 'ma3po:exact'" in capsys.readouterr().err
+
+
+def test_bench_algos_rotates_the_order_and_gives_the_medians_interval(capsys, monkeypatch):
+    """Each round starts with the next algorithm; the interval columns are the order statistics whose coverage of
+    the median is the smallest one of at least 95% (scipy's binomial), absent below 6 rounds."""
+    bench = script("bench_algos")
+    from scipy.stats import binom
+
+    for n in range(1, 31):
+        values = list(np.random.default_rng(n).normal(size=n))
+        coverage = [1 - 2 * binom.cdf(k - 1, n, 0.5) for k in range(1, n // 2 + 1)]
+        widest = [k for k, c in zip(range(1, n // 2 + 1), coverage) if c >= 0.95]
+        expected = None if not widest else (sorted(values)[widest[-1] - 1], sorted(values)[n - widest[-1]])
+        assert bench.median_interval(values) == expected, n
+    assert bench.median_interval(list(range(9))) == (1, 7) and bench.median_interval(list(range(5))) is None
+
+    calls = []
+    speeds = {"mappo": 100.0, "ma3po": 90.0, "ppo": 80.0}
+
+    def fake_run(algo, env_id, args, seed):  # the timing loop only: the real run is the test above
+        calls.append(algo)
+        return {"total": speeds[algo] * (1 + 0.01 * len(calls)), "rollout": 0.0, "train": 0.0}
+
+    monkeypatch.setattr(bench, "run", fake_run)
+    bench.main(["--envs", "PredatorPrey-3a", "--algos", "mappo", "ma3po", "ppo", "--rounds", "6"])
+    assert calls == ["mappo", "ma3po", "ppo", "ma3po", "ppo", "mappo", "ppo", "mappo", "ma3po"] * 2
+    rows = {line.split(" | ")[1]: line.strip("| \n").split(" | ") for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| PredatorPrey-3a")}  # fmt: skip
+    ratios = [90 * (1 + 0.01 * (3 * r + calls[3 * r : 3 * r + 3].index("ma3po") + 1))
+              / (100 * (1 + 0.01 * (3 * r + calls[3 * r : 3 * r + 3].index("mappo") + 1))) for r in range(6)]  # fmt: skip
+    assert rows["ma3po"][10] == f"{min(ratios):.2f}-{max(ratios):.2f}"  # 6 rounds: the range is the 95% interval
+    assert rows["mappo"][10] == "1.00-1.00" and rows["ma3po"][9] == "-"
 
 
 def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
