@@ -838,6 +838,33 @@ def test_bench_algos_rotates_the_order_and_gives_the_medians_interval(capsys, mo
     assert rows["mappo"][10] == "1.00-1.00" and rows["ma3po"][9] == "-"
 
 
+def test_episode_endings_splits_the_last_episodes_into_full_length_and_cut_short(capsys):
+    """``scripts/episode_endings.py`` on committed Ant runs: per run the last 100 episodes' mean, the share that ran
+    to the time limit (1000 steps) and each kind's mean, which recombine into that mean; the spec's row is the mean
+    over its runs."""
+    from sb3_ma3po.experiments.plots import _read_csv
+
+    data = ROOT / "docs" / "results" / "ant-1m-batch128" / "data"
+    found = script("episode_endings").main(["--results", f"{data}@2-3"])
+    assert len(found) == 2
+    for name, row in found.items():
+        episodes = _read_csv(Path(name) / "episodes.csv")
+        returns, lengths = episodes["return"][-100:], episodes["length"][-100:]
+        assert row["episodes"] == 100 and row["ret"] == pytest.approx(returns.mean())
+        assert row["full"] == pytest.approx((lengths == 1000).mean()) and 0 < row["full"] < 1
+        assert row["ret_full"] == pytest.approx(returns[lengths == 1000].mean())
+        assert row["full"] * row["ret_full"] + (1 - row["full"]) * row["ret_short"] == pytest.approx(row["ret"])
+        assert row["ret_full"] > row["ret_short"]  # a fall costs the rest of the episode's rewards
+    out = capsys.readouterr().out
+    mean = np.mean([row["ret"] for row in found.values()])
+    assert f"@2-3: mean of 2 | | {mean:.0f} |" in out
+    (one,) = script("episode_endings").main(["--results", f"{data}@2", "--last", "10"]).values()
+    assert one["episodes"] == 10 and one["ret"] != found[str(data / "mappo__MaMuJoCo-Ant-4x2__seed2")]["ret"]
+    with pytest.raises(SystemExit):
+        script("episode_endings").main(["--results", str(data), "--last", "0"])
+    assert "--last must be >= 1 episode" in capsys.readouterr().err
+
+
 def test_kl_spikes_finds_the_one_phase_that_broke_a_committed_run(capsys):
     """``scripts/kl_spikes.py`` on a committed grid (HARL's setting at γ = 0.995, MAPPO, 3 seeds): seed 2's collapse
     from ≈ 3500 to ≈ 50 follows one phase of KL ≈ 1.1, a hundred times its median; the largest fall of each run is
