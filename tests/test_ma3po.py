@@ -1116,6 +1116,35 @@ def test_target_kl_stops_the_policy_phase_at_the_first_step_past_it(predator_pre
     assert logged == {None: 4 * 2, 1e-12: 1}
 
 
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_grad_norm_logs_the_norm_before_clipping_and_the_share_clipped(cls, predator_prey):
+    """``train/grad_norm`` is the mean over the phase's steps of the actors' and critic's gradient norm before
+    clipping (computed here from the gradients themselves, unclipped with an infinite ``max_grad_norm``);
+    ``train/grad_clipped_fraction`` is 0 then, and 1 with a ``max_grad_norm`` every step exceeds, where the norm
+    logged is still the one before clipping."""
+    logged = {}
+    for max_grad_norm in (float("inf"), 1e-8):
+        model = cls("MlpPolicy", predator_prey, n_steps=16, batch_size=16, n_epochs=2, max_grad_norm=max_grad_norm,
+                    seed=0, device="cpu")  # fmt: skip
+        norms, hook = [], model._before_optimizer_step
+        params = model.policy.clip_groups[0]
+
+        def record(indices, grad_norms, hook=hook, norms=norms, params=params):
+            norms.append(th.linalg.vector_norm(th.stack([p.grad.norm() for p in params if p.grad is not None])).item())
+            hook(indices, grad_norms)
+
+        model._before_optimizer_step = record
+        model.learn(16 * 2)  # one iteration: 32 joint transitions, 2 minibatches x 2 epochs
+        assert len(norms) == 4
+        values = model.logger.name_to_value
+        logged[max_grad_norm] = (values["train/grad_norm"], values["train/grad_clipped_fraction"])
+        if max_grad_norm == float("inf"):
+            assert logged[max_grad_norm] == (pytest.approx(np.mean(norms), rel=1e-5), 0.0)
+        else:  # the gradients stepped with are clipped to 1e-8; the logged norm is the one before
+            assert max(norms) == pytest.approx(1e-8, rel=1e-3) and logged[max_grad_norm][1] == 1.0
+            assert logged[max_grad_norm][0] > 1e-3
+
+
 def record_step_sizes(model) -> list[float]:
     """The α of each of ``model``'s MA3PO phase records from now on (``_phase_record`` wrapped, its records kept)."""
     step_sizes, make = [], model._phase_record

@@ -65,7 +65,8 @@ ITERATION_FIELDS = (
     "joint_steps", "wall_time", "intrinsic_reward_mean", "return_mean_100",
     "intrinsic_reward_share", "proxy_extrinsic_adv_corr", "meta_grad_norm",
     "approx_kl", "clip_fraction", "entropy_loss", "std", "value_loss", "explained_variance", "meta_coef_mean",
-    "intrinsic_offset", "intrinsic_advantage_share", "policy_steps", "learning_rate",
+    "intrinsic_offset", "intrinsic_advantage_share", "policy_steps", "learning_rate", "grad_norm",
+    "grad_clipped_fraction",
 )  # fmt: skip
 # The logged ``train/`` values the iteration lines carry: MA3PO's diagnostics (NaN for the other algorithms) and the
 # PPO family's (NaN for the off-policy ones). Runs begun by an older version keep their file's columns when resumed.

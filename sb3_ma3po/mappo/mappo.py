@@ -490,6 +490,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         losses: list[th.Tensor] = []  # per minibatch: policy, value and entropy losses, clip fraction (no syncs)
         approx_kl_divs: list[th.Tensor] = []
         policy_steps = 0  # optimizer steps taken: n_epochs x minibatches, fewer when target_kl stops the phase
+        grad_norms_before_clip: list[th.Tensor] = []  # the first group's (the actors and the critic), per step
         continue_training = True
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
@@ -516,6 +517,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
                 policy.optimizer.zero_grad()
                 loss.backward()
                 grad_norms = clip_grad_norms_(policy.clip_groups, self.max_grad_norm)
+                grad_norms_before_clip.append(grad_norms[0])
                 self._before_optimizer_step(indices, grad_norms)
                 policy.optimizer.step()
                 policy_steps += 1
@@ -538,6 +540,10 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         self.logger.record("train/std", th.exp(policy.actor.log_std).mean().item())
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/policy_steps", policy_steps)
+        if grad_norms_before_clip:  # how much max_grad_norm acts: the mean norm before clipping, the share clipped
+            norms = th.stack(grad_norms_before_clip)
+            self.logger.record("train/grad_norm", norms.mean().item())
+            self.logger.record("train/grad_clipped_fraction", (norms > self.max_grad_norm).float().mean().item())
         self.logger.record("train/clip_range", clip_range)
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
