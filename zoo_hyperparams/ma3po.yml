@@ -72,8 +72,12 @@ MaMuJoCo-Ant-4x2:
                                   # 1898 vs 1298, MA3PO 1597 vs 1344 (docs/results/README.md, Ant 4x2)
   batch_size: 128                 # ours, as MAPPO's: at 1M MA3PO 1949 vs 1597 with 256 (3 seeds, p = 0.048), MAPPO
                                   # 2049 vs 1865 (5 seeds, p = 0.16) (docs/results/README.md, "What was tried" item 26)
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
-                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, log_std_init=-0.5)"
+                                  # net_arch, activation_fn: thesis; the raw state (normalize_state was level on Ant,
+                                  # 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M); log_std_init
+                                  # (ours), as MAPPO's: MA3PO 2636 vs 1949 (3 seeds, p = 0.38), MAPPO 2183 vs 2049
+                                  # (5 seeds, p = 0.27) ("What was tried" item 27). Until 2026-12-25 Ant ran with the
+                                  # initial std 1 (-params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)")
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco

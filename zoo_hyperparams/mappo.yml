@@ -60,15 +60,22 @@ MaMuJoCo-Ant-4x2:
                                   # screens; item 24)
                                   # n_epochs 20 / clip_range 0.1 / 5e-4 / a critic of 128x128 / of 256x256: 1721 /
                                   # 1181 / 1762 / 1927 / 1582 (seed 0 screens; item 26)
+                                  # max_grad_norm 10 / batch_size 64: 1935 / 1594 vs 2164 (seeds 0-1; item 27)
   batch_size: 128                 # ours: twice the minibatches per epoch of the other MaMuJoCo tasks' 256. At 1M:
                                   # MAPPO 2049 vs 1865 (5 seeds, p = 0.16; evaluated 2503 vs 2260), MA3PO 1949 vs
                                   # 1597 (3 seeds, p = 0.048, every seed above every seed at 256) ("What was tried"
                                   # item 26). Until 2026-12-25 Ant ran with 256: add -params batch_size:256 to rerun
                                   # the older Ant results
-  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis; the raw state (normalize_state was
-                                  # level on Ant, 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M);
-                                  # net_arch=[128, 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate
-                                  # 1e-4 507, net_arch=[64, 64] 1313 (seed 0 screens; the default's seed 0: 1732)
+  policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU, log_std_init=-0.5)"
+                                  # net_arch, activation_fn: thesis; the raw state (normalize_state was level on Ant,
+                                  # 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M); net_arch=[128,
+                                  # 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate 1e-4 507,
+                                  # net_arch=[64, 64] 1313 (seed 0 screens; the default's seed 0: 1732).
+                                  # log_std_init -0.5 (ours; the initial std 0.61 instead of 1): with batch_size 128,
+                                  # MAPPO 2183 vs 2049 (5 seeds, p = 0.27; 923 vs 238 at 300k), MA3PO 2636 vs 1949
+                                  # (3 seeds, p = 0.38; 3721, 2618, 1570) ("What was tried" item 27). Until
+                                  # 2026-12-25 Ant ran with the initial std 1: add
+                                  # -params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)" to rerun those
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco
@@ -107,6 +114,10 @@ MaMuJoCo-Hopper-3x1:
                                   # 1525 vs 2066): not adopted (docs/results/README.md, "What was tried" item 19)
                                   # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
                                   # clip_range 0.1 (not set): 2039 vs 2899 (3 seeds, p = 0.23; item 26)
+                                  # max_grad_norm 10 (not set; SB3's 0.5 clips every step here): 3021 vs 2899 (5
+                                  # seeds, p = 0.43; fewer falls), but in HARL's setting, which reads this entry,
+                                  # 2419 vs 3292 (3 seeds, p = 0.15), and Walker2d 2879 vs 3265 and Ant lower;
+                                  # batch_size 128: 2208 vs 2899 (3 seeds) ("What was tried" item 27)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
