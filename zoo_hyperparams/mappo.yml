@@ -72,8 +72,8 @@ MaMuJoCo-Ant-4x2:
                                   # 128] gave 961 vs 1898 (3 seeds, p = 0.004); with learning_rate 1e-4 507,
                                   # net_arch=[64, 64] 1313 (seed 0 screens; the default's seed 0: 1732).
                                   # log_std_init -0.5 (ours; the initial std 0.61 instead of 1): with batch_size 128,
-                                  # MAPPO 2183 vs 2049 (5 seeds, p = 0.27; 923 vs 238 at 300k), MA3PO 2636 vs 1949
-                                  # (3 seeds, p = 0.38; 3721, 2618, 1570) ("What was tried" item 27). Until
+                                  # MAPPO 2183 vs 2049 (5 seeds, p = 0.27; 923 vs 238 at 300k), MA3PO 2506 vs 1949
+                                  # (5 seeds vs 3, p = 0.19; 3721 to 1570) ("What was tried" item 27). Until
                                   # 2026-12-25 Ant ran with the initial std 1: add
                                   # -params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)" to rerun those
 
