@@ -203,17 +203,20 @@ def main(argv: list[str] | None = None) -> None:
             for algo in algos[shift:] + algos[:shift]:
                 results[algo].append(run(algo, env_id, args, args.seed + round_))
 
+        def per_round(algo: str, baseline: str, results: dict = results) -> list[float]:
+            return [a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])]
+
         def interval(algo: str, baseline: str, results: dict = results) -> str:
             if baseline not in results:
                 return "-"
-            bounds = median_interval([a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])])
+            bounds = median_interval(per_round(algo, baseline))
             return "-" if bounds is None else f"{bounds[0]:.2f}-{bounds[1]:.2f}"
 
         def ratio(algo: str, baseline: str, best: bool = False, results: dict = results, inverse: bool = False) -> str:
             if baseline not in results:
                 return "-"
-            per_round = [a["total"] / b["total"] for a, b in zip(results[algo], results[baseline])]
-            text = f"{np.median(np.reciprocal(per_round) if inverse else per_round):.2f}"
+            ratios = per_round(algo, baseline)
+            text = f"{np.median(np.reciprocal(ratios) if inverse else ratios):.2f}"
             if best:
                 text += f" ({max(r['total'] for r in results[algo]) / max(r['total'] for r in results[baseline]):.2f})"
             return text

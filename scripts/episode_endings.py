@@ -15,7 +15,7 @@ import argparse
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import NoRunsError, _read_csv, results_spec_error, spec_runs
+from sb3_ma3po.experiments.plots import _read_csv, cli_spec_runs
 
 
 def endings(episodes: dict[str, np.ndarray], last: int) -> dict[str, float]:
@@ -44,12 +44,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     print("| run | episodes | return | full length | return, full length | return, cut short |")
     print("|---|---|---|---|---|---|")
     for spec in args.results:
-        if error := results_spec_error(spec):
-            parser.error(f"--results {error}")
-        try:
-            runs = spec_runs(spec)
-        except NoRunsError as error:
-            parser.error(f"--results: {error}")
+        runs = cli_spec_runs(parser, spec)
         rows = []
         for run, _ in runs:
             if not (run / "episodes.csv").is_file():

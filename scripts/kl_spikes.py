@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sb3_ma3po.experiments.plots import NoRunsError, _read_csv, results_spec_error, spec_runs
+from sb3_ma3po.experiments.plots import _read_csv, cli_spec_runs
 
 
 def spikes_and_fall(columns: dict[str, np.ndarray], factor: float, after: int) -> dict:
@@ -93,13 +93,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
         parser.error(f"--windows must be >= 0 joint steps (0: no windows), got {args.windows}")
     found = {}
     for spec in args.results:
-        if error := results_spec_error(spec):
-            parser.error(f"--results {error}")
-        try:
-            runs = spec_runs(spec)
-        except NoRunsError as error:
-            parser.error(f"--results: {error}")
-        for run, _ in runs:
+        for run, _ in cli_spec_runs(parser, spec):
             # the runner's columns (a half-written last line left out); runs of versions before approx_kl have none
             columns = _read_csv(run / "iterations.csv") if (run / "iterations.csv").is_file() else {}
             if "approx_kl" in columns:

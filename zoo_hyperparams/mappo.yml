@@ -114,7 +114,7 @@ MaMuJoCo-Hopper-3x1:
                                   # 1525 vs 2066): not adopted (docs/results/README.md, "What was tried" item 19)
                                   # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
                                   # clip_range 0.1 (not set): 2039 vs 2899 (3 seeds, p = 0.23; item 26)
-                                  # max_grad_norm 10 (not set; SB3's 0.5 clips every step here): 3021 vs 2899 (5
+                                  # max_grad_norm 10 (not set; SB3's 0.5 clips every step on Ant): 3021 vs 2899 (5
                                   # seeds, p = 0.43; fewer falls), but in HARL's setting, which reads this entry,
                                   # 2419 vs 3292 (3 seeds, p = 0.15), and Walker2d 2879 vs 3265 and Ant lower;
                                   # batch_size 128: 2208 vs 2899 (3 seeds) ("What was tried" item 27)

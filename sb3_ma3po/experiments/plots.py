@@ -9,6 +9,7 @@ a bootstrap 95% interval over seeds, as rliable computes them (Agarwal et al. 20
 
 from __future__ import annotations
 
+import argparse
 import csv
 import fnmatch
 import io
@@ -124,6 +125,17 @@ def spec_runs(spec: str | Path, pattern: str | None = None) -> list[tuple[Path, 
     ]
     _check_seeds_found(spec, {config["seed"] for _, config in runs})
     return runs
+
+
+def cli_spec_runs(parser: argparse.ArgumentParser, spec: str) -> list[tuple[Path, dict]]:
+    """:func:`spec_runs` for a script's ``--results``: a spec that cannot be read or selects no runs is
+    ``parser``'s error (it exits)."""
+    if error := results_spec_error(spec):
+        parser.error(f"--results {error}")
+    try:
+        return spec_runs(spec)
+    except NoRunsError as error:
+        parser.error(f"--results: {error}")
 
 
 def is_kept_data(folder: str | Path) -> bool:
