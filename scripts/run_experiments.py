@@ -6,10 +6,12 @@
     python scripts/run_experiments.py ... --status                # where each run stands; nothing runs
     python scripts/plot_results.py --results results/ --out docs/results/
 
-Hyperparameters come from zoo_hyperparams/<algo>.yml (ma3po-unshared: ma3po.yml with share_parameters=False);
--params overrides them for every run. Rerunning the same command skips finished runs and resumes
-interrupted ones from their last checkpoint. SIGTERM or Ctrl-C stops the grid: every running run writes a
-checkpoint first, then the script exits with 128 + the signal number (143 for SIGTERM, 130 for Ctrl-C).
+Hyperparameters come from zoo_hyperparams/<algo>.yml (ma3po-unshared: ma3po.yml with share_parameters=False), or
+from the <algo>.yml files of another folder with --conf: zoo_hyperparams/thesis (the thesis' values),
+zoo_hyperparams/harl (HARL's observation setting, tuned for it); -params overrides them for every run.
+Rerunning the same command skips finished runs and resumes interrupted ones from their last checkpoint. SIGTERM or
+Ctrl-C stops the grid: every running run writes a checkpoint first, then the script exits with 128 + the signal
+number (143 for SIGTERM, 130 for Ctrl-C).
 See sb3_ma3po/experiments/runner.py for the files each run writes.
 """
 
@@ -20,7 +22,16 @@ import signal
 
 from rl_zoo3.utils import StoreDict
 
-from sb3_ma3po.experiments.runner import ALGOS, OtherRunError, UnknownHyperparameterError, grid, run_grid, status_table
+from sb3_ma3po.experiments.runner import (
+    ALGOS,
+    HyperparameterFileError,
+    OtherRunError,
+    UnknownHyperparameterError,
+    conf_name,
+    grid,
+    run_grid,
+    status_table,
+)
 from sb3_ma3po.zoo import interrupts
 
 
@@ -61,6 +72,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--num-cpus", type=positive, default=None, help="CPUs of the local Ray instance (default: all)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, key:value")
     parser.add_argument(
+        "--conf",
+        default=None,
+        help="a folder of <algo>.yml files to read the hyperparameters from (default: zoo_hyperparams/; "
+        "zoo_hyperparams/thesis: the thesis' values; zoo_hyperparams/harl: HARL's observation setting)",
+    )
+    parser.add_argument(
         "--status", action="store_true", help="print where each run of the grid stands (from its folder) and exit"
     )
     args = parser.parse_args(argv)
@@ -76,9 +93,12 @@ def main(argv: list[str] | None = None) -> dict:
             overrides=args.hyperparams,
             eval_episodes=args.eval_episodes,
             eval_freq=args.eval_freq,
+            conf=conf_name(args.conf),
         )
     except UnknownHyperparameterError as error:  # before Ray starts; the message names -params
         parser.error(str(error))
+    except HyperparameterFileError as error:  # before Ray starts
+        parser.error(f"--conf: {error}")
     except ValueError as error:  # an unknown env id or a malformed env spec, before Ray starts
         parser.error(f"--envs: {error}")
     if args.status:

@@ -319,6 +319,58 @@ def test_a_run_folder_of_other_hyperparameters_is_refused_not_resumed_or_skipped
     assert f"--results {tmp_path}: {folder} holds a run with the overrides" in err and "'n_epochs': 2" in err
 
 
+def test_conf_reads_another_folder_of_yamls_records_it_and_refuses_a_run_of_another(tmp_path, capsys):
+    """``--conf``: a run reads its hyperparameters from the folder's ``<algo>.yml`` (the thesis' α of 1e-2 on
+    predator-prey, against the tuned 1e-3; HARL's setting's env kwargs and budget); ``config.json`` names a folder of
+    ``zoo_hyperparams/`` relative to it; a run folder of another ``--conf`` is refused, as one of other ``-params``."""
+    from sb3_ma3po.experiments.runner import OtherRunError, RunSpec, _manager, conf_name, run_status, train_run
+    from sb3_ma3po.zoo import hyperparams_folder
+
+    assert conf_name(None) is None and conf_name(hyperparams_folder()) is None
+    assert conf_name(hyperparams_folder() / "thesis") == "thesis" and conf_name(tmp_path) == str(tmp_path.resolve())
+    lr = {conf: _manager(RunSpec("mappo", "PredatorPrey-3a", 0, conf=conf), tmp_path / str(conf))[1]["learning_rate"](1)
+          for conf in (None, "thesis")}  # fmt: skip
+    assert lr == {None: 1e-3, "thesis": 1e-2}
+    harl = _manager(RunSpec("mappo", "MaMuJoCo-Hopper-3x1", 0, conf="harl"), tmp_path / "harl")
+    dense = _manager(RunSpec("mappo", "MaMuJoCo-Hopper-3x1", 0), tmp_path / "dense")
+    assert harl[0].env_kwargs["observe_state"] and "observe_state" not in dense[0].env_kwargs
+    assert (harl[0].n_timesteps, dense[0].n_timesteps) == (2_000_000, 1_000_000)  # the YAMLs' budgets
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}
+    train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides=small, conf="thesis"), str(tmp_path))
+    folder = tmp_path / "mappo__PredatorPrey-3a__seed0"
+    assert json.loads((folder / "config.json").read_text())["conf"] == "thesis"
+    with pytest.raises(OtherRunError, match=r"zoo_hyperparams/thesis, but this grid asks for those of .*zoo_hyperparams "):
+        train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides=small), str(tmp_path))
+    assert run_status(RunSpec("mappo", "PredatorPrey-3a", 0, overrides=small), tmp_path)["status"] == "other --conf"
+    assert run_status(RunSpec("mappo", "PredatorPrey-3a", 0, overrides=small, conf="thesis"), tmp_path)["status"] == "finished"
+    command = ["--algos", "mappo", "--envs", "PredatorPrey-3a", "--seeds", "0", "--n-timesteps", "100", "--results",
+               str(tmp_path), "-params", "n_envs:2", "n_steps:50", "batch_size:50", "n_epochs:1"]  # fmt: skip
+    outcomes = script("run_experiments").main([*command, "--conf", str(hyperparams_folder() / "thesis")])
+    assert outcomes["mappo__PredatorPrey-3a__seed0"]["status"] == "skipped"  # the same run: finished
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(command)
+    assert f"--results {tmp_path}: {folder} holds a run with the hyperparameters of" in capsys.readouterr().err
+
+
+def test_conf_without_the_algorithms_yaml_or_the_envs_entry_fails_before_ray_starts(tmp_path, capsys):
+    from sb3_ma3po.experiments.runner import HyperparameterFileError, grid
+
+    with pytest.raises(HyperparameterFileError, match=r"is not a folder"):
+        grid(["mappo"], ["PredatorPrey-3a"], [0], conf=str(tmp_path / "missing"))
+    with pytest.raises(HyperparameterFileError, match=rf"{tmp_path} has no mappo\.yml \(the hyperparameters of mappo\)"):
+        grid(["mappo"], ["PredatorPrey-3a"], [0], conf=str(tmp_path))
+    with pytest.raises(HyperparameterFileError, match=r"has no ma3po\.yml \(the hyperparameters of ma3po-unshared\)"):
+        grid(["ma3po-unshared"], ["PredatorPrey-3a"], [0], conf=str(tmp_path))  # a variant reads its family's YAML
+    with pytest.raises(HyperparameterFileError, match=r"harl/mappo\.yml has no entry 'PredatorPrey-3a' \(for mappo\); its "
+                       r"entries: MaMuJoCo-Hopper-3x1\."):  # fmt: skip
+        grid(["mappo"], ["PredatorPrey-3a"], [0], conf="harl")
+    assert [spec.conf for spec in grid(["ppo"], ["MaMuJoCo-Hopper-3x1:observe_state=True"], [0], conf="harl")] == ["harl"]
+    with pytest.raises(SystemExit):
+        script("run_experiments").main(["--algos", "mappo", "--seeds", "0", "--conf", str(tmp_path), "--status"])
+    assert f"--conf: {tmp_path} has no mappo.yml" in capsys.readouterr().err
+
+
 def test_status_says_where_each_run_stands_without_running_anything(tmp_path, capsys):
     """``--status``: finished, in progress (begun, not finished: running or interrupted), not started, or of other
     ``-params``, with the joint steps, the last checkpoint, the last 100 episodes' mean return and the final

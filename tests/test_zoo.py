@@ -21,7 +21,7 @@ from torch import nn
 
 from sb3_ma3po import MA3PO, THESIS_ENV_IDS, MultiAgentVecEnv, evaluate_policy, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
-from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, hyperparams_folder, register
+from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, accepted_arguments, hyperparams_folder, register
 from sb3_ma3po.zoo import enjoy as enjoy_module
 from sb3_ma3po.zoo.__main__ import train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
@@ -248,8 +248,9 @@ def test_intrinsic_lr_schedule():
 
 
 def yaml_entries():
-    """Every entry of the tuned YAMLs and of the thesis' (``-conf zoo_hyperparams/thesis/<algo>.yml``)."""
-    for folder in (hyperparams_folder(), hyperparams_folder() / "thesis"):
+    """Every entry of the tuned YAMLs, of the thesis' (``-conf zoo_hyperparams/thesis/<algo>.yml``) and of HARL's
+    setting's (``zoo_hyperparams/harl/``)."""
+    for folder in (hyperparams_folder(), hyperparams_folder() / "thesis", hyperparams_folder() / "harl"):
         for algo in ALGORITHMS:
             config = folder / f"{algo}.yml"
             if config.exists():
@@ -262,6 +263,37 @@ def test_yamls_cover_the_thesis_envs_and_halfcheetah():
     for algo in ALGORITHMS:
         with open(hyperparams_folder() / f"{algo}.yml") as file:
             assert set(yaml.safe_load(file)) == {*THESIS_ENV_IDS, "MaMuJoCo-HalfCheetah-6x1"}, algo
+
+
+def read_yaml(path):
+    with open(path) as file:
+        return yaml.safe_load(file)
+
+
+@pytest.mark.parametrize("folder", ["", "thesis", "harl"])
+def test_mappo_and_ma3po_yamls_differ_only_by_the_intrinsic_part(folder):
+    """MAPPO is MA3PO without the intrinsic part (ablation 5.1.2): its YAML holds MA3PO's values but those of
+    MA3PO's own arguments (the intrinsic reward's), entry by entry, in each folder."""
+    mappo, ma3po = (read_yaml(hyperparams_folder() / folder / f"{algo}.yml") for algo in ("mappo", "ma3po"))
+    own = accepted_arguments("ma3po") - accepted_arguments("mappo")
+    assert {"intrinsic_coef", "intrinsic_lr", "proxy_critic", "meta_gradient"} <= own
+    assert set(mappo) == set(ma3po)
+    for env_id, entry in ma3po.items():
+        assert {"intrinsic_coef", "intrinsic_lr"} <= set(entry), env_id
+        assert {k: v for k, v in entry.items() if k not in own} == mappo[env_id], env_id
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ma3po", "ppo"])
+def test_the_harl_yamls_are_the_tuned_entries_in_harls_setting(algo):
+    """``zoo_hyperparams/harl/``: the tuned entry with HARL's observations (``observe_state``) and the 2M budget
+    (and SB3's gradient clipping of 0.5, written out); the rest must not drift from ``<algo>.yml``."""
+    tuned, harl = read_yaml(hyperparams_folder() / f"{algo}.yml"), read_yaml(hyperparams_folder() / "harl" / f"{algo}.yml")
+    assert set(harl) == {"MaMuJoCo-Hopper-3x1"}
+    for env_id, entry in harl.items():
+        assert entry["env_kwargs"] == {**tuned[env_id].get("env_kwargs", {}), "observe_state": True}
+        assert entry["n_timesteps"] == 2e6 and entry.get("max_grad_norm", 0.5) == 0.5
+        rest = {key: value for key, value in entry.items() if key not in ("env_kwargs", "n_timesteps", "max_grad_norm")}
+        assert rest == {k: v for k, v in tuned[env_id].items() if k not in ("env_kwargs", "n_timesteps", "max_grad_norm")}
 
 
 def model_value(model, key: str):

@@ -1,8 +1,8 @@
 """Multi-seed experiment grids on Ray: algorithms x env ids x seeds, resumable, one results folder.
 
-Each run is one Ray task with one CPU. It trains with the hyperparameters of ``zoo_hyperparams/`` (read
-and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and writes, under
-``<results>/<algo>__<env id>__seed<seed>/``:
+Each run is one Ray task with one CPU. It trains with the hyperparameters of ``zoo_hyperparams/`` or of its
+``conf`` folder (:class:`RunSpec`; read and preprocessed exactly as ``python -m sb3_ma3po.zoo train`` does) and
+writes, under ``<results>/<algo>__<env id>__seed<seed>/``:
 
 - ``episodes.csv``: one line per finished team episode: joint env steps so far, wall time so far
   (training only), team return, length;
@@ -111,6 +111,9 @@ class RunSpec:
     :param eval_episodes: evaluation episodes at the end, deterministic and stochastic (0: none)
     :param eval_freq: joint env steps between two deterministic evaluations during training (0: none), of
         ``eval_episodes`` episodes each (at least 1), written to ``evaluations.csv``
+    :param conf: the folder of ``<algo>.yml`` files the run reads its hyperparameters from (``None``:
+        ``zoo_hyperparams/``); a folder inside ``zoo_hyperparams/`` is written relative to it (``"thesis"``,
+        ``"harl"``), so that the run's ``config.json`` names it on any machine (:func:`conf_name`)
     """
 
     algo: str
@@ -121,6 +124,7 @@ class RunSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 10
     eval_freq: int = 0
+    conf: str | None = None
 
     def __post_init__(self) -> None:
         if self.eval_freq < 0 or (self.eval_freq > 0 and self.eval_episodes < 1):
@@ -137,6 +141,33 @@ class RunSpec:
     def zoo_algo(self) -> str:
         """The zoo algorithm and YAML the run uses."""
         return get_algorithm(self.algo).zoo_name
+
+    @property
+    def config(self) -> Path:
+        """The YAML file the run reads its hyperparameters from."""
+        return conf_folder(self.conf) / f"{self.zoo_algo}.yml"
+
+
+def conf_folder(conf: str | None) -> Path:
+    """The folder ``conf`` names (:class:`RunSpec`'s ``conf``): ``zoo_hyperparams/`` for ``None``, a relative name
+    inside it, or an absolute path."""
+    from sb3_ma3po.zoo import hyperparams_folder
+
+    return hyperparams_folder() if conf is None else hyperparams_folder() / conf
+
+
+def conf_name(folder: str | Path | None) -> str | None:
+    """:class:`RunSpec`'s ``conf`` for a folder given on the command line: ``None`` for ``zoo_hyperparams/`` itself,
+    the path relative to it for a folder inside it (``zoo_hyperparams/thesis`` → ``"thesis"``), else the absolute
+    path."""
+    from sb3_ma3po.zoo import hyperparams_folder
+
+    if folder is None:
+        return None
+    path, home = Path(folder).resolve(), hyperparams_folder().resolve()
+    if path == home:
+        return None
+    return str(path.relative_to(home)) if path.is_relative_to(home) else str(path)
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
@@ -213,6 +244,10 @@ class UnknownHyperparameterError(ValueError):
     """An override (``-params``) that an algorithm of the grid does not take."""
 
 
+class HyperparameterFileError(ValueError):
+    """A grid's YAML file (``--conf``) that is missing or lacks an entry of the grid's env ids."""
+
+
 def check_same_run(folder: Path, spec: RunSpec) -> None:
     """Refuse a run folder that holds a run of other hyperparameters (``config.json``'s ``overrides``): resuming it
     would continue the old model under the new name, and a finished one would be skipped as if it were this one.
@@ -228,6 +263,12 @@ def check_same_run(folder: Path, spec: RunSpec) -> None:
             f"{_recorded(spec.overrides)}: give the grid another --results folder, or rerun with the run's own -params "
             "to resume it."
         )
+    if _other_conf(config, spec):
+        raise OtherRunError(
+            f"{folder} holds a run with the hyperparameters of {conf_folder(config.get('conf'))}, but this grid asks "
+            f"for those of {conf_folder(spec.conf)} (--conf): give the grid another --results folder, or rerun with "
+            "the run's own --conf to resume it."
+        )
 
 
 def _recorded(overrides: dict[str, Any]) -> Any:
@@ -238,6 +279,12 @@ def _recorded(overrides: dict[str, Any]) -> Any:
 def _other_overrides(config: dict[str, Any], spec: RunSpec) -> bool:
     """Whether a run folder's ``config.json`` (older versions may lack ``overrides``) records other overrides."""
     return "overrides" in config and config["overrides"] != _recorded(spec.overrides)
+
+
+def _other_conf(config: dict[str, Any], spec: RunSpec) -> bool:
+    """Whether a run folder's ``config.json`` records another ``conf`` folder (one without ``conf``, of an older
+    version, read ``zoo_hyperparams/``)."""
+    return bool(config) and config.get("conf") != spec.conf
 
 
 def _truncate_csv(path: Path, n_rows: int) -> None:
@@ -439,11 +486,11 @@ def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, eva
 def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """The zoo's experiment manager of ``spec`` (its YAML, the spec's overrides and env kwargs on top), the
     preprocessed hyperparameters the model is made with, and the raw ones ``config.json`` records."""
-    from sb3_ma3po.zoo import MultiAgentExperimentManager, hyperparams_folder, register
+    from sb3_ma3po.zoo import MultiAgentExperimentManager, register
 
     register()
     env_id, env_kwargs = parse_env_spec(spec.env_id)
-    yaml_env_kwargs = _yaml_entry(spec.zoo_algo, env_id).get("env_kwargs") or {}
+    yaml_env_kwargs = _yaml_entry(spec.config, env_id).get("env_kwargs") or {}
     manager = MultiAgentExperimentManager(
         argparse.Namespace(env_kwargs=None),
         spec.zoo_algo,
@@ -454,7 +501,7 @@ def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str
         eval_freq=-1,
         seed=spec.seed,
         verbose=0,
-        config=str(hyperparams_folder() / f"{spec.zoo_algo}.yml"),
+        config=str(spec.config),
         env_kwargs={**yaml_env_kwargs, **env_kwargs} if env_kwargs else None,  # the spec's on top of the YAML's
     )
     raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
@@ -747,7 +794,8 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
     """Where a run of the grid stands, from its folder alone (nothing is trained; a run may be training now).
 
     :return: ``run``, ``status`` (``"finished"``, ``"in progress"``: begun, not finished — running or interrupted —,
-        ``"not started"``, or ``"other -params"``: a run of other hyperparameters, which the grid refuses),
+        ``"not started"``, or ``"other -params"`` / ``"other --conf"``: a run of other hyperparameters, which the
+        grid refuses),
         ``joint_steps`` (of the last logged episode or checkpoint, whichever is later; a finished run's total),
         ``budget`` (joint steps; ``None`` if not started and the YAML's), ``checkpoint`` (joint steps of the last
         checkpoint),
@@ -767,6 +815,8 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
     status = "finished" if finished else ("in progress" if config or checkpoint or episodes else "not started")
     if _other_overrides(config, spec):
         status = "other -params"  # the grid would refuse it
+    elif _other_conf(config, spec):
+        status = "other --conf"
     return {
         "run": spec.name,
         "status": status,
@@ -797,19 +847,43 @@ def status_table(specs: list[RunSpec], results: str | Path) -> str:
             "-" if row["eval_return_mean"] is None else f"{row['eval_return_mean']:.2f}",
         ]
         lines.append("| " + " | ".join(cells) + " |")
-    order = ("finished", "in progress", "not started", "other -params")
+    order = ("finished", "in progress", "not started", "other -params", "other --conf")
     summary = ", ".join(f"{counts[name]} {name}" for name in order if name in counts)
     return "\n".join([*lines, "", f"{len(specs)} runs: {summary}"])
 
 
-def _yaml_entry(zoo_algo: str, env_id: str) -> dict[str, Any]:
-    """The YAML hyperparameters of ``env_id`` for ``zoo_algo`` (empty if it has none)."""
+def _yaml_entries(config: Path) -> dict[str, Any]:
     import yaml
 
-    from sb3_ma3po.zoo import hyperparams_folder
+    with open(config) as file:
+        return dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})
 
-    with open(hyperparams_folder() / f"{zoo_algo}.yml") as file:
-        return dict((yaml.load(file, Loader=yaml.UnsafeLoader) or {}).get(env_id) or {})
+
+def _yaml_entry(config: Path, env_id: str) -> dict[str, Any]:
+    """The hyperparameters of ``env_id`` in the YAML file ``config`` (empty if it has none)."""
+    return dict(_yaml_entries(config).get(env_id) or {})
+
+
+def check_conf(specs: list[RunSpec]) -> None:
+    """Fail before anything runs where a run's YAML file (its ``conf`` folder's ``<algo>.yml``) is missing or has no
+    entry for its env id (the zoo fails on both in every task).
+
+    :raises HyperparameterFileError: naming the folder, the file and the entries it has
+    """
+    for spec in specs:
+        if not conf_folder(spec.conf).is_dir():
+            raise HyperparameterFileError(f"{conf_folder(spec.conf)} is not a folder (of <algo>.yml files).")
+        if not spec.config.is_file():
+            raise HyperparameterFileError(
+                f"{conf_folder(spec.conf)} has no {spec.config.name} (the hyperparameters of {spec.algo}); "
+                "--conf takes a folder of <algo>.yml files, as zoo_hyperparams/ and zoo_hyperparams/thesis/ are."
+            )
+        env_id, _ = parse_env_spec(spec.env_id)
+        entries = _yaml_entries(spec.config)
+        if env_id not in entries:
+            raise HyperparameterFileError(
+                f"{spec.config} has no entry {env_id!r} (for {spec.algo}); its entries: {', '.join(map(str, entries))}."
+            )
 
 
 def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) -> list[RunSpec]:
@@ -845,4 +919,5 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
             for seed in seeds:
                 spec = RunSpec(algo, env_id, seed, **kwargs)
                 specs.setdefault(spec.name, spec)
+    check_conf(list(specs.values()))
     return list(specs.values())
