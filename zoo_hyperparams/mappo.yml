@@ -115,8 +115,9 @@ MaMuJoCo-Hopper-3x1:
                                   # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
                                   # clip_range 0.1 (not set): 2039 vs 2899 (3 seeds, p = 0.23; item 26)
                                   # max_grad_norm 10 (not set; SB3's 0.5 clips every step on Ant): 3021 vs 2899 (5
-                                  # seeds, p = 0.43; fewer falls), but in HARL's setting, which reads this entry,
-                                  # 2419 vs 3292 (3 seeds, p = 0.15), and Walker2d 2879 vs 3265 and Ant lower;
+                                  # seeds, p = 0.43; fewer falls), but MA3PO 2477 vs 2716 (5 seeds, p = 0.56; no
+                                  # fewer falls), HARL's setting 2419 vs 3292 (3 seeds, p = 0.15), Walker2d 2879 vs
+                                  # 3265, Ant lower ("What was tried" items 27, 28);
                                   # batch_size 128: 2208 vs 2899 (3 seeds) ("What was tried" item 27)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
