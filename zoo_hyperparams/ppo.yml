@@ -52,6 +52,9 @@ MaMuJoCo-Ant-4x2:
   learning_rate: !!float 3e-4     # ours: the thesis' 1e-3 oversteps on Ant (approximate KL 0.02-9.6 per
                                   # iteration, 19-35% of the samples clipped); 3 seeds at 1M: 1668 vs 1446
                                   # (docs/results/README.md, Ant 4x2)
+  policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"  # thesis size; the initial std 1,
+                                  # not MAPPO's 0.61 (log_std_init -0.5): with it IPPO 1603 vs 1668 (5 seeds vs 3,
+                                  # p = 0.68) ("What was tried" item 28)
 
 MaMuJoCo-Walker2d-2x3:
   <<: *mamujoco                   # 2 agents
