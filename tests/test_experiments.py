@@ -356,8 +356,10 @@ def test_conf_reads_another_folder_of_yamls_records_it_and_refuses_a_run_of_anot
 def test_conf_without_the_algorithms_yaml_or_the_envs_entry_fails_before_ray_starts(tmp_path, capsys):
     from sb3_ma3po.experiments.runner import HyperparameterFileError, grid
 
-    with pytest.raises(HyperparameterFileError, match=r"is not a folder"):
+    with pytest.raises(HyperparameterFileError, match=r"missing is not a folder \(of <algo>\.yml files\)\.$"):
         grid(["mappo"], ["PredatorPrey-3a"], [0], conf=str(tmp_path / "missing"))
+    with pytest.raises(HyperparameterFileError, match=r"thesis/mappo\.yml is not a folder .*: pass its folder, .*thesis\."):
+        grid(["mappo"], ["PredatorPrey-3a"], [0], conf="thesis/mappo.yml")  # rl_zoo3's -conf takes a file
     with pytest.raises(HyperparameterFileError, match=rf"{tmp_path} has no mappo\.yml \(the hyperparameters of mappo\)"):
         grid(["mappo"], ["PredatorPrey-3a"], [0], conf=str(tmp_path))
     with pytest.raises(HyperparameterFileError, match=r"has no ma3po\.yml \(the hyperparameters of ma3po-unshared\)"):

@@ -871,8 +871,10 @@ def check_conf(specs: list[RunSpec]) -> None:
     :raises HyperparameterFileError: naming the folder, the file and the entries it has
     """
     for spec in specs:
-        if not conf_folder(spec.conf).is_dir():
-            raise HyperparameterFileError(f"{conf_folder(spec.conf)} is not a folder (of <algo>.yml files).")
+        folder = conf_folder(spec.conf)
+        if not folder.is_dir():
+            hint = f": pass its folder, {folder.parent}" if folder.is_file() else ""
+            raise HyperparameterFileError(f"{folder} is not a folder (of <algo>.yml files){hint}.")
         if not spec.config.is_file():
             raise HyperparameterFileError(
                 f"{conf_folder(spec.conf)} has no {spec.config.name} (the hyperparameters of {spec.algo}); "
