@@ -323,7 +323,15 @@ def test_conf_reads_another_folder_of_yamls_records_it_and_refuses_a_run_of_anot
     """``--conf``: a run reads its hyperparameters from the folder's ``<algo>.yml`` (the thesis' α of 1e-2 on
     predator-prey, against the tuned 1e-3; HARL's setting's env kwargs and budget); ``config.json`` names a folder of
     ``zoo_hyperparams/`` relative to it; a run folder of another ``--conf`` is refused, as one of other ``-params``."""
-    from sb3_ma3po.experiments.runner import OtherRunError, RunSpec, _manager, conf_name, run_status, train_run
+    from sb3_ma3po.experiments.runner import (
+        OtherRunError,
+        RunSpec,
+        _manager,
+        conf_name,
+        load_finished_run,
+        run_status,
+        train_run,
+    )
     from sb3_ma3po.zoo import hyperparams_folder
 
     assert conf_name(None) is None and conf_name(hyperparams_folder()) is None
@@ -340,6 +348,9 @@ def test_conf_reads_another_folder_of_yamls_records_it_and_refuses_a_run_of_anot
     train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides=small, conf="thesis"), str(tmp_path))
     folder = tmp_path / "mappo__PredatorPrey-3a__seed0"
     assert json.loads((folder / "config.json").read_text())["conf"] == "thesis"
+    model, env, manager, _ = load_finished_run(folder)  # evaluate_runs.py's: the run's own YAML again
+    assert manager.config == str(hyperparams_folder() / "thesis" / "mappo.yml") and model.lr_schedule(1.0) == 1e-2
+    env.close()
     with pytest.raises(OtherRunError, match=r"zoo_hyperparams/thesis, but this grid asks for those of .*zoo_hyperparams "):
         train_run(RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=100, overrides=small), str(tmp_path))
     assert run_status(RunSpec("mappo", "PredatorPrey-3a", 0, overrides=small), tmp_path)["status"] == "other --conf"
