@@ -73,8 +73,9 @@ MaMuJoCo-Ant-4x2:
                                   # net_arch=[64, 64] 1313 (seed 0 screens; the default's seed 0: 1732).
                                   # log_std_init -0.5 (ours; the initial std 0.61 instead of 1): with batch_size 128,
                                   # MAPPO 2183 vs 2049 (5 seeds, p = 0.27; 923 vs 238 at 300k), MA3PO 2506 vs 1949
-                                  # (5 seeds vs 3, p = 0.19; 3721 to 1570) ("What was tried" item 27). Until
-                                  # 2026-12-25 Ant ran with the initial std 1: add
+                                  # (5 seeds vs 3, p = 0.19; 3721 to 1570) ("What was tried" item 27); ten seeds
+                                  # each at it: MAPPO 2163, MA3PO 2423 (p = 0.21; item 28); 0.37 (log_std_init -1)
+                                  # lower. Until 2026-12-25 Ant ran with the initial std 1: add
                                   # -params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)" to rerun those
 
 MaMuJoCo-Walker2d-2x3:
