@@ -61,6 +61,7 @@ MaMuJoCo-Ant-4x2:
                                   # n_epochs 20 / clip_range 0.1 / 5e-4 / a critic of 128x128 / of 256x256: 1721 /
                                   # 1181 / 1762 / 1927 / 1582 (seed 0 screens; item 26)
                                   # max_grad_norm 10 / batch_size 64: 1935 / 1594 vs 2164 (seeds 0-1; item 27)
+                                  # gae_lambda 0.97 / clip_range 0.3: 2123 / 1924 vs 2227 (seeds 0-1; item 28)
   batch_size: 128                 # ours: twice the minibatches per epoch of the other MaMuJoCo tasks' 256. At 1M:
                                   # MAPPO 2049 vs 1865 (5 seeds, p = 0.16; evaluated 2503 vs 2260), MA3PO 1949 vs
                                   # 1597 (3 seeds, p = 0.048, every seed above every seed at 256) ("What was tried"
