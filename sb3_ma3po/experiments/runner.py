@@ -852,16 +852,11 @@ def status_table(specs: list[RunSpec], results: str | Path) -> str:
     return "\n".join([*lines, "", f"{len(specs)} runs: {summary}"])
 
 
-def _yaml_entries(config: Path) -> dict[str, Any]:
-    import yaml
-
-    with open(config) as file:
-        return dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})
-
-
 def _yaml_entry(config: Path, env_id: str) -> dict[str, Any]:
     """The hyperparameters of ``env_id`` in the YAML file ``config`` (empty if it has none)."""
-    return dict(_yaml_entries(config).get(env_id) or {})
+    from sb3_ma3po.zoo import yaml_entries
+
+    return dict(yaml_entries(config).get(env_id) or {})
 
 
 def check_conf(specs: list[RunSpec]) -> None:
@@ -870,6 +865,9 @@ def check_conf(specs: list[RunSpec]) -> None:
 
     :raises HyperparameterFileError: naming the folder, the file and the entries it has
     """
+    from sb3_ma3po.zoo import yaml_entries
+
+    read: dict[Path, dict[str, Any]] = {}  # each file once, not once per seed
     for spec in specs:
         folder = conf_folder(spec.conf)
         if not folder.is_dir():
@@ -877,11 +875,13 @@ def check_conf(specs: list[RunSpec]) -> None:
             raise HyperparameterFileError(f"{folder} is not a folder (of <algo>.yml files){hint}.")
         if not spec.config.is_file():
             raise HyperparameterFileError(
-                f"{conf_folder(spec.conf)} has no {spec.config.name} (the hyperparameters of {spec.algo}); "
+                f"{folder} has no {spec.config.name} (the hyperparameters of {spec.algo}); "
                 "--conf takes a folder of <algo>.yml files, as zoo_hyperparams/ and zoo_hyperparams/thesis/ are."
             )
         env_id, _ = parse_env_spec(spec.env_id)
-        entries = _yaml_entries(spec.config)
+        if spec.config not in read:
+            read[spec.config] = yaml_entries(spec.config)
+        entries = read[spec.config]
         if env_id not in entries:
             raise HyperparameterFileError(
                 f"{spec.config} has no entry {env_id!r} (for {spec.algo}); its entries: {', '.join(map(str, entries))}."

@@ -89,6 +89,14 @@ def hyperparams_folder() -> Path:
     raise FileNotFoundError(f"No zoo_hyperparams folder found (looked in {', '.join(map(str, candidates))}).")
 
 
+def yaml_entries(path: str | Path) -> dict[str, Any]:
+    """The entries of a hyperparameter YAML, by env id, read as rl_zoo3 reads it (Python tags too)."""
+    import yaml
+
+    with open(path) as file:
+        return dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})
+
+
 def multi_agent_only(**kwargs: Any) -> gymnasium.Env:
     """Gymnasium entry point of our ids: they are registered for rl_zoo3's id checks, not for ``gym.make``."""
     raise gymnasium.error.Error(

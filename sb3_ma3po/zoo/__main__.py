@@ -18,7 +18,6 @@ import signal
 import sys
 
 import rl_zoo3.train
-import yaml
 
 from sb3_ma3po.zoo import (
     ALGORITHMS,
@@ -28,6 +27,7 @@ from sb3_ma3po.zoo import (
     interrupts,
     register,
     register_gym_id,
+    yaml_entries,
 )
 
 DEFAULT_ALGO = "ma3po"
@@ -86,8 +86,7 @@ def _check_yaml_entry(argv: list[str], env_id: str) -> None:
     conf = _value(argv, "-conf", "--conf-file")
     if conf is None or not conf.endswith((".yml", ".yaml")) or not os.path.isfile(conf):
         return  # rl_zoo3 reports a missing file or reads a Python module
-    with open(conf) as file:
-        entries = list(yaml.load(file, Loader=yaml.UnsafeLoader) or {})  # as rl_zoo3 reads it (Python tags too)
+    entries = list(yaml_entries(conf))
     if env_id not in entries:
         raise SystemExit(
             f"argument --env: {conf} has no entry {env_id!r}; its entries: {', '.join(map(str, entries))}. "
