@@ -105,7 +105,8 @@ MaMuJoCo-Hopper-3x1:
                                   # setting 2548 vs 3005 (3 seeds, p = 0.55; one seed slides to 1266) ("What was
                                   # tried" item 25). Earlier MA3PO Hopper results ran without (-params lr_target_kl:None)
                                   # max_grad_norm 10 (not set, as MAPPO's): MA3PO 2477 vs 2716 (5 seeds, p = 0.56; seed
-                                  # 0 collapses after 900k) ("What was tried" item 28)
+                                  # 0 collapses after 900k) ("What was tried" item 28); MAPPO with it over ten seeds:
+                                  # 2892 vs 2945 (p = 0.64; item 29)
 
 MaMuJoCo-HalfCheetah-6x1:
   <<: *mamujoco                   # not a thesis task: FACMAC's, MAPPO's and HARL's MaMuJoCo benchmark, 6 agents of

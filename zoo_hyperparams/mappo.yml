@@ -62,6 +62,7 @@ MaMuJoCo-Ant-4x2:
                                   # 1181 / 1762 / 1927 / 1582 (seed 0 screens; item 26)
                                   # max_grad_norm 10 / batch_size 64: 1935 / 1594 vs 2164 (seeds 0-1; item 27)
                                   # gae_lambda 0.97 / clip_range 0.3: 2123 / 1924 vs 2227 (seeds 0-1; item 28)
+                                  # ent_coef 0.001: 2054 vs 2183 (5 seeds, p = 0.61; the std ends as without; item 29)
   batch_size: 128                 # ours: twice the minibatches per epoch of the other MaMuJoCo tasks' 256. At 1M:
                                   # MAPPO 2049 vs 1865 (5 seeds, p = 0.16; evaluated 2503 vs 2260), MA3PO 1949 vs
                                   # 1597 (3 seeds, p = 0.048, every seed above every seed at 256) ("What was tried"
@@ -117,10 +118,14 @@ MaMuJoCo-Hopper-3x1:
                                   # target_kl 0.02 (not set): 2838 vs 2888 (5 seeds, p = 0.78; item 21)
                                   # clip_range 0.1 (not set): 2039 vs 2899 (3 seeds, p = 0.23; item 26)
                                   # max_grad_norm 10 (not set; SB3's 0.5 clips every step on Ant): 3021 vs 2899 (5
-                                  # seeds, p = 0.43; fewer falls), but MA3PO 2477 vs 2716 (5 seeds, p = 0.56; no
+                                  # seeds, p = 0.43; fewer falls), on seeds 5-9 2762 vs 2992, ten seeds each 2892 vs
+                                  # 2945 (p = 0.64; item 29); MA3PO 2477 vs 2716 (5 seeds, p = 0.56; no
                                   # fewer falls), HARL's setting 2419 vs 3292 (3 seeds, p = 0.15), Walker2d 2879 vs
                                   # 3265, Ant lower ("What was tried" items 27, 28);
                                   # batch_size 128: 2208 vs 2899 (3 seeds) ("What was tried" item 27)
+                                  # log_std_init -0.5 (Ant's): 2730 vs 2899 (5 seeds, p = 0.44; 300k 1402 vs 2102);
+                                  # clip_range 0.3 / gae_lambda 0.97 / n_epochs 5: 2450 / 2685 / 2831 vs 2930
+                                  # (seeds 0-2; item 29)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
