@@ -76,8 +76,9 @@ MaMuJoCo-Ant-4x2:
                                   # log_std_init -0.5 (ours; the initial std 0.61 instead of 1): with batch_size 128,
                                   # MAPPO 2183 vs 2049 (5 seeds, p = 0.27; 923 vs 238 at 300k), MA3PO 2506 vs 1949
                                   # (5 seeds vs 3, p = 0.19; 3721 to 1570) ("What was tried" item 27); ten seeds
-                                  # each at it: MAPPO 2163, MA3PO 2423 (p = 0.21; item 28); 0.37 (log_std_init -1)
-                                  # lower. Until 2026-12-25 Ant ran with the initial std 1: add
+                                  # each at it: MAPPO 2163, MA3PO 2423 (p = 0.21; item 28), fifteen MAPPO seeds 2162
+                                  # (item 30); 0.37 (log_std_init -1) lower. Until 2026-12-25 Ant ran with the initial
+                                  # std 1: add
                                   # -params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)" to rerun those
 
 MaMuJoCo-Walker2d-2x3:
@@ -133,9 +134,10 @@ MaMuJoCo-Hopper-3x1:
                                   # commit d098dcc (2026-12-24) Hopper ran with 0.99: add -params gamma:0.99 to rerun
                                   # the older Hopper results as they were
   lr_target_kl: 0.01              # ours: alpha /1.5 after a phase of KL > 0.02, x1.5 back up to 1e-3 under 0.005. In
-                                  # HARL's setting (observe_state) 2874 +- 845 (5 seeds; 3292 on seeds 0-2) vs 2329
-                                  # (3 seeds) at 2M, p = 0.53, evaluated 3471 vs 2680; no one-phase collapse (the
-                                  # constant alpha's seed 2: one phase of KL 1.1); dense, 2899 vs 2888
+                                  # HARL's setting (observe_state) 2874 +- 845 (5 seeds; 3292 on seeds 0-2; ten seeds
+                                  # 2948, item 30) vs 2329 (3 seeds) at 2M, p = 0.53, evaluated 3471 vs 2680; the
+                                  # constant alpha's seed 2 broke in one phase of KL 1.1, and seed 7 of ten with it in
+                                  # one of 0.43 (the rule acts after the phase); dense, 2899 vs 2888
                                   # (5 seeds; it acts only after 900k, on 2 seeds) ("What was tried" item 25). Hopper's
                                   # results before item 25 ran without it: -params lr_target_kl:None reruns them
 
