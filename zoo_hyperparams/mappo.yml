@@ -135,9 +135,9 @@ MaMuJoCo-Hopper-3x1:
                                   # the older Hopper results as they were
   lr_target_kl: 0.01              # ours: alpha /1.5 after a phase of KL > 0.02, x1.5 back up to 1e-3 under 0.005. In
                                   # HARL's setting (observe_state) 2874 +- 845 (5 seeds; 3292 on seeds 0-2; ten seeds
-                                  # 2948, item 30) vs 2329 (3 seeds) at 2M, p = 0.53, evaluated 3471 vs 2680; the
-                                  # constant alpha's seed 2 broke in one phase of KL 1.1, and seed 7 of ten with it in
-                                  # one of 0.43 (the rule acts after the phase); dense, 2899 vs 2888
+                                  # 2948, item 30) vs 2329 (3 seeds) at 2M, p = 0.53, evaluated 3471 vs 2680; seeds 7
+                                  # and 9 of ten still break (their falls begin before the phase of large KL, and
+                                  # target_kl 0.02 on top is level, 3035; item 30); dense, 2899 vs 2888
                                   # (5 seeds; it acts only after 900k, on 2 seeds) ("What was tried" item 25). Hopper's
                                   # results before item 25 ran without it: -params lr_target_kl:None reruns them
 

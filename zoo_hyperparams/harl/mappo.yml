@@ -18,8 +18,9 @@ MaMuJoCo-Hopper-3x1:
   gae_lambda: 0.95                # as ../mappo.yml
   normalize: true                 # as ../mappo.yml
   lr_target_kl: 0.01              # as ../mappo.yml: in this setting 2874 +- 845 (5 seeds) vs 2329 (3 seeds) at 2M
-                                  # without it ("What was tried" item 25); ten seeds 2948 +- 380, seed 7 breaking in one
-                                  # phase of KL 0.43 at 0.79M (item 30)
+                                  # without it ("What was tried" item 25); ten seeds 2948 +- 380 (item 30)
+                                  # target_kl 0.02 (PPO's early stop, not set): 3035 +- 568 on top, ten seeds (p = 0.78;
+                                  # the breaks it was meant to stop begin before the phase of large KL; item 30)
   max_grad_norm: 0.5              # SB3's, as ../mappo.yml: with 10, 2419 vs 3292 on seeds 0-2 at 2M (p = 0.15;
                                   # 67% of the last episodes full length against 89%) ("What was tried" item 27)
   env_kwargs:
