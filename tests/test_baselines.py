@@ -345,6 +345,7 @@ def test_a_failed_replay_buffer_load_keeps_the_current_buffer(tmp_path, predator
         ({"max_grad_norm": -1}, r"max_grad_norm must be a number > 0"),
         ({"gradient_steps": -2}, r"gradient_steps must be an integer >= 0, or -1"),
         ({"share_parameters": "no"}, r"share_parameters must be True or False, got 'no'"),
+        ({"policy_kwargs": {"share_parameters": False}}, r"'share_parameters' is an argument of \w+ itself"),
     ],
 )
 def test_bad_sizes_and_net_arch_are_rejected_naming_the_argument(cls, kwargs, message, predator_prey):
@@ -387,6 +388,12 @@ def test_a_model_without_an_env_is_refused_naming_env(cls, tmp_path, predator_pr
         cls("MlpPolicy", None)
     small(cls, predator_prey).save(tmp_path / "model")
     assert cls.load(tmp_path / "model").n_agents == 3
+
+
+def test_a_policy_setting_fixed_by_the_algorithm_is_refused_in_policy_kwargs(predator_prey):
+    """MADDPG is FacMADDPG with another critic: policy_kwargs may not change it (was: a TypeError of Python's)."""
+    with pytest.raises(ValueError, match=r"policy_kwargs: MADDPG fixes its policy's 'critic' to 'centralized'"):
+        MADDPG("MlpPolicy", predator_prey, policy_kwargs={"critic": "factored"})
 
 
 @pytest.mark.parametrize("cls", [MADDPG, COVDN])

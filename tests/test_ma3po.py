@@ -1340,6 +1340,9 @@ BAD_ARGUMENTS = [
     ({"rollout_buffer_class": RolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MAPPORolloutBuffer"),
     ({"step_bonus": float("inf")}, r"step_bonus must be a finite number, got inf"),
     ({"step_bonus": None}, r"step_bonus must be a finite number, got None"),
+    # was: TypeError "MAPPOPolicy() got multiple values for keyword argument 'share_parameters'"
+    ({"policy_kwargs": {"share_parameters": False}}, r"'share_parameters' is an argument of MAPPO .* share_parameters=F"),
+    ({"policy_kwargs": {"n_agents": 3}}, r"policy_kwargs: 'n_agents' is set by MAPPO \(from the env"),
 ]
 MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_lr": -1e-3}, r"intrinsic_lr must be a finite number > 0 or a schedule"),
@@ -1358,6 +1361,7 @@ MA3PO_BAD_ARGUMENTS = [
     ({"intrinsic_offset_lr": 0.1, "fixed_intrinsic_reward": 1.0}, r"intrinsic_offset_lr=0.1 with fixed_intrinsic_rew"),
     ({"policy_kwargs": {"intrinsic_reward_bound": 0}}, r"intrinsic_reward_bound must be a finite number > 0"),
     ({"rollout_buffer_class": MAPPORolloutBuffer}, r"rollout_buffer_class must be a subclass of \S+\.MA3PORolloutBuffer"),
+    ({"policy_kwargs": {"proxy_critic": "local"}}, r"'proxy_critic' is an argument of MA3PO .* proxy_critic='local'"),
 ]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from collections.abc import Iterator
 from typing import Any
@@ -98,6 +99,32 @@ class MultiAgentMixin:
     def _team_policy_kwargs(self) -> dict[str, Any]:
         """What every team policy is built with, besides the spaces and the learning-rate schedule."""
         return {"n_agents": self.n_agents, "state_dim": self.state_dim, "action_mask": self.action_mask}
+
+    def _policy_arguments(self, own: dict[str, Any], fixed: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The policy's keyword arguments: the algorithm's ``own`` (e.g. ``share_parameters``), the team's
+        (:meth:`_team_policy_kwargs`), what the algorithm ``fixed`` in its policy and the user's ``policy_kwargs``,
+        which may set none of the others (Python's "got multiple values for keyword argument" would not say where the
+        value belongs)."""
+        team, fixed = self._team_policy_kwargs(), fixed or {}
+        user: dict[str, Any] = self.policy_kwargs  # type: ignore[attr-defined]
+        algorithm = type(self).__name__
+        for key, value in user.items():
+            if key in fixed:
+                raise ValueError(
+                    f"policy_kwargs: {algorithm} fixes its policy's {key!r} to {fixed[key]!r}; remove it from "
+                    "policy_kwargs (the algorithm with another value is another class)."
+                )
+            if key in own or (key in team and key in inspect.signature(type(self)).parameters):
+                raise ValueError(
+                    f"policy_kwargs: {key!r} is an argument of {algorithm} itself, not of its policy: pass "
+                    f"{algorithm}(..., {key}={value!r}) (in the zoo, a hyperparameter of its own)."
+                )
+            if key in team:
+                raise ValueError(
+                    f"policy_kwargs: {key!r} is set by {algorithm} (from the env or its other arguments); remove it "
+                    "from policy_kwargs."
+                )
+        return {**own, **team, **fixed, **user}
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         ma_env = self._check_team(env)

@@ -264,9 +264,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
             self.observation_space,
             self.action_space,
             self.lr_schedule,
-            share_parameters=self.share_parameters,
-            **self._team_policy_kwargs(),
-            **self.policy_kwargs,
+            **self._policy_arguments({"share_parameters": self.share_parameters}),
         )
         self.policy = self.policy.to(self.device)
 

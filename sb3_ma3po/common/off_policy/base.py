@@ -184,10 +184,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             self.observation_space,
             self.action_space,
             self.lr_schedule,
-            share_parameters=self.share_parameters,
-            **self._team_policy_kwargs(),
-            **self.fixed_policy_kwargs,
-            **self.policy_kwargs,
+            **self._policy_arguments({"share_parameters": self.share_parameters}, self.fixed_policy_kwargs),
         ).to(self.device)
         self._convert_train_freq()
         for name in self.aliases:  # e.g. self.actor is self.policy.actor
