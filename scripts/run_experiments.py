@@ -56,6 +56,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--n-timesteps", type=positive, default=None, help="joint env steps per run (default: the YAML's)")
     parser.add_argument("--checkpoint-freq", type=positive, default=50_000, help="joint env steps between checkpoints")
     parser.add_argument(
+        "--keep-checkpoints",
+        action="store_true",
+        help="keep every checkpoint, as <run>/checkpoints/model_<steps>_steps.zip (default: the latest only)",
+    )
+    parser.add_argument(
         "--eval-episodes",
         type=at_least(0),
         default=10,
@@ -90,6 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
             args.seeds,
             n_timesteps=args.n_timesteps,
             checkpoint_freq=args.checkpoint_freq,
+            keep_checkpoints=args.keep_checkpoints,
             overrides=args.hyperparams,
             eval_episodes=args.eval_episodes,
             eval_freq=args.eval_freq,

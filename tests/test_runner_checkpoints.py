@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import itertools
 import json
 import os
 import pickle
@@ -155,6 +156,39 @@ def test_resume_reads_a_run_of_the_previous_layout(tmp_path):
     assert runner.train_run(spec, str(tmp_path))["resumed_from"] == 200
     assert [int(e["joint_steps"]) for e in rows(folder / "episodes.csv")] == expected_episode_steps(400)
     assert not (folder / "checkpoint.zip").exists()  # superseded by the new layout
+
+
+def test_keep_checkpoints_keeps_every_checkpoint_across_a_resume(tmp_path):
+    """keep_checkpoints: every checkpoint stays under SB3's CheckpointCallback names (model and statistics), the
+    later ones of a resumed run too; without it only the latest checkpoint folder is left."""
+    spec = runner.RunSpec(
+        "mappo", "PredatorPrey-3a", 0, n_timesteps=1000, checkpoint_freq=FREQ, keep_checkpoints=True, overrides=OVERRIDES
+    )
+    runner.train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    (folder / "done.json").unlink()
+    spec.n_timesteps = BUDGET
+    assert runner.train_run(spec, str(tmp_path))["resumed_from"] == 1000
+    kept = folder / runner.KEPT_CHECKPOINTS
+    steps = [500, 1000, 1500, 2000]
+    assert sorted(p.name for p in kept.iterdir()) == sorted(
+        [f"model_{n}_steps.zip" for n in steps] + [f"vecnormalize_{n}_steps.pkl" for n in steps]
+    )
+    weights = []
+    for n in steps:
+        model = MAPPO.load(kept / f"model_{n}_steps.zip", device="cpu")
+        assert model.num_timesteps == n
+        weights.append(th.cat([p.detach().flatten() for p in model.policy.parameters()]))
+        with open(kept / f"vecnormalize_{n}_steps.pkl", "rb") as file:
+            assert pickle.load(file).obs_rms.count == pytest.approx(3 * n + 6 * (1 + (n > 1000)) + 1e-4)
+    assert all(not th.equal(a, b) for a, b in itertools.pairwise(weights))  # each one the model of its own step
+    state = json.loads((folder / "checkpoint.json").read_text())
+    latest = folder / state["files"] / "checkpoint.zip"
+    assert latest.read_bytes() == (kept / f"model_{BUDGET}_steps.zip").read_bytes()
+    assert [p.name for p in folder.glob(f"{runner.CHECKPOINT_PREFIX}*")] == [state["files"]]  # the run's own: one
+    other = runner.RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=1000, checkpoint_freq=FREQ, overrides=OVERRIDES)
+    runner.train_run(other, str(tmp_path))
+    assert not (tmp_path / other.name / runner.KEPT_CHECKPOINTS).exists()
 
 
 def wait_for(condition, process: subprocess.Popen, what: str, guard: float = 300.0) -> None:

@@ -17,7 +17,10 @@ writes, under ``<results>/<algo>__<env id>__seed<seed>/``:
   ``ray.cancel``: ``checkpoint-<steps>-<id>/`` holding ``checkpoint.zip`` (+ ``vecnormalize.pkl``), and
   ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
   logged so far). The folder is complete before ``checkpoint.json`` is replaced (one atomic rename): a
-  kill at any point leaves the previous checkpoint as it was, or the new one whole;
+  kill at any point leaves the previous checkpoint as it was, or the new one whole. Only the latest is kept;
+  with ``keep_checkpoints`` every one stays, as ``checkpoints/model_<steps>_steps.zip`` (+
+  ``vecnormalize_<steps>_steps.pkl``, SB3's ``CheckpointCallback`` names), e.g. to replay the iterations before a
+  collapse;
 - ``config.json`` at the start and ``done.json`` at the end (with the final evaluations, deterministic and
   stochastic, and the host, pid and Ray node of the task); :func:`evaluate_run` evaluates a finished run again.
   A run resumed with another budget has ``config.json``'s ``n_timesteps`` set to it and every budget it ran
@@ -75,6 +78,7 @@ EVALUATION_FIELDS = ("joint_steps", "wall_time", "return_mean", "return_std", "e
 INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"
+KEPT_CHECKPOINTS = "checkpoints"  # keep_checkpoints: model_<steps>_steps.zip, vecnormalize_<steps>_steps.pkl
 CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
 
 
@@ -107,6 +111,8 @@ class RunSpec:
     :param seed: the run's seed
     :param n_timesteps: joint env steps (``None``: the YAML's budget)
     :param checkpoint_freq: joint env steps between checkpoints
+    :param keep_checkpoints: keep every checkpoint in ``checkpoints/`` (hard links to the checkpoint's files, so
+        no second copy is written), not only the latest
     :param overrides: hyperparameters that replace the YAML's for this run
     :param eval_episodes: evaluation episodes at the end, deterministic and stochastic (0: none)
     :param eval_freq: joint env steps between two deterministic evaluations during training (0: none), of
@@ -121,6 +127,7 @@ class RunSpec:
     seed: int
     n_timesteps: int | None = None
     checkpoint_freq: int = 50_000
+    keep_checkpoints: bool = False
     overrides: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 10
     eval_freq: int = 0
@@ -302,8 +309,17 @@ def _truncate_csv(path: Path, n_rows: int) -> None:
 class _Recorder:
     """Appends episodes and iterations to the run's CSV files and checkpoints the model."""
 
-    def __init__(self, folder: Path, n_agents: int, rows_count: bool, state: dict[str, Any] | None, evaluations: bool = False):
+    def __init__(
+        self,
+        folder: Path,
+        n_agents: int,
+        rows_count: bool,
+        state: dict[str, Any] | None,
+        evaluations: bool = False,
+        keep_checkpoints: bool = False,
+    ):
         self.folder = folder
+        self.keep_checkpoints = keep_checkpoints
         self.n_agents = n_agents
         self.rows_count = rows_count  # IPPO's num_timesteps counts agent rows
         self.wall_offset = state["wall_time"] if state else 0.0
@@ -437,6 +453,24 @@ class _Recorder:
                 },
             )
             _remove_stale_checkpoints(self.folder)
+            if self.keep_checkpoints:
+                _keep(files, self.folder / KEPT_CHECKPOINTS, steps)
+
+
+def _keep(files: Path, kept: Path, steps: int) -> None:
+    """Hard-link a committed checkpoint's files into ``kept`` under SB3's ``CheckpointCallback`` names, each
+    replacing atomically what a run resumed from an earlier checkpoint left under that name."""
+    kept.mkdir(exist_ok=True)
+    names = {"checkpoint.zip": f"model_{steps}_steps.zip", "vecnormalize.pkl": f"vecnormalize_{steps}_steps.pkl"}
+    for source, name in names.items():
+        if (files / source).is_file():
+            temporary = kept / f".{name}.{os.getpid()}.tmp"
+            temporary.unlink(missing_ok=True)
+            try:
+                os.link(files / source, temporary)
+            except OSError:  # a filesystem without hard links
+                shutil.copyfile(files / source, temporary)
+            os.replace(temporary, kept / name)
 
 
 def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, evaluate: Any = None) -> Any:
@@ -595,7 +629,14 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
     def evaluate(trained: Any) -> dict[str, Any]:  # the evaluations during training: deterministic
         return final_evaluation(trained, manager, spec.eval_episodes, stochastic=False)
 
-    recorder = _Recorder(folder, n_agents, rows_count=isinstance(model, IPPO), state=state, evaluations=spec.eval_freq > 0)
+    recorder = _Recorder(
+        folder,
+        n_agents,
+        rows_count=isinstance(model, IPPO),
+        state=state,
+        evaluations=spec.eval_freq > 0,
+        keep_checkpoints=spec.keep_checkpoints,
+    )
     done_steps = recorder.joint_steps(model)
     depth = interrupts.holds()
     finished = False
