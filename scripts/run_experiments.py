@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--keep-checkpoints",
         action="store_true",
-        help="keep every checkpoint, as <run>/checkpoints/model_<steps>_steps.zip (default: the latest only)",
+        help="keep every checkpoint, as <run>/checkpoints/rl_model_<steps>_steps.zip (default: the latest only)",
     )
     parser.add_argument(
         "--eval-episodes",

@@ -172,19 +172,19 @@ def test_keep_checkpoints_keeps_every_checkpoint_across_a_resume(tmp_path):
     kept = folder / runner.KEPT_CHECKPOINTS
     steps = [500, 1000, 1500, 2000]
     assert sorted(p.name for p in kept.iterdir()) == sorted(
-        [f"model_{n}_steps.zip" for n in steps] + [f"vecnormalize_{n}_steps.pkl" for n in steps]
+        [f"rl_model_{n}_steps.zip" for n in steps] + [f"rl_model_vecnormalize_{n}_steps.pkl" for n in steps]
     )
     weights = []
     for n in steps:
-        model = MAPPO.load(kept / f"model_{n}_steps.zip", device="cpu")
+        model = MAPPO.load(kept / f"rl_model_{n}_steps.zip", device="cpu")
         assert model.num_timesteps == n
         weights.append(th.cat([p.detach().flatten() for p in model.policy.parameters()]))
-        with open(kept / f"vecnormalize_{n}_steps.pkl", "rb") as file:
+        with open(kept / f"rl_model_vecnormalize_{n}_steps.pkl", "rb") as file:
             assert pickle.load(file).obs_rms.count == pytest.approx(3 * n + 6 * (1 + (n > 1000)) + 1e-4)
     assert all(not th.equal(a, b) for a, b in itertools.pairwise(weights))  # each one the model of its own step
     state = json.loads((folder / "checkpoint.json").read_text())
     latest = folder / state["files"] / "checkpoint.zip"
-    assert latest.read_bytes() == (kept / f"model_{BUDGET}_steps.zip").read_bytes()
+    assert latest.read_bytes() == (kept / f"rl_model_{BUDGET}_steps.zip").read_bytes()
     assert [p.name for p in folder.glob(f"{runner.CHECKPOINT_PREFIX}*")] == [state["files"]]  # the run's own: one
     other = runner.RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=1000, checkpoint_freq=FREQ, overrides=OVERRIDES)
     runner.train_run(other, str(tmp_path))

@@ -18,8 +18,8 @@ writes, under ``<results>/<algo>__<env id>__seed<seed>/``:
   ``checkpoint.json``, which names that folder and holds the counters (joint steps, episodes and iterations
   logged so far). The folder is complete before ``checkpoint.json`` is replaced (one atomic rename): a
   kill at any point leaves the previous checkpoint as it was, or the new one whole. Only the latest is kept;
-  with ``keep_checkpoints`` every one stays, as ``checkpoints/model_<steps>_steps.zip`` (+
-  ``vecnormalize_<steps>_steps.pkl``, SB3's ``CheckpointCallback`` names), e.g. to replay the iterations before a
+  with ``keep_checkpoints`` every one stays, as ``checkpoints/rl_model_<steps>_steps.zip`` (+
+  ``rl_model_vecnormalize_<steps>_steps.pkl``, SB3's ``CheckpointCallback`` names), e.g. to replay the iterations before a
   collapse;
 - ``config.json`` at the start and ``done.json`` at the end (with the final evaluations, deterministic and
   stochastic, and the host, pid and Ray node of the task); :func:`evaluate_run` evaluates a finished run again.
@@ -78,7 +78,7 @@ EVALUATION_FIELDS = ("joint_steps", "wall_time", "return_mean", "return_std", "e
 INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"
-KEPT_CHECKPOINTS = "checkpoints"  # keep_checkpoints: model_<steps>_steps.zip, vecnormalize_<steps>_steps.pkl
+KEPT_CHECKPOINTS = "checkpoints"  # keep_checkpoints: rl_model_<steps>_steps.zip, rl_model_vecnormalize_<steps>_steps.pkl
 CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
 
 
@@ -461,7 +461,7 @@ def _keep(files: Path, kept: Path, steps: int) -> None:
     """Hard-link a committed checkpoint's files into ``kept`` under SB3's ``CheckpointCallback`` names, each
     replacing atomically what a run resumed from an earlier checkpoint left under that name."""
     kept.mkdir(exist_ok=True)
-    names = {"checkpoint.zip": f"model_{steps}_steps.zip", "vecnormalize.pkl": f"vecnormalize_{steps}_steps.pkl"}
+    names = {"checkpoint.zip": f"rl_model_{steps}_steps.zip", "vecnormalize.pkl": f"rl_model_vecnormalize_{steps}_steps.pkl"}
     for source, name in names.items():
         if (files / source).is_file():
             temporary = kept / f".{name}.{os.getpid()}.tmp"
