@@ -467,6 +467,32 @@ def test_advantage_share_measures_a_finished_run_without_training_it(tmp_path, c
 
 
 @pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
+def test_start_survival_follows_each_kept_checkpoint_from_fresh_starts(tmp_path, capsys):
+    """``scripts/start_survival.py`` on a run's kept checkpoints: predator-prey episodes last 25 steps, so every
+    start ends within 30 steps (at 25) and none within 20; one row per kept checkpoint, in order; a run without
+    kept checkpoints is a usage error naming the flag."""
+    from sb3_ma3po.experiments.runner import RunSpec, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1, "normalize": True}
+    spec = RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=300, checkpoint_freq=100, keep_checkpoints=True, overrides=small)
+    train_run(spec, str(tmp_path))
+    run = str(tmp_path / spec.name)
+    rows_30 = script("start_survival").main(["--run", run, "--episodes", "4", "--max-steps", "30"])
+    assert [row["joint_steps"] for row in rows_30] == [100, 200, 300]
+    assert all(row["ended"] == 1.0 and row["median_length"] == 25 for row in rows_30)
+    assert [row["next_kl"] > 0 for row in rows_30] == [True, True, False]  # the last has no phase after it (NaN)
+    rows_20 = script("start_survival").main(["--run", run, "--from", "200", "--episodes", "4", "--max-steps", "20"])
+    assert [row["joint_steps"] for row in rows_20] == [200, 300] and all(row["ended"] == 0.0 for row in rows_20)
+    other = RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=100, checkpoint_freq=100, overrides=small)
+    train_run(other, str(tmp_path))
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        script("start_survival").main(["--run", str(tmp_path / other.name)])
+    error = capsys.readouterr().err
+    assert "--run" in error and "no kept checkpoint" in error and "--keep-checkpoints" in error
+
+
+@pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
 def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_path):
     """``evaluate_run`` (and ``scripts/evaluate_runs.py``) rebuild a finished run's model, its VecNormalize
     statistics and its eval envs from the run folder: the deterministic evaluation comes out as the one the

@@ -731,8 +731,6 @@ def load_finished_run(folder: str | Path) -> tuple[Any, Any, Any, dict[str, Any]
     """A finished run's final model and the training envs it is loaded on, those the run's ``config.json`` makes
     (the env, the hyperparameters and the seed) with its VecNormalize statistics; then the zoo's experiment manager
     and ``done.json``. A ``ValueError`` if ``folder`` is not a finished run with the checkpoint of that final model."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
     folder = Path(folder)
     done = _read_json(folder / "done.json")
     config = _read_json(folder / "config.json")
@@ -741,14 +739,42 @@ def load_finished_run(folder: str | Path) -> tuple[Any, Any, Any, dict[str, Any]
     checkpoint = read_checkpoint(folder)
     if checkpoint is None or checkpoint.state["joint_steps"] != done["joint_steps"]:
         raise ValueError(f"folder={str(folder)!r}: no checkpoint of the final model done.json reports on")
+    model, env, manager = load_run_model(folder, checkpoint.model, checkpoint.vecnormalize)
+    return model, env, manager, done
+
+
+def load_run_model(
+    folder: str | Path, model_path: str | Path, vecnormalize_path: str | Path | None, n_envs: int | None = None
+) -> tuple[Any, Any, Any]:
+    """A model of the run in ``folder`` (e.g. one of its kept checkpoints, ``keep_checkpoints``) loaded on the
+    training envs the run's ``config.json`` makes (``n_envs`` copies, default the run's), with the statistics of
+    ``vecnormalize_path``; then the zoo's experiment manager (``manager.create_envs(n, eval_env=True)`` makes the
+    run's evaluation envs)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    folder = Path(folder)
+    config = _read_json(folder / "config.json")
+    if config is None:
+        raise ValueError(f"folder={str(folder)!r}: expected a run's folder, with config.json")
     fields = {key: config[key] for key in RunSpec.__dataclass_fields__ if key in config}
     spec = RunSpec(**fields)
     with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints the hyperparameters it reads
         manager, _, _ = _manager(spec, folder)
-    env = manager.create_envs(manager.n_envs, no_log=True)
-    if isinstance(env, VecNormalize) and checkpoint.vecnormalize is not None:
-        env = VecNormalize.load(str(checkpoint.vecnormalize), env.venv)
-    return get_algorithm(spec.algo).cls.load(checkpoint.model, env=env, device="cpu"), env, manager, done
+    env = manager.create_envs(n_envs or manager.n_envs, no_log=True)
+    if isinstance(env, VecNormalize) and vecnormalize_path is not None:
+        env = VecNormalize.load(str(vecnormalize_path), env.venv)
+    return get_algorithm(spec.algo).cls.load(model_path, env=env, device="cpu"), env, manager
+
+
+def kept_checkpoints(folder: str | Path) -> dict[int, tuple[Path, Path | None]]:
+    """The checkpoints ``keep_checkpoints`` kept in a run folder: joint steps → (model, statistics or None)."""
+    kept = Path(folder) / KEPT_CHECKPOINTS
+    found: dict[int, tuple[Path, Path | None]] = {}
+    for model in kept.glob("rl_model_*_steps.zip"):
+        steps = int(model.name[len("rl_model_") : -len("_steps.zip")])
+        stats = kept / f"rl_model_vecnormalize_{steps}_steps.pkl"
+        found[steps] = (model, stats if stats.is_file() else None)
+    return dict(sorted(found.items()))
 
 
 def _host() -> dict[str, Any]:

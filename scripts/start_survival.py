@@ -1,0 +1,113 @@
+"""How each kept checkpoint of a run does from fresh starts: the share of its episodes that end (a fall) within
+the first ``--max-steps`` steps, next to the run's own training record at that step.
+
+    python scripts/run_experiments.py --algos mappo --envs MaMuJoCo-Hopper-3x1:observe_state=True --seeds 7 \\
+        --n-timesteps 880000 --eval-freq 100000 --checkpoint-freq 4096 --keep-checkpoints --results results/replay
+    python scripts/start_survival.py --run "results/replay/mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed7" \\
+        --from 700000
+
+A run whose training return collapses in one iteration (episodes of a few steps after every reset) has lost how to
+start: this measures, checkpoint by checkpoint, when that began. Each checkpoint's policy acts as in training
+(sampled actions) on ``--episodes`` copies of the run's evaluation env, with the checkpoint's observation
+statistics frozen; each copy's first episode is followed for ``--max-steps`` steps. The same env seeds and the same
+torch seed for every checkpoint, so the checkpoints are compared from the same starts. Prints per checkpoint: the
+share that ended within ``--max-steps``, their median length, the mean return over the steps followed, and from
+the run's ``iterations.csv`` the approximate KL of the policy phase that followed the checkpoint and the training
+return then (``return_mean_100``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+import torch as th
+
+from sb3_ma3po.experiments.runner import kept_checkpoints, load_run_model
+
+
+def first_episodes(model, env, n_copies: int, n_agents: int, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each copy's first episode, followed for at most ``max_steps`` steps: its length (``max_steps`` if it went
+    on) and its team return over those steps."""
+    obs = env.reset()
+    lengths = np.full(n_copies, max_steps)
+    returns = np.zeros(n_copies)
+    alive = np.ones(n_copies, dtype=bool)
+    for step in range(max_steps):
+        actions, _ = model.predict(obs, deterministic=False)
+        obs, rewards, dones, _ = env.step(actions)
+        team_rewards = rewards.reshape(n_copies, n_agents)[:, 0]  # every agent's row has the team reward
+        returns += np.where(alive, team_rewards, 0.0)
+        ended = dones.reshape(n_copies, n_agents)[:, 0] & alive
+        lengths[ended] = step + 1
+        alive &= ~ended
+        if not alive.any():
+            break
+    return lengths, returns
+
+
+def iteration_rows(run: Path) -> list[dict[str, str]]:
+    path = run / "iterations.csv"
+    if not path.is_file():
+        return []
+    with open(path) as file:
+        return list(csv.DictReader(file))
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, float]]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--run", required=True, help="a run folder with kept checkpoints (--keep-checkpoints)")
+    parser.add_argument("--from", dest="start", type=int, default=0, help="the first joint step to read (0)")
+    parser.add_argument("--to", dest="end", type=int, default=None, help="the last joint step to read (all)")
+    parser.add_argument("--every", type=int, default=1, help="every k-th kept checkpoint in the range (1)")
+    parser.add_argument("--episodes", type=int, default=64, help="fresh starts per checkpoint (64)")
+    parser.add_argument("--max-steps", type=int, default=100, help="steps each start is followed for (100)")
+    args = parser.parse_args(argv)
+    for name in ("every", "episodes", "max_steps"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    run = Path(args.run)
+    kept = {
+        steps: files
+        for steps, files in kept_checkpoints(run).items()
+        if steps >= args.start and (args.end is None or steps <= args.end)
+    }
+    if not kept:
+        parser.error(f"--run {run}: no kept checkpoint between {args.start} and {args.end} (run with --keep-checkpoints)")
+    th.set_num_threads(1)
+    iterations = iteration_rows(run)
+    results = []
+    print(
+        f"{'joint steps':>11s} {'ended':>6s} {'median length':>13s} {'return':>7s} {'next phase KL':>13s} {'return_100':>10s}"
+    )
+    for steps, (model_path, stats) in list(kept.items())[:: args.every]:
+        model, train_env, manager = load_run_model(run, model_path, stats, n_envs=1)
+        env = manager.create_envs(args.episodes, eval_env=True)
+        if stats is not None:  # the checkpoint's statistics, frozen
+            env.obs_rms, env.ret_rms = train_env.obs_rms, train_env.ret_rms
+        train_env.close()
+        th.manual_seed(0)
+        lengths, returns = first_episodes(model, env, args.episodes, model.n_agents, args.max_steps)
+        env.close()
+        ended = lengths < args.max_steps
+        after = next((row for row in iterations if int(row["joint_steps"]) > steps), None)
+        row = {
+            "joint_steps": steps,
+            "ended": float(ended.mean()),
+            "median_length": float(np.median(lengths[ended])) if ended.any() else float("nan"),
+            "return": float(returns.mean()),
+            "next_kl": float(after["approx_kl"]) if after else float("nan"),
+            "return_mean_100": float(after["return_mean_100"]) if after else float("nan"),
+        }
+        results.append(row)
+        print(
+            f"{steps:>11d} {row['ended']:>6.0%} {row['median_length']:>13.0f} {row['return']:>7.1f} "
+            f"{row['next_kl']:>13.4f} {row['return_mean_100']:>10.0f}"
+        )
+    return results
+
+
+if __name__ == "__main__":
+    main()
