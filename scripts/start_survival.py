@@ -13,7 +13,8 @@ statistics frozen; each copy's first episode is followed for ``--max-steps`` ste
 torch seed for every checkpoint, so the checkpoints are compared from the same starts. Prints per checkpoint: the
 share that ended within ``--max-steps``, their median length, the mean return over the steps followed, and from
 the run's ``iterations.csv`` the approximate KL of the policy phase that followed the checkpoint and the training
-return then (``return_mean_100``).
+return then (``return_mean_100``). ``--stats-of STEPS`` gives every checkpoint's policy the observation statistics
+of the checkpoint at STEPS instead of its own, to tell a change of the policy from a drift of the statistics.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     parser.add_argument("--every", type=int, default=1, help="every k-th kept checkpoint in the range (1)")
     parser.add_argument("--episodes", type=int, default=64, help="fresh starts per checkpoint (64)")
     parser.add_argument("--max-steps", type=int, default=100, help="steps each start is followed for (100)")
+    parser.add_argument(
+        "--stats-of", type=int, default=None, metavar="STEPS", help="the observation statistics of this kept checkpoint"
+    )
     args = parser.parse_args(argv)
     for name in ("every", "episodes", "max_steps"):
         if getattr(args, name) < 1:
@@ -76,6 +80,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     }
     if not kept:
         parser.error(f"--run {run}: no kept checkpoint between {args.start} and {args.end} (run with --keep-checkpoints)")
+    every_kept = kept_checkpoints(run)
+    if args.stats_of is not None and args.stats_of not in every_kept:
+        parser.error(f"--stats-of {args.stats_of}: no kept checkpoint at that step; kept: {list(every_kept)}")
+    fixed_stats = every_kept[args.stats_of][1] if args.stats_of is not None else None
     th.set_num_threads(1)
     iterations = iteration_rows(run)
     results = []
@@ -83,9 +91,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         f"{'joint steps':>11s} {'ended':>6s} {'median length':>13s} {'return':>7s} {'next phase KL':>13s} {'return_100':>10s}"
     )
     for steps, (model_path, stats) in list(kept.items())[:: args.every]:
-        model, train_env, manager = load_run_model(run, model_path, stats, n_envs=1)
+        model, train_env, manager = load_run_model(run, model_path, fixed_stats or stats, n_envs=1)
         env = manager.create_envs(args.episodes, eval_env=True)
-        if stats is not None:  # the checkpoint's statistics, frozen
+        if (fixed_stats or stats) is not None:  # the checkpoint's statistics (or --stats-of's), frozen
             env.obs_rms, env.ret_rms = train_env.obs_rms, train_env.ret_rms
         train_env.close()
         th.manual_seed(0)

@@ -483,6 +483,13 @@ def test_start_survival_follows_each_kept_checkpoint_from_fresh_starts(tmp_path,
     assert [row["next_kl"] > 0 for row in rows_30] == [True, True, False]  # the last has no phase after it (NaN)
     rows_20 = script("start_survival").main(["--run", run, "--from", "200", "--episodes", "4", "--max-steps", "20"])
     assert [row["joint_steps"] for row in rows_20] == [200, 300] and all(row["ended"] == 0.0 for row in rows_20)
+    same = ["--run", run, "--from", "200", "--to", "200", "--max-steps", "30"]
+    assert script("start_survival").main([*same, "--stats-of", "200"]) == script("start_survival").main(same)
+    older = script("start_survival").main(["--run", run, "--from", "300", "--max-steps", "30", "--stats-of", "100"])
+    assert older[0]["return"] != rows_30[2]["return"]  # the policy of 300 on the inputs of 100's statistics
+    with pytest.raises(SystemExit):
+        script("start_survival").main(["--run", run, "--stats-of", "150"])
+    assert "--stats-of 150: no kept checkpoint" in capsys.readouterr().err
     other = RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=100, checkpoint_freq=100, overrides=small)
     train_run(other, str(tmp_path))
     capsys.readouterr()
