@@ -26,27 +26,8 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_ma3po.experiments.replay import start_falls
 from sb3_ma3po.experiments.runner import kept_checkpoints, load_run_model
-
-
-def first_episodes(model, env, n_copies: int, n_agents: int, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each copy's first episode, followed for at most ``max_steps`` steps: its length (``max_steps`` if it went
-    on) and its team return over those steps."""
-    obs = env.reset()
-    lengths = np.full(n_copies, max_steps)
-    returns = np.zeros(n_copies)
-    alive = np.ones(n_copies, dtype=bool)
-    for step in range(max_steps):
-        actions, _ = model.predict(obs, deterministic=False)
-        obs, rewards, dones, _ = env.step(actions)
-        team_rewards = rewards.reshape(n_copies, n_agents)[:, 0]  # every agent's row has the team reward
-        returns += np.where(alive, team_rewards, 0.0)
-        ended = dones.reshape(n_copies, n_agents)[:, 0] & alive
-        lengths[ended] = step + 1
-        alive &= ~ended
-        if not alive.any():
-            break
-    return lengths, returns
 
 
 def iteration_rows(run: Path) -> list[dict[str, str]]:
@@ -92,13 +73,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     )
     for steps, (model_path, stats) in list(kept.items())[:: args.every]:
         model, train_env, manager = load_run_model(run, model_path, fixed_stats or stats, n_envs=1)
-        env = manager.create_envs(args.episodes, eval_env=True)
-        if (fixed_stats or stats) is not None:  # the checkpoint's statistics (or --stats-of's), frozen
-            env.obs_rms, env.ret_rms = train_env.obs_rms, train_env.ret_rms
+        lengths, returns = start_falls(model, manager, train_env, args.episodes, args.max_steps)
         train_env.close()
-        th.manual_seed(0)
-        lengths, returns = first_episodes(model, env, args.episodes, model.n_agents, args.max_steps)
-        env.close()
         ended = lengths < args.max_steps
         after = next((row for row in iterations if int(row["joint_steps"]) > steps), None)
         row = {

@@ -500,6 +500,41 @@ def test_start_survival_follows_each_kept_checkpoint_from_fresh_starts(tmp_path,
 
 
 @pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
+def test_resume_variants_trains_on_from_a_kept_checkpoint_with_the_variant_set(tmp_path, capsys):
+    """``scripts/resume_variants.py``: a resume is reproducible from its seed, another seed resumes otherwise, a
+    variant is set on the loaded model (α = 0 leaves the policy as it was: every phase's KL is 0) and an unknown
+    hyperparameter or checkpoint step is a usage error naming it."""
+    from sb3_ma3po.experiments.replay import resume_variant
+    from sb3_ma3po.experiments.runner import RunSpec, train_run
+
+    small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 2, "normalize": True}
+    spec = RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, keep_checkpoints=True, overrides=small)
+    train_run(spec, str(tmp_path))
+    run = tmp_path / spec.name
+    first = resume_variant(run, 100, {}, seed=1, iterations=2, episodes=4, max_steps=30)
+    assert first == resume_variant(run, 100, {}, seed=1, iterations=2, episodes=4, max_steps=30)
+    assert first != resume_variant(run, 100, {}, seed=2, iterations=2, episodes=4, max_steps=30)
+    assert all(row["approx_kl"] > 0 and row["falls"] == 1.0 for row in first)  # predator-prey: 25 steps, always
+    frozen = resume_variant(run, 100, {"learning_rate": 0.0}, seed=1, iterations=2, episodes=4, max_steps=30)
+    assert [row["approx_kl"] for row in frozen] == [0.0, 0.0]
+    summary = script("resume_variants").main(
+        ["--run", str(run), "--steps", "200", "--seeds", "2", "--iterations", "1", "--episodes", "4", "--max-steps", "20",
+         "--variants", "base", "clip:clip_range=0.1"]
+    )  # fmt: skip
+    assert set(summary) == {"base", "clip"} and all(
+        row["final_falls"] == 0.0 and row["resumes"] == 2 for row in summary.values()
+    )
+    for argv, message in [
+        (["--variants", "bad:no_such_thing=1"], "no hyperparameter 'no_such_thing'"),
+        (["--variants", "bad:target_kl"], "expected NAME or NAME:key=value"),
+        (["--steps", "150"], "steps=150: no kept checkpoint"),
+    ]:
+        with pytest.raises(SystemExit):
+            script("resume_variants").main(["--run", str(run), "--steps", "100", "--seeds", "1", *argv])
+        assert message in capsys.readouterr().err
+
+
+@pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
 def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_path):
     """``evaluate_run`` (and ``scripts/evaluate_runs.py``) rebuild a finished run's model, its VecNormalize
     statistics and its eval envs from the run folder: the deterministic evaluation comes out as the one the
