@@ -63,6 +63,7 @@ MaMuJoCo-Ant-4x2:
                                   # max_grad_norm 10 / batch_size 64: 1935 / 1594 vs 2164 (seeds 0-1; item 27)
                                   # gae_lambda 0.97 / clip_range 0.3: 2123 / 1924 vs 2227 (seeds 0-1; item 28)
                                   # ent_coef 0.001: 2054 vs 2183 (5 seeds, p = 0.61; the std ends as without; item 29)
+                                  # share_parameters False (one actor per agent): 2130 vs 2183 (5 seeds, p = 0.87; item 31)
   batch_size: 128                 # ours: twice the minibatches per epoch of the other MaMuJoCo tasks' 256. At 1M:
                                   # MAPPO 2049 vs 1865 (5 seeds, p = 0.16; evaluated 2503 vs 2260), MA3PO 1949 vs
                                   # 1597 (3 seeds, p = 0.048, every seed above every seed at 256) ("What was tried"
@@ -127,6 +128,8 @@ MaMuJoCo-Hopper-3x1:
                                   # log_std_init -0.5 (Ant's): 2730 vs 2899 (5 seeds, p = 0.44; 300k 1402 vs 2102);
                                   # clip_range 0.3 / gae_lambda 0.97 / n_epochs 5: 2450 / 2685 / 2831 vs 2930
                                   # (seeds 0-2; item 29)
+                                  # share_parameters False (one actor per agent, HARL's): 2798 vs 2899 (5 seeds,
+                                  # p = 0.59; item 31)
   gamma: 0.995                    # ours: 5 seeds at 1M, 2888 vs 1913 with 0.99 (p = 0.004, every seed above every
                                   # seed), 300k 2066 vs 1125; 0.999 was lower (1303, 3 seeds). The hopper survives
                                   # longer, as with step_bonus, without changing the reward (docs/results/README.md,
