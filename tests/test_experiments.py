@@ -517,6 +517,10 @@ def test_resume_variants_trains_on_from_a_kept_checkpoint_with_the_variant_set(t
     assert all(row["approx_kl"] > 0 and row["falls"] == 1.0 for row in first)  # predator-prey: 25 steps, always
     frozen = resume_variant(run, 100, {"learning_rate": 0.0}, seed=1, iterations=2, episodes=4, max_steps=30)
     assert [row["approx_kl"] for row in frozen] == [0.0, 0.0]
+    ippo = RunSpec("ppo", "PredatorPrey-3a", 0, n_timesteps=100, checkpoint_freq=100, keep_checkpoints=True, overrides=small)
+    train_run(ippo, str(tmp_path))  # SB3's PPO counts agent rows: a resumed iteration is one rollout of them
+    (resumed,) = resume_variant(tmp_path / ippo.name, 100, {}, seed=1, iterations=1, episodes=4, max_steps=30)
+    assert resumed["approx_kl"] > 0 and resumed["falls"] == 1.0
     summary = script("resume_variants").main(
         ["--run", str(run), "--steps", "200", "--seeds", "2", "--iterations", "1", "--episodes", "4", "--max-steps", "20",
          "--variants", "base", "clip:clip_range=0.1"]

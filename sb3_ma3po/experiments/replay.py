@@ -84,6 +84,9 @@ def resume_variant(
         raise ValueError(f"steps={steps}: no kept checkpoint of {run} at that step; kept: {list(kept)}")
     model_path, stats = kept[steps]
     model, env, manager = load_run_model(run, model_path, stats)
+    if not hasattr(model, "rollout_buffer"):
+        env.close()
+        raise ValueError(f"run={str(run)!r}: a run of an on-policy algorithm (MA3PO, MAPPO, IPPO), got {type(model).__name__}")
     for key, value in variant.items():
         if not hasattr(model, key):
             env.close()
@@ -95,7 +98,7 @@ def resume_variant(
     env.seed(seed)
     model._last_obs = env.reset()
     model.set_logger(Logger(None, []))  # what the phase records is read from it, nothing written
-    rollout = model.n_steps * (model.n_envs // model.n_agents)
+    rollout = model.n_steps * model.rollout_buffer.n_envs  # in num_timesteps' unit: joint steps (MAPPO), rows (IPPO)
     found = []
     for iteration in range(iterations):
         model.learn(rollout, reset_num_timesteps=False)
