@@ -20,7 +20,10 @@ MaMuJoCo-Hopper-3x1:
   lr_target_kl: 0.01              # as ../mappo.yml: in this setting 2874 +- 845 (5 seeds) vs 2329 (3 seeds) at 2M
                                   # without it ("What was tried" item 25); ten seeds 2948 +- 380 (item 30)
                                   # target_kl 0.02 (PPO's early stop, not set): 3035 +- 568 on top, ten seeds (p = 0.78;
-                                  # the breaks it was meant to stop begin before the phase of large KL; item 30)
+                                  # the breaks it was meant to stop begin before the phase of large KL; item 30);
+                                  # target_kl 0.01: 2961 +- 330 (ten seeds, p = 0.95; evaluated 3146 vs 3392), and
+                                  # more runs slide below 1000 (5 of 10, 3 with 0.02, 2 without): the phases of
+                                  # large KL are what corrects a start that has begun to fall (item 31)
   max_grad_norm: 0.5              # SB3's, as ../mappo.yml: with 10, 2419 vs 3292 on seeds 0-2 at 2M (p = 0.15;
                                   # 67% of the last episodes full length against 89%) ("What was tried" item 27)
   env_kwargs:
