@@ -77,7 +77,8 @@ MaMuJoCo-Ant-4x2:
                                   # 1977 vs 1898, and on Walker2d, 1474 vs 1682; MAPPO, 3 seeds, 1M); log_std_init
                                   # (ours), as MAPPO's: MA3PO 2506 vs 1949 (5 seeds vs 3, p = 0.19), MAPPO 2183 vs 2049
                                   # (5 seeds, p = 0.27) ("What was tried" item 27); ten seeds each: MA3PO 2423, MAPPO
-                                  # 2163 (p = 0.21; item 28), fifteen MAPPO seeds 2162 (item 30). Until 2026-12-25 Ant
+                                  # 2163 (p = 0.21; item 28); fifteen each: MAPPO 2162 (item 30), MA3PO 2380 (p =
+                                  # 0.21; item 31). Until 2026-12-25 Ant
                                   # ran with the initial std 1 (-params "policy_kwargs:dict(net_arch=[64],activation_fn=nn.ReLU)")
 
 MaMuJoCo-Walker2d-2x3:
