@@ -20,22 +20,14 @@ of the checkpoint at STEPS instead of its own, to tell a change of the policy fr
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
 import torch as th
 
+from sb3_ma3po.experiments.plots import _read_csv
 from sb3_ma3po.experiments.replay import start_falls
 from sb3_ma3po.experiments.runner import kept_checkpoints, load_run_model
-
-
-def iteration_rows(run: Path) -> list[dict[str, str]]:
-    path = run / "iterations.csv"
-    if not path.is_file():
-        return []
-    with open(path) as file:
-        return list(csv.DictReader(file))
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, float]]:
@@ -54,19 +46,17 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     run = Path(args.run)
+    every_kept = kept_checkpoints(run)
     kept = {
-        steps: files
-        for steps, files in kept_checkpoints(run).items()
-        if steps >= args.start and (args.end is None or steps <= args.end)
+        steps: files for steps, files in every_kept.items() if steps >= args.start and (args.end is None or steps <= args.end)
     }
     if not kept:
         parser.error(f"--run {run}: no kept checkpoint between {args.start} and {args.end} (run with --keep-checkpoints)")
-    every_kept = kept_checkpoints(run)
     if args.stats_of is not None and args.stats_of not in every_kept:
         parser.error(f"--stats-of {args.stats_of}: no kept checkpoint at that step; kept: {list(every_kept)}")
     fixed_stats = every_kept[args.stats_of][1] if args.stats_of is not None else None
     th.set_num_threads(1)
-    iterations = iteration_rows(run)
+    iterations = _read_csv(run / "iterations.csv")
     results = []
     print(
         f"{'joint steps':>11s} {'ended':>6s} {'median length':>13s} {'return':>7s} {'next phase KL':>13s} {'return_100':>10s}"
@@ -76,14 +66,15 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         lengths, returns = start_falls(model, manager, train_env, args.episodes, args.max_steps)
         train_env.close()
         ended = lengths < args.max_steps
-        after = next((row for row in iterations if int(row["joint_steps"]) > steps), None)
+        after = int(np.searchsorted(iterations["joint_steps"], steps, side="right"))  # the first iteration past it
+        found_after = after < len(iterations["joint_steps"])
         row = {
             "joint_steps": steps,
             "ended": float(ended.mean()),
             "median_length": float(np.median(lengths[ended])) if ended.any() else float("nan"),
             "return": float(returns.mean()),
-            "next_kl": float(after["approx_kl"]) if after else float("nan"),
-            "return_mean_100": float(after["return_mean_100"]) if after else float("nan"),
+            "next_kl": float(iterations["approx_kl"][after]) if found_after else float("nan"),
+            "return_mean_100": float(iterations["return_mean_100"][after]) if found_after else float("nan"),
         }
         results.append(row)
         print(

@@ -15,9 +15,6 @@ import torch as th
 
 from sb3_ma3po.experiments.runner import kept_checkpoints, load_run_model
 
-# the attributes a resumed model's policy phase reads as schedules
-_SCHEDULES = ("clip_range", "clip_range_vf")
-
 
 def first_episodes(model: Any, env: Any, max_steps: int, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Each env copy's first episode after a reset, followed for at most ``max_steps`` steps, the actions sampled
@@ -48,11 +45,12 @@ def start_falls(
     model: Any, manager: Any, stats_env: Any, episodes: int, max_steps: int, torch_seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`first_episodes` (lengths, returns) of ``episodes`` copies of the run's evaluation env (always the same
-    seeds), with the observation statistics of ``stats_env`` (a VecNormalize, or None) frozen, and ``torch_seed``
-    for the actions."""
+    seeds), with the normalisation statistics of ``stats_env`` (the env the model was loaded on) frozen, and
+    ``torch_seed`` for the actions."""
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
     env = manager.create_envs(episodes, eval_env=True)
-    if stats_env is not None and hasattr(stats_env, "obs_rms"):
-        env.obs_rms, env.ret_rms = stats_env.obs_rms, stats_env.ret_rms
+    sync_envs_normalization(stats_env, env)  # as the runner's evaluations do
     th.manual_seed(torch_seed)
     found = first_episodes(model, env, max_steps)
     env.close()
@@ -69,7 +67,7 @@ def resume_variant(
     max_steps: int = 100,
 ) -> list[dict[str, float]]:
     """Train on from the kept checkpoint at ``steps`` of ``run`` for ``iterations`` iterations, with the
-    hyperparameters of ``variant`` set on the loaded model (``{}``: as the run had them) and ``seed`` for the
+    hyperparameters of ``variant`` given to ``load`` (``{}``: as the run had them) and ``seed`` for the
     env copies and the model's randomness. After each iteration: the approximate KL of its policy phase and the
     share of ``episodes`` fresh starts (:func:`start_falls`) that end within ``max_steps`` steps.
 
@@ -77,23 +75,15 @@ def resume_variant(
     what may follow the checkpoint.
     """
     from stable_baselines3.common.logger import Logger
-    from stable_baselines3.common.utils import FloatSchedule
 
     kept = kept_checkpoints(run)
     if steps not in kept:
         raise ValueError(f"steps={steps}: no kept checkpoint of {run} at that step; kept: {list(kept)}")
     model_path, stats = kept[steps]
-    model, env, manager = load_run_model(run, model_path, stats)
+    model, env, manager = load_run_model(run, model_path, stats, overrides=variant)
     if not hasattr(model, "rollout_buffer"):
         env.close()
         raise ValueError(f"run={str(run)!r}: a run of an on-policy algorithm (MA3PO, MAPPO, IPPO), got {type(model).__name__}")
-    for key, value in variant.items():
-        if not hasattr(model, key):
-            env.close()
-            raise ValueError(f"variant: {type(model).__name__} has no hyperparameter {key!r}")
-        setattr(model, key, FloatSchedule(value) if key in _SCHEDULES else value)
-    if "learning_rate" in variant:
-        model._setup_lr_schedule()
     model.set_random_seed(seed)
     env.seed(seed)
     model._last_obs = env.reset()

@@ -79,6 +79,7 @@ INTRINSIC_SAMPLES = "intrinsic_samples.npz"
 LOG_EVERY = 1000  # joint env steps between two lines of iterations.csv
 CHECKPOINT_JSON = "checkpoint.json"
 KEPT_CHECKPOINTS = "checkpoints"  # keep_checkpoints: rl_model_<steps>_steps.zip, rl_model_vecnormalize_<steps>_steps.pkl
+KEPT_MODEL = "rl_model_{}_steps.zip"  # SB3's CheckpointCallback name (its statistics: _kept_files)
 CHECKPOINT_PREFIX = "checkpoint-"  # checkpoint-<joint steps>-<unique>/: checkpoint.zip, vecnormalize.pkl
 
 
@@ -457,20 +458,31 @@ class _Recorder:
                 _keep(files, self.folder / KEPT_CHECKPOINTS, steps)
 
 
+def _kept_files(kept: Path, steps: int) -> tuple[Path, Path]:
+    """A kept checkpoint's model and statistics: SB3's ``CheckpointCallback`` names, the statistics' as the zoo's
+    ``-i`` finds them (:func:`~sb3_ma3po.zoo.checkpoint_vecnormalize_path`)."""
+    from sb3_ma3po.zoo import checkpoint_vecnormalize_path
+
+    model = kept / KEPT_MODEL.format(steps)
+    stats = checkpoint_vecnormalize_path(str(model))
+    assert stats is not None  # a model named as CheckpointCallback names them has one
+    return model, Path(stats)
+
+
 def _keep(files: Path, kept: Path, steps: int) -> None:
     """Hard-link a committed checkpoint's files into ``kept`` under SB3's ``CheckpointCallback`` names, each
     replacing atomically what a run resumed from an earlier checkpoint left under that name."""
     kept.mkdir(exist_ok=True)
-    names = {"checkpoint.zip": f"rl_model_{steps}_steps.zip", "vecnormalize.pkl": f"rl_model_vecnormalize_{steps}_steps.pkl"}
-    for source, name in names.items():
-        if (files / source).is_file():
-            temporary = kept / f".{name}.{os.getpid()}.tmp"
+    model, stats = _kept_files(kept, steps)
+    for source, target in ((files / "checkpoint.zip", model), (files / "vecnormalize.pkl", stats)):
+        if source.is_file():
+            temporary = kept / f".{target.name}.{os.getpid()}.tmp"
             temporary.unlink(missing_ok=True)
             try:
-                os.link(files / source, temporary)
+                os.link(source, temporary)
             except OSError:  # a filesystem without hard links
-                shutil.copyfile(files / source, temporary)
-            os.replace(temporary, kept / name)
+                shutil.copyfile(source, temporary)
+            os.replace(temporary, target)
 
 
 def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, evaluate: Any = None) -> Any:
@@ -744,13 +756,20 @@ def load_finished_run(folder: str | Path) -> tuple[Any, Any, Any, dict[str, Any]
 
 
 def load_run_model(
-    folder: str | Path, model_path: str | Path, vecnormalize_path: str | Path | None, n_envs: int | None = None
+    folder: str | Path,
+    model_path: str | Path,
+    vecnormalize_path: str | Path | None,
+    n_envs: int | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> tuple[Any, Any, Any]:
     """A model of the run in ``folder`` (e.g. one of its kept checkpoints, ``keep_checkpoints``) loaded on the
     training envs the run's ``config.json`` makes (``n_envs`` copies, default the run's), with the statistics of
-    ``vecnormalize_path``; then the zoo's experiment manager (``manager.create_envs(n, eval_env=True)`` makes the
-    run's evaluation envs)."""
+    ``vecnormalize_path`` and the hyperparameters ``overrides`` (``load``'s own, checked as the constructor checks
+    them; a name the algorithm does not take is a ``ValueError``); then the zoo's experiment manager
+    (``manager.create_envs(n, eval_env=True)`` makes the run's evaluation envs)."""
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_ma3po.zoo import accepted_arguments
 
     folder = Path(folder)
     config = _read_json(folder / "config.json")
@@ -758,21 +777,26 @@ def load_run_model(
         raise ValueError(f"folder={str(folder)!r}: expected a run's folder, with config.json")
     fields = {key: config[key] for key in RunSpec.__dataclass_fields__ if key in config}
     spec = RunSpec(**fields)
+    algorithm = get_algorithm(spec.algo)
+    unknown = sorted(set(overrides or {}) - accepted_arguments(algorithm.zoo_name))
+    if unknown:
+        names = ", ".join(repr(name) for name in unknown)
+        raise ValueError(f"overrides: {algorithm.cls.__name__} has no hyperparameter {names}")
     with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints the hyperparameters it reads
         manager, _, _ = _manager(spec, folder)
     env = manager.create_envs(n_envs or manager.n_envs, no_log=True)
     if isinstance(env, VecNormalize) and vecnormalize_path is not None:
         env = VecNormalize.load(str(vecnormalize_path), env.venv)
-    return get_algorithm(spec.algo).cls.load(model_path, env=env, device="cpu"), env, manager
+    return algorithm.cls.load(model_path, env=env, device="cpu", **(overrides or {})), env, manager
 
 
 def kept_checkpoints(folder: str | Path) -> dict[int, tuple[Path, Path | None]]:
     """The checkpoints ``keep_checkpoints`` kept in a run folder: joint steps → (model, statistics or None)."""
     kept = Path(folder) / KEPT_CHECKPOINTS
     found: dict[int, tuple[Path, Path | None]] = {}
-    for model in kept.glob("rl_model_*_steps.zip"):
-        steps = int(model.name[len("rl_model_") : -len("_steps.zip")])
-        stats = kept / f"rl_model_vecnormalize_{steps}_steps.pkl"
+    for model in kept.glob(KEPT_MODEL.format("*")):
+        steps = int(model.name.split("_")[2])  # rl_model_<steps>_steps.zip
+        _, stats = _kept_files(kept, steps)
         found[steps] = (model, stats if stats.is_file() else None)
     return dict(sorted(found.items()))
 
