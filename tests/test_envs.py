@@ -953,6 +953,18 @@ def test_bad_predator_prey_arguments():
         PredatorPreyEnv(view_radius=-1.0)
     with pytest.raises(ValueError, match="score_function"):
         PredatorPreyEnv(score_function="max")
+    # wrong types name the argument: "False" read as true (the prey's force x4), "1.0" failed in a comparison
+    for kwargs, message in [
+        ({"scale_prey_force": "False"}, "scale_prey_force must be True or False, got 'False'"),
+        ({"view_radius": "1.0"}, "view_radius .*must be a number >= 0 or None, got '1.0'"),
+        ({"n_predators": 2.0}, "n_predators must be a positive integer, got 2.0"),
+        ({"n_landmarks": -1}, "n_landmarks must be an integer >= 0, got -1"),
+        ({"max_cycles": True}, r"max_cycles must be a positive integer \(steps per episode\), got True"),
+        ({"n_prey_samples": 0}, "n_prey_samples must be a positive integer, got 0"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            PredatorPreyEnv(**kwargs)
+    assert PredatorPreyEnv(view_radius=None, n_landmarks=0, scale_prey_force=True).prey_force_scale == 4.0
 
 
 # --- moved from the VecEnv tests: MaMuJoCo's own env and the thesis sizes ----------------------------

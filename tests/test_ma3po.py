@@ -898,8 +898,8 @@ def test_callbacks_eval_reports_the_team_return_and_checkpoints(tmp_path):
 
 def test_sb3s_own_eval_callback_gets_a_warning_naming_ours():
     """SB3's EvalCallback is accepted (it runs) but counts each team episode once per agent row: ``learn`` says so,
-    also inside a CallbackList; ours, and the zoo's Optuna callback, do not warn."""
-    from stable_baselines3.common.callbacks import CallbackList
+    also inside a CallbackList or triggered by ``EveryNTimesteps``; ours, and the zoo's Optuna callback, do not warn."""
+    from stable_baselines3.common.callbacks import CallbackList, EveryNTimesteps
     from stable_baselines3.common.callbacks import EvalCallback as SB3EvalCallback
 
     from sb3_ma3po.zoo import MultiAgentTrialEvalCallback
@@ -911,7 +911,13 @@ def test_sb3s_own_eval_callback_gets_a_warning_naming_ours():
     with pytest.warns(UserWarning, match=ours):
         callbacks = [CheckpointCallback(100, "/tmp/unused"), SB3EvalCallback(eval_env, eval_freq=1000)]
         model.learn(8, callback=CallbackList(callbacks))
-    for callback in (EvalCallback(eval_env, eval_freq=1000), MultiAgentTrialEvalCallback(eval_env, trial=None)):
+    with pytest.warns(UserWarning, match=ours):  # triggered by another callback
+        model.learn(8, callback=EveryNTimesteps(1000, SB3EvalCallback(eval_env, eval_freq=1)))
+    for callback in (
+        EvalCallback(eval_env, eval_freq=1000),
+        MultiAgentTrialEvalCallback(eval_env, trial=None),
+        EveryNTimesteps(1000, EvalCallback(eval_env, eval_freq=1)),
+    ):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             model.learn(8, callback=callback)
@@ -1497,6 +1503,13 @@ def test_learn_checks_its_arguments(cls, predator_prey, tmp_path):
     with pytest.raises(ValueError, match="no env to learn on"):
         cls.load(tmp_path / "model.zip", device="cpu").learn(16)
     assert model.learn(0).num_timesteps == 0 and model.learn(16, log_interval=None).num_timesteps >= 16
+    # a float of integral value is a budget, as in SB3 (`learn(1e5)`, a YAML's `!!float 1e6`)
+    steps = model.learn(16).num_timesteps
+    for budget in (16.0, np.float32(16.0)):
+        assert model.learn(budget).num_timesteps == steps and isinstance(model._total_timesteps, int)
+    for bad in (16.5, float("inf"), "16"):
+        with pytest.raises(ValueError, match=rf"total_timesteps must be an integer >= 0 .*got {bad!r}"):
+            model.learn(bad)
 
 
 def test_loading_a_stable_baselines3_zip_says_so(tmp_path):

@@ -158,6 +158,17 @@ def test_subprocess_mode_matches_in_process():
     np.testing.assert_array_equal(results[0][0], results[1][0])
 
 
+def test_a_closed_subprocess_env_refuses_its_calls():
+    """After close() the shared memory is unmapped: a step wrote into it and killed the interpreter (SIGSEGV)."""
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0, num_cpus=2)
+    env.reset()
+    env.close()
+    env.close()  # twice is fine
+    for call, what in [(lambda: env.step(random_actions(env, np.random.default_rng(0))), "step"), (env.reset, "reset")]:
+        with pytest.raises(RuntimeError, match=f"{what}\\(\\) on a closed env"):
+            call()
+
+
 def test_subprocess_mode_reset_infos_are_expanded_and_unaliased():
     env = make_ma_vec_env(MultiAgentTestEnv, n_envs=3, seed=0, num_cpus=2)
     env.reset()
@@ -594,8 +605,9 @@ def test_delayed_rewards_are_paid_every_k_steps_and_at_the_end_with_unchanged_ep
         assert not delayed[t][~paid].any()  # nothing is paid between pay days
         t_in_episode[delayed_dones[t]] = 0
     assert np.abs(delayed).sum() > 0 and not np.array_equal(dense, delayed)
-    with pytest.raises(ValueError, match="reward_delay must be a positive integer"):
-        make_ma_vec_env(env_id, reward_delay=0)
+    for bad in (0, True, 2.0):  # True == 1 skipped the check and meant no delay
+        with pytest.raises(ValueError, match=f"reward_delay must be a positive integer .*got {bad!r}"):
+            make_ma_vec_env(env_id, reward_delay=bad)
 
 
 # --- subprocess mode: SuperSuit's per-env wrappers, MaMuJoCo, worker errors ---------------------------------

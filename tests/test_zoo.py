@@ -21,9 +21,18 @@ from torch import nn
 
 from sb3_ma3po import MA3PO, THESIS_ENV_IDS, MultiAgentVecEnv, evaluate_policy, find_ma_vec_env, make_ma_vec_env
 from sb3_ma3po.common.monitor import MONITOR_FILE, read_monitor
-from sb3_ma3po.zoo import ALGORITHMS, ZOO_KEYS, MultiAgentExperimentManager, accepted_arguments, hyperparams_folder, register
+from sb3_ma3po.envs import registry
+from sb3_ma3po.zoo import (
+    ALGORITHMS,
+    ZOO_KEYS,
+    MultiAgentExperimentManager,
+    ZooSetupError,
+    accepted_arguments,
+    hyperparams_folder,
+    register,
+)
 from sb3_ma3po.zoo import enjoy as enjoy_module
-from sb3_ma3po.zoo.__main__ import train, train_argv
+from sb3_ma3po.zoo.__main__ import main, train, train_argv
 from sb3_ma3po.zoo.enjoy import enjoy
 
 # batch_size above one copy's rollout (as the shipped PredatorPrey-3a settings): enjoy's one copy must still load it
@@ -160,6 +169,44 @@ def test_default_arguments():
     assert "-conf" not in train_argv(["--algo", "mappo", "-conf", "x.yml"])[4:]
 
 
+def test_flags_are_read_as_rl_zoo3_reads_them(tmp_path):
+    """The launcher read flags by exact name and took the first: `--alg mappo` trained MA3PO, `--conf my.yml` was
+    replaced by the shipped YAML, `-n0`, `--n-timestep 0` and `-n 512 -n 0` trained the YAML's 2M steps, and
+    `--env A --env B` checked A and trained B. Now they are parsed by rl_zoo3's own parser: abbreviations, glued
+    values, the last of a repeated flag."""
+    argv = train_argv(["--alg", "mappo"])
+    assert "--algo" not in argv and argv[argv.index("-conf") + 1] == str(hyperparams_folder() / "mappo.yml")
+    assert "-conf" not in train_argv(["--algo", "mappo", "--conf", "my.yml"])  # --conf is --conf-file
+    # a folder, as run_experiments.py --conf takes: its <algo>.yml
+    argv = train_argv(["-conf", str(hyperparams_folder() / "thesis"), "--algo", "mappo"])
+    assert argv[len(argv) - argv[::-1].index("-conf")] == str(hyperparams_folder() / "thesis" / "mappo.yml")
+    with pytest.raises(SystemExit, match=r"argument -conf/--conf-file: the folder .* has no mappo\.yml"):
+        train_argv(["-conf", str(tmp_path), "--algo", "mappo"])
+    logs = tmp_path / "logs"
+    for budget in (["-n0"], ["--n-timestep", "0"], ["-n", "512", "-n", "0"], ["--n-timesteps=-3"]):
+        with pytest.raises(SystemExit, match=r"argument -n/--n-timesteps: must be >= 1 .*got -?\d"):
+            train(["--algo", "mappo", "-f", str(logs), *budget])
+    with pytest.raises(SystemExit, match=r"argument --env: Unknown env id 'Nope-v0'.*--gym-packages MODULE"):
+        train(["--algo", "mappo", "--env", "PredatorPrey-3a", "--env", "Nope-v0", "-f", str(logs)])
+    with pytest.raises(SystemExit) as refused:  # what rl_zoo3 would refuse: argparse's exit, before any folder
+        train_argv(["--algo", "mappo", "--no-such-flag"])
+    assert refused.value.code == 2
+    assert not logs.exists()
+
+
+def test_a_run_refused_at_setup_is_one_line_from_the_command_line(tmp_path, capsys):
+    """A constructor refusal from -params, an unknown env argument or --trial-id came out of the launcher as a
+    traceback; ``train()`` (the API) still raises the error itself."""
+    logs = tmp_path / "logs"
+    common = ["--algo", "mappo", "--env", "PredatorPrey-3a", "-f", str(logs), "-n", "64", "--eval-freq", "-1"]
+    with pytest.raises(SystemExit, match=r"^python -m sb3_ma3po\.zoo train: error: .*unexpected keyword argument 'nope'"):
+        main(["train", *common, "--env-kwargs", "nope:1"])
+    with pytest.raises(SystemExit, match=r"^python -m sb3_ma3po\.zoo train: error: .*batch_size"):
+        main(["train", *common, "-params", "n_envs:1", "n_steps:8", "batch_size:64"])
+    with pytest.raises(ZooSetupError, match="batch_size"):
+        train([*common, "-params", "n_envs:1", "n_steps:8", "batch_size:64"])
+
+
 def test_unknown_yaml_key_fails_clearly(tmp_path):
     conf = tmp_path / "bad.yml"
     conf.write_text("PredatorPrey-3a:\n  policy: MlpPolicy\n  n_timesteps: 100\n  learning_rte: 0.001\n")
@@ -213,6 +260,28 @@ def test_the_eval_env_gets_the_training_envs_kwargs(source, tmp_path):
     eval_env.close()
 
 
+def test_env_kwargs_update_the_yamls_key_by_key(tmp_path):
+    """rl_zoo3 replaced the YAML's env_kwargs with --env-kwargs as a whole: `-conf harl/... --env-kwargs
+    reward_delay:20` trained without observe_state (and enjoy, which merges, then built another env). The eval env
+    gets the merged ones with --eval-env-kwargs on top."""
+    register()
+    config = tmp_path / "own.yml"
+    config.write_text("MaMuJoCo-Hopper-3x1:\n  policy: MlpPolicy\n  n_timesteps: 100\n  env_kwargs:\n    agent_obsk: 0\n")
+    manager = MultiAgentExperimentManager(
+        argparse.Namespace(env_kwargs=None), "mappo", "MaMuJoCo-Hopper-3x1", str(tmp_path), eval_freq=-1,
+        config=str(config), env_kwargs={"reward_delay": 5}, eval_env_kwargs={"reward_delay": 1},
+    )  # fmt: skip
+    hyperparams, saved = manager.read_hyperparameters()
+    assert saved["env_kwargs"] == {"agent_obsk": 0, "reward_delay": 5}  # what config.yml records
+    manager._preprocess_hyperparams(hyperparams)
+    assert manager.env_kwargs == {"agent_obsk": 0, "reward_delay": 5}
+    assert manager.eval_env_kwargs == {"agent_obsk": 0, "reward_delay": 1}
+    train_env, eval_env = manager.create_envs(1), manager.create_envs(1, eval_env=True)
+    assert train_env.observation_space.shape == eval_env.observation_space.shape == (7,)  # agent_obsk 1: (9,)
+    train_env.close()
+    eval_env.close()
+
+
 def test_gym_packages_may_register_the_trained_env_id(tmp_path, monkeypatch):
     """``--gym-packages`` are imported before the env id is checked, so a module that calls ``register_env`` can
     supply the id trained on (as ``enjoy`` does); ``-n`` below 1 fails naming the flag (-1: the YAML's)."""
@@ -235,6 +304,15 @@ def test_gym_packages_may_register_the_trained_env_id(tmp_path, monkeypatch):
     for bad in ("0", "-5"):
         with pytest.raises(SystemExit, match=f"argument -n/--n-timesteps: must be >= 1 .*got {bad}"):
             train([*common, "-n", bad])
+    # enjoy: no evaluation ran (--eval-freq -1), so --load-best says why; the id needs the module again
+    trained_on = ["--algo", "mappo", "--env", "MyPredatorPrey-v0", "-f", str(logs), "--n-eval-episodes", "1"]
+    with pytest.raises(SystemExit, match=r"argument --load-best: no best_model\.zip in .*this run had none: .*--eval-freq"):
+        enjoy([*trained_on, "--load-best"])
+    monkeypatch.delitem(registry._REGISTRY, "MyPredatorPrey-v0")  # a fresh process, without the module
+    with pytest.raises(
+        SystemExit, match=r"argument --env: Unknown env id 'MyPredatorPrey-v0'.*trained with --gym-packages my_team_envs\."
+    ):
+        enjoy(trained_on)
 
 
 def test_an_algorithm_without_a_yaml_fails_naming_the_flag():

@@ -185,13 +185,18 @@ class MultiAgentMixin:
 
 
 def _sb3_eval_callbacks(callback: BaseCallback) -> Iterator[BaseCallback]:
-    """The instances of SB3's ``EvalCallback`` in ``callback`` and its lists that do not count team episodes per env
-    copy (:class:`sb3_ma3po.EvalCallback` and the zoo's Optuna callback do)."""
+    """The instances of SB3's ``EvalCallback`` in ``callback``, its lists and the callbacks it triggers (an
+    ``EventCallback``'s, e.g. ``EveryNTimesteps``), that do not count team episodes per env copy
+    (:class:`sb3_ma3po.EvalCallback` and the zoo's Optuna callback do)."""
     if isinstance(callback, CallbackList):
         for child in callback.callbacks:
             yield from _sb3_eval_callbacks(child)
-    elif isinstance(callback, sb3_callbacks.EvalCallback) and not getattr(callback, "counts_team_episodes", False):
+        return
+    if isinstance(callback, sb3_callbacks.EvalCallback) and not getattr(callback, "counts_team_episodes", False):
         yield callback
+    triggered = getattr(callback, "callback", None)  # EventCallback's (EveryNTimesteps, EvalCallback's on-new-best)
+    if isinstance(triggered, BaseCallback):
+        yield from _sb3_eval_callbacks(triggered)
 
 
 def _describe_bounds(rescale: Any, action_space: Any, agent_names: Any) -> str:

@@ -31,16 +31,22 @@ def is_number(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def check_learn_arguments(env: Any, total_timesteps: Any, log_interval: Any) -> None:
+def check_learn_arguments(env: Any, total_timesteps: Any, log_interval: Any) -> int:
     """``learn``'s arguments: an env to learn on (SB3: a bare assert), ``total_timesteps`` an integer >= 0 (SB3
     returned at once on a negative one), ``log_interval`` a positive integer or ``None`` (0: a ZeroDivisionError
-    after the first rollout)."""
+    after the first rollout).
+
+    :return: ``total_timesteps`` as an ``int``: a float of integral value (``learn(1e5)``, a YAML's ``!!float 1e6``)
+        is taken as SB3 takes it
+    """
     if env is None:
         raise ValueError("The model has no env to learn on: pass one to the constructor, to load(env=...) or set_env.")
-    if not is_integer(total_timesteps) or total_timesteps < 0:
+    integral_float = is_number(total_timesteps) and math.isfinite(total_timesteps) and float(total_timesteps).is_integer()
+    if not (is_integer(total_timesteps) or integral_float) or total_timesteps < 0:
         raise ValueError(f"total_timesteps must be an integer >= 0 (joint env steps), got {total_timesteps!r}.")
     if log_interval is not None and (not is_integer(log_interval) or log_interval < 1):
         raise ValueError(f"log_interval must be a positive integer or None, got {log_interval!r}.")
+    return int(total_timesteps)
 
 
 def check_bool(name: str, value: Any) -> bool:

@@ -38,6 +38,8 @@ from gymnasium.utils import seeding
 from mpe2._mpe_utils.core import Action, Agent, Landmark, World
 from pettingzoo.utils.env import ParallelEnv
 
+from sb3_ma3po.common.utils import check_bool, check_number, check_positive_integer, is_integer
+
 COLLISION_REWARD = 10.0
 N_WAYPOINTS = 5
 
@@ -69,12 +71,15 @@ class PredatorPreyEnv(ParallelEnv):
         scale_prey_force: bool = False,
         render_mode: str | None = None,
     ) -> None:
-        if view_radius is not None and not view_radius >= 0:
-            raise ValueError(f"view_radius must be None (full observability) or >= 0, got {view_radius!r}.")
+        view_radius = check_number("view_radius (None: full observability)", view_radius, 0, finite=False, none=True)
         if score_function not in ("min", "sum"):
             raise ValueError(f"score_function must be 'min' or 'sum', got {score_function!r}.")
-        if n_predators < 1 or max_cycles < 1 or n_prey_samples < 1:
-            raise ValueError("n_predators, max_cycles and n_prey_samples must be at least 1.")
+        n_predators = check_positive_integer("n_predators", n_predators)
+        if not is_integer(n_landmarks) or n_landmarks < 0:
+            raise ValueError(f"n_landmarks must be an integer >= 0, got {n_landmarks!r}.")
+        max_cycles = check_positive_integer("max_cycles", max_cycles, "steps per episode")
+        n_prey_samples = check_positive_integer("n_prey_samples", n_prey_samples)
+        scale_prey_force = check_bool("scale_prey_force", scale_prey_force)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}.")
         self.view_radius = view_radius

@@ -33,7 +33,7 @@ class IPPO(SaveLoadMixin, PPO):
         progress_bar: bool = False,
     ) -> SelfIPPO:
         """Train for ``total_timesteps`` joint env steps (``total_timesteps * n_agents`` PPO timesteps)."""
-        check_learn_arguments(self.env, total_timesteps, log_interval)
+        total_timesteps = check_learn_arguments(self.env, total_timesteps, log_interval)
         n_agents = find_ma_vec_env(self.env).n_agents  # type: ignore[arg-type]
         return super().learn(
             total_timesteps * n_agents, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar

@@ -556,7 +556,7 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
         progress_bar: bool = False,
     ) -> SelfMAPPO:
         """Train for ``total_timesteps`` **joint** env steps (one step of one env copy, all agents)."""
-        check_learn_arguments(self.env, total_timesteps, log_interval)
+        total_timesteps = check_learn_arguments(self.env, total_timesteps, log_interval)
         self._check_batch_fits_rollout()
         return super().learn(
             total_timesteps=total_timesteps,

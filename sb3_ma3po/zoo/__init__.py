@@ -110,11 +110,26 @@ def register_gym_id(env_id: str) -> None:
         gymnasium.register(id=env_id, entry_point="sb3_ma3po.zoo:multi_agent_only", disable_env_checker=True)
 
 
+GYM_PACKAGES_HINT = (
+    "From the zoo, an env of your own is an id that a module registers (sb3_ma3po.register_env), imported with "
+    "--gym-packages MODULE, to train and to enjoy alike."
+)
+
+
+class ZooSetupError(ValueError):
+    """A run the zoo refused while setting it up (its hyperparameters, env arguments or model arguments), before any
+    training: ``python -m sb3_ma3po.zoo train`` reports it in one line, as argparse does a bad flag."""
+
+
 def check_env_id(env_id: str) -> None:
     """Fail early, with the list of known ids, for an id our registry cannot build; a MaMuJoCo id is built once
     (and closed), so that a scenario or partition Gymnasium-Robotics does not have fails here, naming those it has."""
     if not is_registered(env_id):
-        make_parallel_env(env_id)  # raises the registry's error listing the known ids and the MaMuJoCo pattern
+        try:
+            make_parallel_env(env_id)  # raises the registry's error listing the known ids and the MaMuJoCo pattern
+        except ValueError as error:
+            # the registry's message ends with the API's way (a callable), which a command line cannot pass
+            raise ValueError(f"{error} {GYM_PACKAGES_HINT}") from None
     elif env_id.startswith(MAMUJOCO_PREFIX):
         make_parallel_env(env_id).close()
 
@@ -267,8 +282,9 @@ class MultiAgentExperimentManager(ExperimentManager):
     - SIGTERM stops training like Ctrl-C (:mod:`sb3_ma3po.zoo.interrupts`): the final model, its statistics, the
       learning curve and, with ``--save-freq``, a checkpoint of the step it stopped at are written; saves are atomic;
     - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
-    - the eval env gets the training env's ``env_kwargs`` also when they come from the YAML or ``-params``
-      (``--eval-env-kwargs`` still overrides them);
+    - ``--env-kwargs`` update the YAML's (or ``-params``') ``env_kwargs`` key by key (rl_zoo3 replaces them as a
+      whole, silently dropping e.g. HARL's setting's ``observe_state``); the eval env gets the training env's
+      ``env_kwargs`` also when they come from the YAML or ``-params``, with ``--eval-env-kwargs`` on top;
     - after training it writes ``learning_curve.png`` from the team monitor file and says where things are;
     - any env id our registry builds works, every MaMuJoCo partition included, not only those :func:`register`
       puts in gymnasium's registry (where rl_zoo3 looks ids up).
@@ -280,7 +296,14 @@ class MultiAgentExperimentManager(ExperimentManager):
         super().__init__(args, algo, env_id, *positional, **kwargs)
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        hyperparams, saved_hyperparams = super().read_hyperparameters()
+        command_line = self.env_kwargs  # --env-kwargs
+        # rl_zoo3 replaces the YAML's (and -params') env_kwargs with --env-kwargs as a whole, so that
+        # `-conf zoo_hyperparams/harl/mappo.yml --env-kwargs reward_delay:20` would drop observe_state: merged below
+        self.env_kwargs = {}
+        try:
+            hyperparams, saved_hyperparams = super().read_hyperparameters()
+        finally:
+            self.env_kwargs = command_line
         if self.storage and self.study_name and self.trial_id == 0:  # rl_zoo3 skips the first trial (a falsy id)
             print("Loading from Optuna study...")
             custom = self.custom_hyperparams or {}  # -params stay on top, as rl_zoo3 orders them
@@ -293,11 +316,26 @@ class MultiAgentExperimentManager(ExperimentManager):
                 f"{self.config}, entry {self.env_name.gym_id!r}: unknown hyperparameter(s) {unknown} for {self.algo}. "
                 f"Valid: {sorted(accepted_arguments(self.algo) | ZOO_KEYS)}."
             )
-        if "env_kwargs" in hyperparams and self._eval_env_kwargs_args is None:
+        if command_line:
+            hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **command_line}
+            saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
+            print(f"env_kwargs (the hyperparameters' with --env-kwargs on top): {hyperparams['env_kwargs']}")
+        if "env_kwargs" in hyperparams:
             # rl_zoo3 gives the eval env the YAML's / -params' env_kwargs only when --env-kwargs is also passed
-            # (otherwise its eval env keeps the env's defaults): evaluate on the env the team trains on.
-            self.eval_env_kwargs = hyperparams["env_kwargs"]
+            # (otherwise its eval env keeps the env's defaults), and --eval-env-kwargs in their place: evaluate on
+            # the env the team trains on, with --eval-env-kwargs on top.
+            self.eval_env_kwargs = {**hyperparams["env_kwargs"], **(self._eval_env_kwargs_args or {})}
+            if self._eval_env_kwargs_args:
+                print(f"eval_env_kwargs (env_kwargs with --eval-env-kwargs on top): {self.eval_env_kwargs}")
         return hyperparams, saved_hyperparams
+
+    def setup_experiment(self) -> tuple[BaseAlgorithm, dict[str, Any]] | None:
+        """rl_zoo3's, with what it refuses (a YAML key, an env argument, a model argument, ``--trial-id``) raised as
+        :class:`ZooSetupError`: the command line reports those in one line instead of a traceback."""
+        try:
+            return super().setup_experiment()
+        except (ValueError, TypeError) as error:
+            raise ZooSetupError(str(error)) from error
 
     def load_trial(self, storage: str, study_name: str, trial_id: int | None = None, convert: bool = True) -> dict[str, Any]:
         """rl_zoo3's, with errors that name the flag: a study that does not exist, a trial number out of range."""

@@ -12,16 +12,19 @@ enjoy   evaluate the team return of a trained model, optionally ``--record`` a v
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import os
 import signal
 import sys
+from typing import Any
 
 import rl_zoo3.train
 
 from sb3_ma3po.zoo import (
     ALGORITHMS,
     MultiAgentExperimentManager,
+    ZooSetupError,
     check_env_id,
     hyperparams_folder,
     interrupts,
@@ -34,57 +37,68 @@ DEFAULT_ALGO = "ma3po"
 DEFAULT_ENV = "PredatorPrey-3a"
 
 
-def _value(argv: list[str], *names: str) -> str | None:
-    for i, arg in enumerate(argv):
-        for name in names:
-            if arg == name and i + 1 < len(argv):
-                return argv[i + 1]
-            if arg.startswith(name + "="):
-                return arg.split("=", 1)[1]
-    return None
+class _Parser(Exception):
+    """Carries rl_zoo3's parser out of ``rl_zoo3.train.train`` (see :func:`zoo_train_parser`)."""
 
 
-def _values(argv: list[str], name: str) -> list[str]:
-    """The values of a ``nargs="+"`` flag: the arguments after it up to the next flag (or its ``--flag=value``)."""
-    for i, arg in enumerate(argv):
-        if arg.startswith(name + "="):
-            return [arg.split("=", 1)[1]]
-        if arg == name:
-            values = []
-            for value in argv[i + 1 :]:
-                if value.startswith("-"):
-                    break
-                values.append(value)
-            return values
-    return []
+def zoo_train_parser() -> argparse.ArgumentParser:
+    """rl_zoo3's own ``train`` parser, every flag with the default ``argparse.SUPPRESS``.
 
+    rl_zoo3 builds the parser inside ``rl_zoo3.train.train`` and parses at once, so the parser is caught at its
+    ``parse_args`` call. The launcher reads the command line with it, so it reads the flags exactly as rl_zoo3 will
+    afterwards: abbreviations (``--alg``, ``--conf`` for ``--conf-file``), ``-n0`` and ``--flag=value``, and the last
+    value of a repeated flag. A flag that was not given is absent from the namespace, so the launcher can tell
+    "not given" from "given with rl_zoo3's default". Call after :func:`~sb3_ma3po.zoo.register`, which adds our
+    algorithms to the ``--algo`` choices.
 
-def _check_budget(argv: list[str]) -> None:
-    """``-n`` below 1 fails naming the flag; -1 (rl_zoo3's default) means the YAML's budget."""
-    value = _value(argv, "-n", "--n-timesteps")
-    if value is None:
-        return
+    :return: the parser, named ``python -m sb3_ma3po.zoo train`` in its messages
+    """
+
+    def catch(parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> Any:
+        raise _Parser(parser)
+
+    parse_args = argparse.ArgumentParser.parse_args
+    setattr(argparse.ArgumentParser, "parse_args", catch)  # noqa: B010 (a method: mypy refuses the assignment)
     try:
-        number = int(value)
-    except ValueError:
-        number = 0
+        rl_zoo3.train.train()
+    except _Parser as caught:
+        parser: argparse.ArgumentParser = caught.args[0]
+    else:  # pragma: no cover - an rl_zoo3 whose train() does not parse its command line
+        raise RuntimeError("rl_zoo3.train.train() did not parse a command line: cannot read its flags")
+    finally:
+        setattr(argparse.ArgumentParser, "parse_args", parse_args)  # noqa: B010
+    parser.prog = "python -m sb3_ma3po.zoo train"
+    for action in parser._actions:
+        action.default = argparse.SUPPRESS
+    return parser
+
+
+def given_flags(argv: list[str]) -> dict[str, Any]:
+    """The flags of a ``train`` command line as rl_zoo3 parses them, by destination (``conf_file``, ``n_timesteps``,
+    ...), only those given. A command line rl_zoo3 would refuse (an unknown flag, a bad value) exits here with
+    argparse's message and status 2."""
+    register()
+    return vars(zoo_train_parser().parse_args(argv))
+
+
+def _check_budget(given: dict[str, Any]) -> None:
+    """``-n`` below 1 fails naming the flag; -1 (rl_zoo3's default) means the YAML's budget."""
+    number = given.get("n_timesteps", -1)
     if number < 1 and number != -1:
-        raise SystemExit(f"argument -n/--n-timesteps: must be >= 1 (or -1: the YAML's budget), got {value}")
+        raise SystemExit(f"argument -n/--n-timesteps: must be >= 1 (or -1: the YAML's budget), got {number}")
 
 
-def _check_eval_sizes(argv: list[str]) -> None:
+def _check_eval_sizes(given: dict[str, Any]) -> None:
     """``--n-eval-envs`` and ``--eval-episodes`` below 1 fail naming the flag (not the env's ``n_envs``, later)."""
-    for flag in ("--n-eval-envs", "--eval-episodes"):
-        value = _value(argv, flag)
-        if value is not None and not (value.lstrip("-").isdigit() and int(value) >= 1):
-            raise SystemExit(f"argument {flag}: must be an integer >= 1, got {value}")
+    for flag, dest in (("--n-eval-envs", "n_eval_envs"), ("--eval-episodes", "eval_episodes")):
+        if dest in given and given[dest] < 1:
+            raise SystemExit(f"argument {flag}: must be an integer >= 1, got {given[dest]}")
 
 
-def _check_yaml_entry(argv: list[str], env_id: str) -> None:
+def _check_yaml_entry(conf: str, env_id: str) -> None:
     """The hyperparameter file has an entry for the env: rl_zoo3 says only 'Hyperparameters not found for
     ma3po-<id>' after setting up the run."""
-    conf = _value(argv, "-conf", "--conf-file")
-    if conf is None or not conf.endswith((".yml", ".yaml")) or not os.path.isfile(conf):
+    if not conf.endswith((".yml", ".yaml")) or not os.path.isfile(conf):
         return  # rl_zoo3 reports a missing file or reads a Python module
     entries = list(yaml_entries(conf))
     if env_id not in entries:
@@ -95,15 +109,22 @@ def _check_yaml_entry(argv: list[str], env_id: str) -> None:
 
 
 def train_argv(argv: list[str]) -> list[str]:
-    """rl_zoo3 arguments with our defaults filled in."""
+    """rl_zoo3 arguments with our defaults filled in: appended for the flags not given (each flag is read as rl_zoo3
+    reads it, :func:`given_flags`), so the user's own values stay as they are.
+
+    ``-conf FOLDER`` (as ``scripts/run_experiments.py --conf`` takes, e.g. ``zoo_hyperparams/thesis``) means
+    ``FOLDER/<algo>.yml``.
+    """
     argv = list(argv)
-    algo = _value(argv, "--algo")
+    given = given_flags(argv)
+    algo = given.get("algo")
     if algo is None:
         algo = DEFAULT_ALGO
         argv += ["--algo", algo]
-    if _value(argv, "--env") is None:
+    if "env" not in given:
         argv += ["--env", DEFAULT_ENV]
-    if _value(argv, "-conf", "--conf-file") is None:
+    conf = given.get("conf_file")
+    if conf is None:
         if algo not in ALGORITHMS:  # rl_zoo3 lists SB3's algorithms too; there are no YAMLs of them here
             raise SystemExit(
                 f"argument --algo: {algo!r} has no zoo_hyperparams/{algo}.yml; this launcher's algorithms are "
@@ -111,9 +132,14 @@ def train_argv(argv: list[str]) -> list[str]:
                 "single-agent envs: python -m rl_zoo3.train)"
             )
         argv += ["-conf", str(hyperparams_folder() / f"{algo}.yml")]
-    if _value(argv, "-tb", "--tensorboard-log") is None:
-        argv += ["-tb", f"{_value(argv, '-f', '--log-folder') or 'logs'}/tensorboard"]
-    if _value(argv, "--num-threads") is None and (_value(argv, "--device") or "auto") in ("cpu", "auto"):
+    elif os.path.isdir(conf):
+        path = os.path.join(conf, f"{algo}.yml")
+        if not os.path.isfile(path):
+            raise SystemExit(f"argument -conf/--conf-file: the folder {conf} has no {algo}.yml")
+        argv += ["-conf", path]
+    if "tensorboard_log" not in given:
+        argv += ["-tb", f"{given.get('log_folder', 'logs')}/tensorboard"]
+    if "num_threads" not in given and given.get("device", "auto") in ("cpu", "auto"):
         # One torch thread: the networks are small, and with more threads several runs (or Optuna workers) on a
         # few cores thrash — measured 6x slower with two 2-thread workers on 2 cores.
         argv += ["--num-threads", "1"]
@@ -122,18 +148,17 @@ def train_argv(argv: list[str]) -> list[str]:
 
 def train(argv: list[str]) -> None:
     argv = train_argv(argv)
-    env_id = _value(argv, "--env")
-    assert env_id is not None
-    _check_budget(argv)
-    _check_eval_sizes(argv)
-    for module in _values(argv, "--gym-packages"):  # before the id check: they may register_env the id
+    given = given_flags(argv)
+    env_id = given["env"]
+    _check_budget(given)
+    _check_eval_sizes(given)
+    for module in given.get("gym_packages", []):  # before the id check: they may register_env the id
         importlib.import_module(module)
     try:
         check_env_id(env_id)
     except ValueError as error:  # an unknown id, or a MaMuJoCo scenario / partition that does not exist
         raise SystemExit(f"argument --env: {error}") from None
-    _check_yaml_entry(argv, env_id)
-    register()
+    _check_yaml_entry(given["conf_file"], env_id)
     register_gym_id(env_id)
     # rl_zoo3.train builds this class by name (mypy does not let a module's class be replaced)
     rl_zoo3.train.ExperimentManager = MultiAgentExperimentManager  # type: ignore[misc]
@@ -155,7 +180,12 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(0 if argv and argv[0] in ("-h", "--help") else 2)
     command, rest = argv[0], argv[1:]
     if command == "train":
-        train(rest)
+        try:
+            train(rest)
+        except ZooSetupError as error:  # refused before training: one line, as argparse does a bad flag
+            if given_flags(rest).get("verbose", 1) >= 2:
+                raise
+            raise SystemExit(f"python -m sb3_ma3po.zoo train: error: {error} (--verbose 2 shows the traceback)") from None
     else:
         from sb3_ma3po.zoo.enjoy import enjoy
 

@@ -124,13 +124,18 @@ def _env_kwargs(
     log_path: str, env_name: EnvironmentName, saved: dict[str, Any], overrides: dict[str, Any] | None
 ) -> dict[str, Any]:
     env_kwargs = dict(saved.pop("env_kwargs", None) or {})
-    args_path = os.path.join(log_path, env_name, "args.yml")
-    if os.path.isfile(args_path):
-        with open(args_path) as file:
-            train_args = yaml.load(file, Loader=yaml.UnsafeLoader)
-        env_kwargs.update(train_args.get("env_kwargs") or {})
+    env_kwargs.update(_train_args(log_path, env_name).get("env_kwargs") or {})
     env_kwargs.update(overrides or {})
     return env_kwargs
+
+
+def _train_args(log_path: str, env_name: EnvironmentName) -> dict[str, Any]:
+    """The run's ``train`` command line as rl_zoo3 saved it (``<run>/<env>/args.yml``), ``{}`` without one."""
+    args_path = os.path.join(log_path, env_name, "args.yml")
+    if not os.path.isfile(args_path):
+        return {}
+    with open(args_path) as file:
+        return dict(yaml.load(file, Loader=yaml.UnsafeLoader) or {})
 
 
 def _make_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], hyperparams: dict, stats: str | None) -> VecEnv:
@@ -183,6 +188,17 @@ def _check_run(args: argparse.Namespace, env_name: EnvironmentName) -> None:
             f"run that failed before saving?); "
             + (f"pick one that does with --exp-id: {', '.join(map(str, earlier))}" if earlier else "no earlier run has one")
         )
+    if args.load_best and not os.path.isfile(os.path.join(log_path, "best_model.zip")):
+        evaluated = os.path.isfile(os.path.join(log_path, "evaluations.npz"))
+        raise SystemExit(
+            f"argument --load-best: no best_model.zip in {log_path}; the evaluations during training write it "
+            + (
+                "(this run has evaluations, but no best model: a run stopped during its first one?)"
+                if evaluated
+                else "and this run had none: train with --eval-freq N below the budget (rl_zoo3's default is "
+                "every 25000 joint steps), or drop --load-best for the final model"
+            )
+        )
     if args.load_checkpoint is not None and not os.path.isfile(
         os.path.join(log_path, f"rl_model_{args.load_checkpoint}_steps.zip")
     ):
@@ -192,6 +208,14 @@ def _check_run(args: argparse.Namespace, env_name: EnvironmentName) -> None:
             f"argument --load-checkpoint: no rl_model_{args.load_checkpoint}_steps.zip in {log_path}; "
             f"its checkpoints: {', '.join(map(str, steps)) or 'none'}"
         )
+    from sb3_ma3po.zoo import check_env_id
+
+    try:
+        check_env_id(env_name.gym_id)
+    except ValueError as error:  # an id of the user's own, registered by a module at train time
+        modules = _train_args(log_path, env_name).get("gym_packages") or []
+        trained_with = f" This run was trained with --gym-packages {' '.join(modules)}." if modules else ""
+        raise SystemExit(f"argument --env: {error}{trained_with}") from None
 
 
 def enjoy(argv: list[str] | None = None) -> dict[str, Any]:

@@ -347,7 +347,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         progress_bar: bool = False,
     ) -> SelfMultiAgentOffPolicy:
         """Train for ``total_timesteps`` **joint** env steps; ``log_interval`` counts team episodes."""
-        check_learn_arguments(self.env, total_timesteps, log_interval)
+        total_timesteps = check_learn_arguments(self.env, total_timesteps, log_interval)
         return super().learn(
             total_timesteps, callback, log_interval, tb_log_name or type(self).__name__, reset_num_timesteps, progress_bar
         )

@@ -302,8 +302,9 @@ def make_ma_vec_env(
         factory = functools.partial(env, **env_kwargs)
     else:
         raise TypeError(f"env must be a registered env id or a callable returning a PettingZoo ParallelEnv, got {env!r}.")
+    # before any env is built (True would pass `!= 1` unchecked and mean no delay)
+    reward_delay = check_positive_integer("reward_delay", reward_delay, "steps between payments")
     if observe_state or reward_delay != 1:
-        DelayedReward(None, reward_delay)  # a bad reward_delay fails before any env is built
         factory = functools.partial(_wrapped_env, factory, observe_state, reward_delay)
     probe = factory()  # unknown ids and bad spaces fail here, with the registry's / padding's message
     n_workers = min(num_cpus, n_envs)

@@ -197,6 +197,12 @@ class SubprocessCopies:
         self._worker_sizes = self.sizes[1:] if self._local is not None else self.sizes
         self.reset_infos: list[dict] = [{} for _ in range(rows)]
 
+    def _check_open(self, call: str) -> None:
+        """After :meth:`close` the shared arrays are unmapped (writing to them would crash the interpreter) and the
+        workers gone: refuse the call by name."""
+        if self._closed:
+            raise RuntimeError(f"{call}() on a closed env: close() stopped its workers and freed its shared memory.")
+
     def _receive(self) -> list[Any]:
         answers = []
         for pipe, process in zip(self._pipes, self._processes):
@@ -235,6 +241,7 @@ class SubprocessCopies:
 
     def reset(self, seed: Sequence[int | None] | None = None, options: dict | None = None) -> tuple[np.ndarray, list[dict]]:
         """Reset every copy; copy ``c`` gets ``seed[c]``."""
+        self._check_open("reset")
         seeds: list[int | None] = list(seed) if seed is not None else [None] * self.n_envs
         for pipe, start, size in zip(self._pipes, self._copy_starts, self._worker_sizes):
             pipe.send(("reset", (seeds[start : start + size], options)))
@@ -244,6 +251,7 @@ class SubprocessCopies:
         return self._arrays["obs"].copy(), self._with_states(infos)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        self._check_open("step")
         self._arrays["actions"][:] = actions
         for pipe in self._pipes:
             pipe.send(("step", None))
@@ -264,6 +272,7 @@ class SubprocessCopies:
 
     def render_all(self) -> list[Any]:
         """One frame per env copy."""
+        self._check_open("render")
         for pipe in self._pipes:
             pipe.send(("render", None))
         local = self._locally(_Share.render_all)
