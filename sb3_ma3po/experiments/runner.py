@@ -536,7 +536,6 @@ def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str
 
     register()
     env_id, env_kwargs = parse_env_spec(spec.env_id)
-    yaml_env_kwargs = _yaml_entry(spec.config, env_id).get("env_kwargs") or {}
     manager = MultiAgentExperimentManager(
         argparse.Namespace(env_kwargs=None),
         spec.zoo_algo,
@@ -548,7 +547,7 @@ def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str
         seed=spec.seed,
         verbose=0,
         config=str(spec.config),
-        env_kwargs={**yaml_env_kwargs, **env_kwargs} if env_kwargs else None,  # the spec's on top of the YAML's
+        env_kwargs=env_kwargs or None,  # the spec's, on top of the YAML's (and -params') key by key: the manager merges
     )
     raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
     hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw_hyperparams)

@@ -319,13 +319,14 @@ class MultiAgentExperimentManager(ExperimentManager):
         if command_line:
             hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **command_line}
             saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
-            print(f"env_kwargs (the hyperparameters' with --env-kwargs on top): {hyperparams['env_kwargs']}")
+            if self.verbose > 0:
+                print(f"env_kwargs (the hyperparameters' with --env-kwargs on top): {hyperparams['env_kwargs']}")
         if "env_kwargs" in hyperparams:
             # rl_zoo3 gives the eval env the YAML's / -params' env_kwargs only when --env-kwargs is also passed
             # (otherwise its eval env keeps the env's defaults), and --eval-env-kwargs in their place: evaluate on
             # the env the team trains on, with --eval-env-kwargs on top.
             self.eval_env_kwargs = {**hyperparams["env_kwargs"], **(self._eval_env_kwargs_args or {})}
-            if self._eval_env_kwargs_args:
+            if self._eval_env_kwargs_args and self.verbose > 0:
                 print(f"eval_env_kwargs (env_kwargs with --eval-env-kwargs on top): {self.eval_env_kwargs}")
         return hyperparams, saved_hyperparams
 
