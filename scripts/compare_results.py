@@ -14,7 +14,13 @@ when a pinned folder below brings another algorithm), and the comparisons as a t
 ``<out>/compared.csv`` (one line per (env, algorithm, folder) and measure: ``return`` or ``eval``).
 
 By default each folder contributes every seed it has. ``--common-seeds`` keeps, for each comparison, only the
-seeds both folders ran (a baseline of 5 seeds against a variant of 3 is then 3 against 3, seed for seed).
+seeds both folders ran (a baseline of 5 seeds against a variant of 3 is then 3 against 3, seed for seed), and adds
+the paired t-test of the per-seed differences (``paired_*``) to Welch's; it is an error if they share no seed.
+
+Welch's test and P(better) take the two configurations for independent runs: a run (its folder) in both is an
+error. Unfinished runs (no ``done.json`` for their budget) enter with their latest 100 episodes so far and are
+counted in the table (``unfinished_*`` in ``compared.csv``); a note says so, and another when the two
+configurations ran to different budgets.
 
 A folder given as ``FOLDER:ALGO`` contributes that algorithm's runs only, and is matched with the first folder by
 env alone: one algorithm against another from a different grid (MAPPO of one study against an MA3PO variant of
@@ -58,11 +64,14 @@ from sb3_ma3po.experiments.plots import (
     final_returns,
     format_p,
     load_results,
+    paired_compare,
     parse_results_spec,
     results_spec_error,
     split_seed_selection,
     write_csv,
 )
+
+PAIRED_KEYS = ("paired_difference", "paired_ci95", "paired_p")  # with --common-seeds
 
 
 def configuration_parts(spec: str) -> list[str]:
@@ -106,18 +115,33 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
             if algo_other not in shown:
                 shown.append(algo_other)
             base = groups[labels[0]]
+            both = sorted({run["folder"] for run in other} & {run["folder"] for run in base})
+            if both:  # the tests below take the two groups for independent runs
+                raise DuplicateRunError(
+                    f"{env_id}, {algo}: {len(both)} run(s) are in both {labels[0]!r} and {label!r} ({both[0]}, ...): "
+                    "give each run to one configuration (a seed selection, FOLDER@SEEDS, splits a folder)"
+                )
             if common_seeds:
                 shared = {run["seed"] for run in other} & {run["seed"] for run in base}
-                other = [run for run in other if run["seed"] in shared]
-                base = [run for run in base if run["seed"] in shared]
+                if not shared:
+                    raise NoRunsError(f"--common-seeds: {label!r} and {labels[0]!r} have no seed in common on {env_id}")
+                other = sorted((run for run in other if run["seed"] in shared), key=lambda run: run["seed"])
+                base = sorted((run for run in base if run["seed"] in shared), key=lambda run: run["seed"])
             row: dict = {
                 "env_id": env_id, "algo": algo, "algo_other": algo_other, "base": labels[0], "other": label,
-                "seeds": sorted({run["seed"] for run in other} | {run["seed"] for run in base}),
+                "seeds": sorted({run["seed"] for run in other} | {run["seed"] for run in base}),  # both groups'
+                "seeds_other": [run["seed"] for run in other], "seeds_base": [run["seed"] for run in base],
+                "unfinished_other": sum(not run["done"] for run in other),
+                "unfinished_base": sum(not run["done"] for run in base),
+                "budgets_other": sorted({run["budget"] for run in other if run["budget"] is not None}),
+                "budgets_base": sorted({run["budget"] for run in base if run["budget"] is not None}),
             }  # fmt: skip
             for kind, scores in (("return", final_returns), ("eval", eval_scores)):
                 a, b = scores(other), scores(base)
                 row[f"{kind}_other"], row[f"{kind}_base"] = a, b
                 row[kind] = compare(a, b) if len(a) >= 2 and len(b) >= 2 else None
+                if common_seeds and row[kind] is not None and len(a) == len(b) == len(other):  # seed for seed
+                    row[kind].update(paired_compare(a, b))
             rows.append(row)
         if out and len(groups) > 1:
             Path(out).mkdir(parents=True, exist_ok=True)
@@ -128,15 +152,23 @@ def compare_folders(folders: list[str], labels: list[str], out: str | None = Non
     return rows
 
 
-def _cell(scores: np.ndarray) -> str:
-    return f"{', '.join(f'{x:.4g}' for x in scores)} (mean {scores.mean():.4g})" if len(scores) else "-"
+def _cell(scores: np.ndarray, unfinished: int = 0) -> str:
+    if not len(scores):
+        return "-"
+    note = f", {unfinished} unfinished" if unfinished else ""
+    return f"{', '.join(f'{x:.4g}' for x in scores)} (mean {scores.mean():.4g}{note})"
 
 
 def _comparison(result: dict | None) -> str:
     if result is None:
         return "- | - | -"
+    paired = ""
+    if "paired_p" in result:  # --common-seeds: seed for seed as well
+        paired = (
+            f" (paired: {result['paired_difference']:.4g} ± {result['paired_ci95']:.4g}, p = {format_p(result['paired_p'])})"
+        )
     return (
-        f"{result['difference']:.4g} ± {result['difference_ci95']:.4g} | {format_p(result['welch_p'])} | "
+        f"{result['difference']:.4g} ± {result['difference_ci95']:.4g}{paired} | {format_p(result['welch_p'])} | "
         f"{result['prob_improvement']:.2f} [{result['prob_improvement_low']:.2f}, {result['prob_improvement_high']:.2f}]"
     )
 
@@ -163,6 +195,11 @@ def csv_rows(rows: list[dict]) -> list[dict]:
                     "mean_other": float(other.mean()) if len(other) else "",
                     "mean_base": float(base.mean()) if len(base) else "",
                     **{key: result.get(key, "") for key in COMPARISON_KEYS},
+                    # added later, at the end: files written before them keep their columns' order
+                    "seeds_other": " ".join(map(str, row["seeds_other"])),
+                    "seeds_base": " ".join(map(str, row["seeds_base"])),
+                    "unfinished_other": row["unfinished_other"], "unfinished_base": row["unfinished_base"],
+                    **{key: result.get(key, "") for key in PAIRED_KEYS},
                 }
             )  # fmt: skip
     return lines
@@ -216,9 +253,21 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for row in rows:
         print(
             f"| {row['env_id']} | {_algorithms(row)} | {row['other']} vs {row['base']} "
-            f"| {_cell(row['return_other'])} vs {_cell(row['return_base'])} | {_comparison(row['return'])} "
+            f"| {_cell(row['return_other'], row['unfinished_other'])} vs {_cell(row['return_base'], row['unfinished_base'])} "
+            f"| {_comparison(row['return'])} "
             f"| {_cell(row['eval_other'])} vs {_cell(row['eval_base'])} | {_comparison(row['eval'])} |"
         )
+    for row in rows:
+        if row["unfinished_other"] or row["unfinished_base"]:
+            print(
+                f"note: {row['env_id']} {row['algo']}: unfinished runs ({row['unfinished_other']} in {row['other']!r}, "
+                f"{row['unfinished_base']} in {row['base']!r}) enter with their latest 100 episodes so far"
+            )
+        if row["budgets_other"] != row["budgets_base"]:
+            print(
+                f"note: {row['env_id']} {row['algo']}: the budgets differ ({row['other']!r}: {row['budgets_other']}, "
+                f"{row['base']!r}: {row['budgets_base']} joint steps)"
+            )
     return rows
 
 

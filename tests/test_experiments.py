@@ -12,6 +12,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from scipy import stats
 
 from sb3_ma3po import MA3PO
 from sb3_ma3po.experiments.plots import INTRINSIC_PANELS, format_p
@@ -812,16 +813,24 @@ def test_compare_results_compares_one_algorithm_with_another_across_folders(tmp_
     base = [run for run in load_results(mappo)[(env_id, "mappo")] if run["seed"] < 5]
     expected = compare(final_returns(load_results(offset)[(env_id, "ma3po")]), final_returns(base))
     assert (row["algo"], row["algo_other"], row["seeds"]) == ("mappo", "ma3po", [0, 1, 2, 3, 4])
-    assert row["return"] == expected and row["return"]["difference"] == pytest.approx(106, abs=1)
+    assert {key: row["return"][key] for key in expected} == expected and expected["difference"] == pytest.approx(106, abs=1)
+    # --common-seeds: seed for seed too, the paired t-test of the five differences
+    differences = final_returns(load_results(offset)[(env_id, "ma3po")]) - final_returns(base)
+    assert row["return"]["paired_difference"] == pytest.approx(differences.mean())
+    assert row["return"]["paired_p"] == pytest.approx(stats.ttest_rel(differences, np.zeros(5)).pvalue)
     assert "| MA3PO vs MAPPO |" in capsys.readouterr().out
     assert [(r["algo"], r["algo_other"]) for r in rows(tmp_path / "compared.csv")] == [("mappo", "ma3po")] * 2
     # the figure is named after both algorithms, not after the first folder's alone
     assert [path.name for path in tmp_path.glob("*.png")] == ["MaMuJoCo-Hopper-3x1_reward_delay-20_mappo_ma3po_compared.png"]
-    (same,) = compare_results.main(["--results", f"{mappo}:mappo", mappo])  # unpinned: MAPPO again, not MA3PO
-    assert same["algo_other"] == "mappo" and same["return"]["difference"] == 0
+    (half,) = compare_results.main(["--results", f"{mappo}:mappo@0-4", f"{mappo}@5-9"])  # unpinned: MAPPO, not MA3PO
+    assert half["algo_other"] == "mappo" and half["seeds_base"] == [0, 1, 2, 3, 4] and half["seeds_other"] == [5, 6, 7, 8, 9]
     for argv, message in (
         (["--results", f"{mappo}:ippo", offset], "no runs of algorithm 'ippo'"),
         (["--results", f"{mappo}:mappo", offset], "is in another of the folders"),  # the offset folder has no MAPPO
+        # one run in both: Welch and P(better) take the two for independent runs (this gave p = 1, 'no difference')
+        (["--results", f"{mappo}:mappo", mappo], "run(s) are in both"),
+        (["--results", f"{mappo}@0-4", f"{mappo}@3-6"], "2 run(s) are in both"),
+        (["--results", f"{mappo}@0-4", f"{mappo}@5-9", "--common-seeds"], "have no seed in common"),
     ):
         with pytest.raises(SystemExit):
             compare_results.main(argv)
@@ -901,10 +910,12 @@ def test_compare_results_with_a_seed_selection_matches_a_copy_of_those_seeds(tmp
     args = [f"{R / 'hopper-delayed-1m-offset2' / 'data'}", f"{R / 'hopper-delayed-1m-offset2-centred' / 'data'}",
             "--labels", "constant r_in 2.0", "2.0 + learned eta", "2.0 + centred eta"]  # fmt: skip
     first_five = f"{R / 'hopper-delayed-1m-bonus2' / 'data'}:ma3po@0-4"
-    rows = compare_results.main(["--results", first_five, *args, "--out", str(tmp_path)])
-    assert [row["seeds"] for row in rows] == [[0, 1, 2, 3, 4]] * 2
-    committed = R / "hopper-delayed-1m-offset2" / "compared.csv"
-    assert (tmp_path / "compared.csv").read_bytes() == committed.read_bytes()
+    compared = compare_results.main(["--results", first_five, *args, "--out", str(tmp_path)])
+    assert [row["seeds"] for row in compared] == [[0, 1, 2, 3, 4]] * 2
+    committed = rows(R / "hopper-delayed-1m-offset2" / "compared.csv")  # written before the columns added at the end
+    now = rows(tmp_path / "compared.csv")
+    assert [{key: line[key] for key in committed[0]} for line in now] == committed
+    assert {line["seeds_other"] for line in now} == {"0 1 2 3 4"} and {line["unfinished_base"] for line in now} == {"0"}
     for spec, message in (("@4-0", "the seed range 4-0 runs backwards"), (":ma3po@9-10", r"no runs of seed(s) [10]")):
         with pytest.raises(SystemExit):
             compare_results.main(["--results", f"{R / 'hopper-delayed-1m-bonus2' / 'data'}{spec}", *args])
@@ -1059,3 +1070,42 @@ def test_kl_spikes_windows_show_a_slow_slide_of_the_sampled_policy(capsys):
     evaluated = [w["eval"] for w in windows if not np.isnan(w["eval"])]
     assert len(evaluated) >= 6 and sum(e < 3300 for e in evaluated) == 1
     assert "| full length |" in capsys.readouterr().out
+
+
+def test_one_spelling_per_env_variant(tmp_path):
+    """`observe_state=true` and `=True` (or the options in another order) were two run folders, two curves, two
+    rows; now one canonical spelling: sorted keys, values as Python writes them."""
+    from sb3_ma3po.experiments import runner
+    from sb3_ma3po.experiments.plots import load_results
+
+    canonical = runner.canonical_env_spec
+    assert canonical("MaMuJoCo-Hopper-3x1:observe_state=true") == "MaMuJoCo-Hopper-3x1:observe_state=True"
+    assert canonical("X:reward_delay=20,observe_state=TRUE") == canonical("X:observe_state=True,reward_delay=20")
+    assert canonical("X:observe_state=True,reward_delay=20") == "X:observe_state=True,reward_delay=20"
+    assert canonical("PredatorPrey-3a") == "PredatorPrey-3a" and canonical("X:mode=abc") == "X:mode=abc"
+    assert runner.parse_env_spec(canonical("X:name='20'")) == ("X", {"name": "20"})  # the string, not the number
+    (spec,) = runner.grid(["mappo"], ["MaMuJoCo-Hopper-3x1:observe_state=true"], [0])
+    assert spec.name == "mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed0"  # the committed folders' spelling
+    assert len(runner.grid(["mappo"], ["PredatorPrey-3a:view_radius=1", "PredatorPrey-3a:view_radius=1.0"], [0])) == 2
+    # runs of an older spelling are grouped with the canonical one
+    committed = ROOT / "docs" / "results" / "hopper-harl-2m-lrkl0.01" / "data"
+    for seed in (0, 1):
+        name = f"mappo__MaMuJoCo-Hopper-3x1:observe_state=True__seed{seed}"
+        shutil.copytree(committed / name, tmp_path / name)
+    config = json.loads((tmp_path / name / "config.json").read_text())
+    (tmp_path / name / "config.json").write_text(json.dumps({**config, "env_id": "MaMuJoCo-Hopper-3x1:observe_state=true"}))
+    assert {key: len(runs) for key, runs in load_results(tmp_path).items()} == {
+        ("MaMuJoCo-Hopper-3x1:observe_state=True", "mappo"): 2
+    }
+
+
+def test_params_env_kwargs_update_the_yamls_key_by_key(tmp_path):
+    """`-params env_kwargs:dict(reward_delay=20)` replaced the YAML's env_kwargs (on predator-prey, view_radius fell
+    back to None: full observability); now it updates them, with an env spec's options on top."""
+    from sb3_ma3po.experiments import runner
+
+    spec = runner.RunSpec("mappo", "PredatorPrey-3a:max_cycles=10", 0, n_timesteps=100,
+                          overrides={"env_kwargs": {"reward_delay": 5, "max_cycles": 20}})  # fmt: skip
+    manager, _, saved = runner._manager(spec, tmp_path)
+    assert manager.env_kwargs == {"view_radius": 1.5, "reward_delay": 5, "max_cycles": 10} == saved["env_kwargs"]
+    assert manager.eval_env_kwargs == manager.env_kwargs

@@ -320,3 +320,88 @@ def test_off_policy_runs_count_joint_steps_checkpoint_and_resume(tmp_path):
     state = json.loads((folder / "checkpoint.json").read_text())
     assert MADDPG.load(folder / state["files"] / "checkpoint.zip").num_timesteps == 300
     assert not list((folder / state["files"]).glob("*replay*"))
+
+
+def test_a_longer_budget_retires_the_old_done_json_and_a_rerun_keeps_the_runs_budget(tmp_path, monkeypatch):
+    """A finished run trained on to a longer budget and killed kept its old ``done.json``: the plots and comparisons
+    took it as finished (with the old model's evaluation next to later returns). And a rerun without
+    ``--n-timesteps`` trained an interrupted run to the YAML's 2M steps while ``--status`` said its own budget."""
+    from sb3_ma3po.experiments.plots import load_results
+
+    short = runner.RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=200, checkpoint_freq=100, overrides=OVERRIDES)
+    runner.train_run(short, str(tmp_path))
+    folder = tmp_path / short.name
+    longer = runner.RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=500, checkpoint_freq=100, overrides=OVERRIDES)
+    with monkeypatch.context() as patch:
+        arm(patch, "before-commit", at_checkpoint=2)  # killed at its checkpoint at 400 joint steps
+        with pytest.raises(Killed):
+            runner.train_run(longer, str(tmp_path))
+    assert not (folder / "done.json").exists() and json.loads((folder / "done_200.json").read_text())["joint_steps"] == 200
+    assert not runner.is_finished(folder, longer) and runner.run_status(longer, str(tmp_path))["status"] == "in progress"
+    ((run,),) = load_results(tmp_path).values()
+    assert not run["done"] and run["budget"] == 500
+    # a done.json of a smaller budget that an older runner left in place is not "finished" either
+    (folder / "done.json").write_text((folder / "done_200.json").read_text())
+    ((run,),) = load_results(tmp_path).values()
+    assert not run["done"]
+    (folder / "done.json").unlink()
+    # rerun without a budget: the run's own 500, not the YAML's 2M
+    outcome = runner.train_run(
+        runner.RunSpec("mappo", "PredatorPrey-3a", 0, checkpoint_freq=100, overrides=OVERRIDES), str(tmp_path)
+    )
+    assert outcome["status"] == "resumed" and outcome["joint_steps"] == 500
+    ((run,),) = load_results(tmp_path).values()
+    assert run["done"]
+
+
+def test_a_run_whose_yaml_changed_is_not_resumed_and_a_refused_override_leaves_no_config(tmp_path, monkeypatch):
+    """An edited YAML between a kill and the resume half-applied (the model kept its gamma, the env was rebuilt with
+    the new view_radius); a -params value the constructor refuses left a config.json that refused the fix."""
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    yaml_text = (ROOT / "zoo_hyperparams" / "mappo.yml").read_text()
+    (conf / "mappo.yml").write_text(yaml_text)
+    spec = runner.RunSpec(
+        "mappo", "PredatorPrey-3a", 0, n_timesteps=300, checkpoint_freq=100, overrides=OVERRIDES, conf=str(conf)
+    )
+    with monkeypatch.context() as patch:
+        arm(patch, "before-commit", at_checkpoint=2)
+        with pytest.raises(Killed):
+            runner.train_run(spec, str(tmp_path / "results"))
+    (conf / "mappo.yml").write_text(yaml_text.replace("view_radius: 1.5", "view_radius: 0.5", 1))
+    with pytest.raises(runner.OtherRunError, match=r"other hyperparameters than its YAML entry gives now: env_kwargs: "):
+        runner.train_run(spec, str(tmp_path / "results"))
+    (conf / "mappo.yml").write_text(yaml_text)
+    assert runner.train_run(spec, str(tmp_path / "results"))["status"] == "resumed"
+
+    bad = runner.RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=100, overrides={**OVERRIDES, "gamma": 2})
+    with pytest.raises(ValueError, match="gamma must be a finite number in"):
+        runner.train_run(bad, str(tmp_path / "results"))
+    assert not (tmp_path / "results" / bad.name / "config.json").exists()
+    fixed = runner.RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=100, overrides={**OVERRIDES, "gamma": 0.9})
+    assert runner.train_run(fixed, str(tmp_path / "results"))["status"] == "trained"
+
+
+def test_an_interrupt_during_a_rollout_writes_no_iteration_row_of_its_own(tmp_path, monkeypatch):
+    """At an interrupt in mid-rollout the logger still holds the phase the last row logged: the row the interrupt
+    wrote repeated it (the same approx_kl at two steps), and kl_spikes.py counted one phase twice."""
+    spec = runner.RunSpec("mappo", "PredatorPrey-3a", 0, n_timesteps=2000, checkpoint_freq=500, overrides=OVERRIDES)
+    real_episodes = runner._Recorder.episodes
+
+    def episodes(self, model, infos):
+        real_episodes(self, model, infos)
+        if self.joint_steps(model) == 1050:  # the row at 1000 was written when this rollout started
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner._Recorder, "episodes", episodes)
+    with pytest.raises(KeyboardInterrupt):
+        runner.train_run(spec, str(tmp_path))
+    folder = tmp_path / spec.name
+    logged = rows(folder / "iterations.csv")
+    assert [int(row["joint_steps"]) for row in logged] == [1000]
+    monkeypatch.setattr(runner._Recorder, "episodes", real_episodes)
+    outcome = runner.train_run(spec, str(tmp_path))  # from the interrupt's checkpoint at 1050, whole rollouts
+    assert outcome["status"] == "resumed" and outcome["resumed_from"] == 1050
+    logged = rows(folder / "iterations.csv")
+    kls = [row["approx_kl"] for row in logged]
+    assert [int(row["joint_steps"]) for row in logged] == [1000, outcome["joint_steps"]] and len(set(kls)) == len(kls)

@@ -25,6 +25,7 @@ from scipy import stats
 
 from sb3_ma3po.algorithms import ALGORITHMS
 from sb3_ma3po.common.save_util import write_atomically
+from sb3_ma3po.experiments.runner import canonical_env_spec
 from sb3_ma3po.zoo.learning_curve import running_mean
 
 LABELS = {name: entry.label for name, entry in ALGORITHMS.items()}
@@ -169,7 +170,8 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
             episodes = _read_csv(episodes_path)
             if len(episodes.get("return", [])) == 0:
                 continue
-            key = (config["env_id"], config["algo"], config["seed"])
+            env_id = canonical_env_spec(config["env_id"])  # `observe_state=true` and `=True`: one variant
+            key = (env_id, config["algo"], config["seed"])
             if key in found_in:
                 raise DuplicateRunError(
                     f"{config['algo']} on {config['env_id']}, seed {config['seed']}, is in {found_in[key]} and in "
@@ -183,9 +185,14 @@ def load_results(results: str | Path | Sequence[str | Path], pattern: str | None
             intrinsic_samples = dict(np.load(samples_path)) if samples_path.is_file() else None
             done_path = folder / "done.json"
             done = json.loads(done_path.read_text()) if done_path.is_file() else None
-            runs[(config["env_id"], config["algo"])].append(
+            budget = config.get("n_timesteps")
+            if done is not None and budget is not None and done["joint_steps"] < budget:
+                done = None  # a done.json of an earlier, smaller budget (an older runner left it): not finished
+            runs[(env_id, config["algo"])].append(
                 {
                     "seed": config["seed"],
+                    "folder": str(folder.resolve()),
+                    "budget": budget,
                     "episodes": episodes,
                     "iterations": iterations,
                     "evaluations": evaluations,
@@ -265,6 +272,26 @@ COMPARISON_KEYS = (
 )
 
 
+def paired_compare(scores_a: np.ndarray, scores_b: np.ndarray) -> dict[str, float]:
+    """The paired t-test of A against B seed for seed (``scores_a[i]`` and ``scores_b[i]`` of one seed):
+    ``paired_difference`` (the mean of the per-seed differences), ``paired_ci95`` (its 95% t half-width) and
+    ``paired_p`` (two-sided). NaN interval and p where every difference is the same (no variance to test)."""
+    a, b = np.asarray(scores_a, dtype=float), np.asarray(scores_b, dtype=float)
+    if len(a) != len(b) or len(a) < 2:
+        raise ValueError(f"paired_compare needs two equally long arrays of at least 2 seeds, got {len(a)} and {len(b)}")
+    differences = a - b
+    mean, sd = float(differences.mean()), float(differences.std(ddof=1))
+    if not sd > 0:
+        return {"paired_difference": mean, "paired_ci95": float("nan"), "paired_p": float("nan")}
+    se = sd / np.sqrt(len(differences))
+    dof = len(differences) - 1
+    return {
+        "paired_difference": mean,
+        "paired_ci95": float(stats.t.ppf(0.975, dof) * se),
+        "paired_p": float(2 * stats.t.sf(abs(mean) / se, dof)),
+    }
+
+
 def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, float]:
     """How algorithm A's final returns compare with B's, over seeds (independent runs of each):
 
@@ -323,11 +350,24 @@ def seed_count(n: int) -> str:
     return f"{n} seed" if n == 1 else f"{n} seeds"
 
 
+def curve_label(name: str, runs: list[dict], x_key: str) -> str:
+    """A legend entry: the name, the seeds, how many are unfinished, and whether the mean curve stops at the
+    shortest run (:func:`_curves`) — an unfinished seed, or on wall time the fastest seed."""
+    notes = [seed_count(len(runs))]
+    unfinished = sum(not run.get("done", True) for run in runs)
+    if unfinished:
+        notes.append(f"{unfinished} unfinished")
+    ends = [run["episodes"][x_key][-1] for run in runs]
+    if min(ends) < 0.98 * max(ends):
+        notes.append(f"to the shortest run's {min(ends):.4g}{' s' if x_key == 'wall_time' else ''}")
+    return f"{name} ({', '.join(notes)})"
+
+
 def _plot(axes, runs_by_algo: dict[str, list[dict]], x_key: str) -> None:
     for algo, runs in runs_by_algo.items():
         grid, curves = _curves(runs, x_key)
         mean, half = mean_and_ci(curves)
-        (line,) = axes.plot(grid, mean, color=COLORS.get(algo), label=f"{LABELS.get(algo, algo)} ({seed_count(len(runs))})")
+        (line,) = axes.plot(grid, mean, color=COLORS.get(algo), label=curve_label(LABELS.get(algo, algo), runs, x_key))
         axes.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)  # also a cycle colour
     axes.set_xlabel({"joint_steps": "sampled joint env steps", "wall_time": "wall time (s)"}[x_key])
     axes.set_ylabel("cumulative reward (mean of latest 100 episodes)")

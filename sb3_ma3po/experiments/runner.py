@@ -103,6 +103,22 @@ def parse_env_spec(spec: str) -> tuple[str, dict[str, Any]]:
     return env_id, kwargs
 
 
+def canonical_env_spec(spec: str) -> str:
+    """One spelling per env variant: options sorted by key, values as Python writes them (``observe_state=true``
+    and ``observe_state=True`` are one run folder, one curve, one row). An id without options is itself."""
+    env_id, kwargs = parse_env_spec(spec)
+    if not kwargs:
+        return env_id
+    parts = []
+    for key in sorted(kwargs):
+        value = kwargs[key]
+        text = value if isinstance(value, str) else repr(value)
+        if parse_env_spec(f"{env_id}:{key}={text}")[1][key] != value:  # a string that reads as another literal
+            text = repr(value)
+        parts.append(f"{key}={text}")
+    return f"{env_id}:{','.join(parts)}"
+
+
 @dataclass
 class RunSpec:
     """One training run of the grid.
@@ -279,6 +295,25 @@ def check_same_run(folder: Path, spec: RunSpec) -> None:
         )
 
 
+def check_same_hyperparameters(folder: Path, config: dict[str, Any], saved_hyperparams: dict[str, Any]) -> None:
+    """Refuse to resume a run whose YAML entry (``--conf``'s file, as it reads now) gives other hyperparameters than
+    the run started with (``config.json``'s ``hyperparams``): the model would keep its own values while the env was
+    rebuilt from the new ones. The budget (``n_timesteps``) may differ.
+
+    :raises OtherRunError: naming the folder and the keys that differ
+    """
+    before = {key: value for key, value in (config.get("hyperparams") or {}).items() if key != "n_timesteps"}
+    now = {key: str(value) for key, value in saved_hyperparams.items() if key != "n_timesteps"}
+    if "hyperparams" not in config or before == now:
+        return
+    changed = sorted(key for key in before.keys() | now.keys() if before.get(key) != now.get(key))
+    raise OtherRunError(
+        f"{folder} holds a run started with other hyperparameters than its YAML entry gives now: "
+        + "; ".join(f"{key}: {before.get(key, '(unset)')} then, {now.get(key, '(unset)')} now" for key in changed)
+        + ". Restore the YAML to resume it, or give the grid another --results folder."
+    )
+
+
 def _recorded(overrides: dict[str, Any]) -> Any:
     """``overrides`` as ``config.json`` records them (classes as strings, tuples as lists)."""
     return json.loads(json.dumps(overrides, default=str))
@@ -370,7 +405,17 @@ class _Recorder:
                     self.recent = [*self.recent[-99:], float(episode["r"])]
             self.n_episodes += len(rows)
 
+    def note_updates(self, model: Any) -> None:
+        """Remember the model's count of gradient updates (SB3's ``_n_updates``) as the one the last row logged."""
+        self.logged_updates = getattr(model, "_n_updates", None)
+
+    def trained_since_last_row(self, model: Any) -> bool:
+        """Whether a training phase ended since the last iterations row (at an interrupt during a rollout, the
+        logger still holds the phase that row logged: a row then would repeat it as a phase of its own)."""
+        return getattr(model, "_n_updates", None) != self.logged_updates
+
     def iteration(self, model: Any) -> None:
+        self.note_updates(model)
         logged = {name: model.logger.name_to_value.get(key, float("nan")) for name, key in LOGGED.items()}
         values = {
             "joint_steps": self.joint_steps(model),
@@ -612,8 +657,17 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
         return {**_read_json(folder / "done.json"), "status": "skipped"}  # type: ignore[dict-item]
 
     manager, hyperparams, saved_hyperparams = _manager(spec, folder)
+    recorded = _read_json(folder / "config.json")
+    if recorded is not None:
+        check_same_hyperparameters(folder, recorded, saved_hyperparams)
     n_timesteps = manager.n_timesteps
+    if spec.n_timesteps is None and recorded is not None:
+        # no budget asked for: the run's own (as is_finished and --status read it), not the YAML's as it is now
+        n_timesteps = manager.n_timesteps = int(recorded["n_timesteps"])
     cls = get_algorithm(spec.algo).cls
+    previous = _read_json(folder / "done.json")
+    if previous is not None:  # finished at a smaller budget and trained on now: no longer this run's end
+        os.replace(folder / "done.json", folder / f"done_{previous['joint_steps']}.json")
 
     checkpoint = read_checkpoint(folder)
     _remove_stale_checkpoints(folder)  # e.g. a folder a kill left half-written
@@ -625,6 +679,9 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
         model = cls.load(checkpoint.model, env=env, device="cpu")
         _record_budget(folder, n_timesteps)
     else:
+        # the model first: a value its constructor refuses (-params gamma:2) leaves no config.json behind, which
+        # would hold the folder for those -params and refuse the corrected ones
+        model = cls(env=env, seed=spec.seed, device="cpu", verbose=0, **hyperparams)
         _write_json(
             folder / "config.json",
             {
@@ -634,7 +691,6 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
                 "env_kwargs": manager.env_kwargs,  # the YAML's, with the env spec's on top
             },
         )
-        model = cls(env=env, seed=spec.seed, device="cpu", verbose=0, **hyperparams)
     n_agents = find_ma_vec_env(env).n_agents
 
     def evaluate(trained: Any) -> dict[str, Any]:  # the evaluations during training: deterministic
@@ -648,6 +704,7 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
         evaluations=spec.eval_freq > 0,
         keep_checkpoints=spec.keep_checkpoints,
     )
+    recorder.note_updates(model)
     done_steps = recorder.joint_steps(model)
     depth = interrupts.holds()
     finished = False
@@ -682,7 +739,8 @@ def _train_run(spec: RunSpec, folder: Path) -> dict[str, Any]:
             interrupts.reset_holds(depth)
             if not finished:
                 with interrupts.protected():
-                    recorder.iteration(model)
+                    if recorder.trained_since_last_row(model):
+                        recorder.iteration(model)
                     recorder.checkpoint(model)
                     env.close()
             raise
@@ -1006,7 +1064,7 @@ def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) 
     if bad_seeds:  # gymnasium's refusal came from inside every task, after Ray started
         raise ValueError(f"seeds must be integers >= 0, got {bad_seeds}.")
     specs: dict[str, RunSpec] = {}  # by run folder: a value given twice (--seeds 5 5) is one run, not two tasks on one folder
-    for env_id in env_ids:
+    for env_id in dict.fromkeys(map(canonical_env_spec, env_ids)):
         for algo in algos:
             for seed in seeds:
                 spec = RunSpec(algo, env_id, seed, **kwargs)

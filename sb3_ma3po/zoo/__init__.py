@@ -282,9 +282,10 @@ class MultiAgentExperimentManager(ExperimentManager):
     - SIGTERM stops training like Ctrl-C (:mod:`sb3_ma3po.zoo.interrupts`): the final model, its statistics, the
       learning curve and, with ``--save-freq``, a checkpoint of the step it stopped at are written; saves are atomic;
     - unknown YAML keys fail with the list of valid ones; ``intrinsic_lr`` takes ``lin_<value>`` schedules;
-    - ``--env-kwargs`` update the YAML's (or ``-params``') ``env_kwargs`` key by key (rl_zoo3 replaces them as a
-      whole, silently dropping e.g. HARL's setting's ``observe_state``); the eval env gets the training env's
-      ``env_kwargs`` also when they come from the YAML or ``-params``, with ``--eval-env-kwargs`` on top;
+    - ``-params env_kwargs:dict(...)`` update the YAML's ``env_kwargs``, and ``--env-kwargs`` both, key by key
+      (rl_zoo3 replaces them as a whole, silently dropping e.g. HARL's setting's ``observe_state``); the eval env
+      gets the training env's ``env_kwargs`` also when they come from the YAML or ``-params``, with
+      ``--eval-env-kwargs`` on top;
     - after training it writes ``learning_curve.png`` from the team monitor file and says where things are;
     - any env id our registry builds works, every MaMuJoCo partition included, not only those :func:`register`
       puts in gymnasium's registry (where rl_zoo3 looks ids up).
@@ -297,13 +298,25 @@ class MultiAgentExperimentManager(ExperimentManager):
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         command_line = self.env_kwargs  # --env-kwargs
-        # rl_zoo3 replaces the YAML's (and -params') env_kwargs with --env-kwargs as a whole, so that
-        # `-conf zoo_hyperparams/harl/mappo.yml --env-kwargs reward_delay:20` would drop observe_state: merged below
+        custom = self.custom_hyperparams
+        # rl_zoo3 replaces the YAML's env_kwargs with -params' and those with --env-kwargs, each as a whole, so that
+        # `-conf zoo_hyperparams/harl/mappo.yml --env-kwargs reward_delay:20` (or -params env_kwargs:...) would drop
+        # observe_state: merged key by key below
         self.env_kwargs = {}
+        if custom is not None and "env_kwargs" in custom:
+            self.custom_hyperparams = {key: value for key, value in custom.items() if key != "env_kwargs"}
         try:
             hyperparams, saved_hyperparams = super().read_hyperparameters()
         finally:
-            self.env_kwargs = command_line
+            self.env_kwargs, self.custom_hyperparams = command_line, custom
+        params_env_kwargs = (custom or {}).get("env_kwargs") or {}
+        if params_env_kwargs:
+            if not isinstance(params_env_kwargs, dict):
+                raise ValueError(
+                    f"-params env_kwargs: expected a dict, e.g. env_kwargs:dict(agent_obsk=0), got {params_env_kwargs!r}"
+                )
+            hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **params_env_kwargs}
+            saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
         if self.storage and self.study_name and self.trial_id == 0:  # rl_zoo3 skips the first trial (a falsy id)
             print("Loading from Optuna study...")
             custom = self.custom_hyperparams or {}  # -params stay on top, as rl_zoo3 orders them
@@ -320,7 +333,7 @@ class MultiAgentExperimentManager(ExperimentManager):
             hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **command_line}
             saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
             if self.verbose > 0:
-                print(f"env_kwargs (the hyperparameters' with --env-kwargs on top): {hyperparams['env_kwargs']}")
+                print(f"env_kwargs (the YAML's, -params' and --env-kwargs on top, key by key): {hyperparams['env_kwargs']}")
         if "env_kwargs" in hyperparams:
             # rl_zoo3 gives the eval env the YAML's / -params' env_kwargs only when --env-kwargs is also passed
             # (otherwise its eval env keeps the env's defaults), and --eval-env-kwargs in their place: evaluate on
