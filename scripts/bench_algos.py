@@ -62,6 +62,7 @@ from sb3_ma3po import MAPPO, make_ma_vec_env
 from sb3_ma3po.algorithms import ALGORITHMS
 from sb3_ma3po.common.off_policy.base import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.envs import parse_mamujoco_id
+from sb3_ma3po.experiments.cli import known_env_id, positive_int
 from sb3_ma3po.ma3po.meta_gradient import META_GRADIENTS
 
 BASELINE = "sb3-ppo"
@@ -169,14 +170,14 @@ def run(algo: str, env_id: str, args: argparse.Namespace, seed: int) -> dict[str
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1"])
+    parser.add_argument("--envs", nargs="+", type=known_env_id, default=["MaMuJoCo-Hopper-3x1"])
     parser.add_argument("--algos", nargs="+", default=["ma3po", "mappo", "ppo"], choices=[*ALGORITHMS, BASELINE, *ESTIMATORS])
-    parser.add_argument("--n-envs", type=int, default=8)
-    parser.add_argument("--n-steps", type=int, default=512)
-    parser.add_argument("--batch-size", type=int, default=256, help="joint transitions (x n_agents rows for IPPO)")
-    parser.add_argument("--n-epochs", type=int, default=10)
-    parser.add_argument("--iterations", type=int, default=3, help="rollout + train iterations per timed run")
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--n-envs", type=positive_int, default=8)
+    parser.add_argument("--n-steps", type=positive_int, default=512)
+    parser.add_argument("--batch-size", type=positive_int, default=256, help="joint transitions (x n_agents rows for IPPO)")
+    parser.add_argument("--n-epochs", type=positive_int, default=10)
+    parser.add_argument("--iterations", type=positive_int, default=3, help="rollout + train iterations per timed run")
+    parser.add_argument("--rounds", type=positive_int, default=3)
     parser.add_argument("--warmup", type=int, default=1, help="untimed iterations before the timed ones (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--clock", choices=list(CLOCKS), default="wall", help="wall or this process' CPU time")

@@ -62,6 +62,7 @@ import numpy as np
 import torch as th
 
 from sb3_ma3po import COMIX, COVDN, make_ma_vec_env
+from sb3_ma3po.experiments.cli import known_env_id, positive_int
 
 ALGOS = {"covdn": COVDN, "comix": COMIX}
 
@@ -212,19 +213,21 @@ def cells(runs: dict[str, list[float]]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
+    parser.add_argument("--envs", nargs="+", type=known_env_id, default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
-    parser.add_argument("--batch-size", type=int, default=100, help="joint transitions per gradient step (FACMAC: 100)")
-    parser.add_argument("--n-envs", type=int, default=1, help="env copies acting (FACMAC: 1)")
+    parser.add_argument(
+        "--batch-size", type=positive_int, default=100, help="joint transitions per gradient step (FACMAC: 100)"
+    )
+    parser.add_argument("--n-envs", type=positive_int, default=1, help="env copies acting (FACMAC: 1)")
     parser.add_argument("--learning-starts", type=int, default=1000, help="random joint transitions in the buffer")
-    parser.add_argument("--rounds", type=int, default=11)
-    parser.add_argument("--steps", type=int, default=10, help="gradient steps per round and variant")
-    parser.add_argument("--acts", type=int, default=50, help="acting calls per round and variant")
+    parser.add_argument("--rounds", type=positive_int, default=11)
+    parser.add_argument("--steps", type=positive_int, default=10, help="gradient steps per round and variant")
+    parser.add_argument("--acts", type=positive_int, default=50, help="acting calls per round and variant")
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline-rev", help="time the gradient step against the package at this git commit")
-    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100], help="with --baseline-rev")
-    parser.add_argument("--repeats", type=int, default=3, help="with --baseline-rev: timings per subprocess")
+    parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[100], help="with --baseline-rev")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="with --baseline-rev: timings per subprocess")
     parser.add_argument("--worker", nargs=2, metavar=("ALGO", "ENV"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:

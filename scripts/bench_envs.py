@@ -60,6 +60,7 @@ import numpy as np
 
 from sb3_ma3po import THESIS_ENV_IDS, make_ma_vec_env
 from sb3_ma3po.envs import make_parallel_env, parse_mamujoco_id
+from sb3_ma3po.experiments.cli import known_env_id, positive_int
 
 _clock = time.perf_counter  # --clock cpu: time.process_time
 
@@ -286,12 +287,14 @@ def _cell(results: dict[str, list[float]], name: str) -> tuple[str, str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=list(THESIS_ENV_IDS))
-    parser.add_argument("--n-envs", nargs="+", type=int, default=[8])
+    parser.add_argument("--envs", nargs="+", type=known_env_id, default=list(THESIS_ENV_IDS))
+    parser.add_argument("--n-envs", nargs="+", type=positive_int, default=[8])
     parser.add_argument("--num-cpus", type=int, default=0, help="subprocesses for the wrapped env (0 = in process)")
-    parser.add_argument("--steps", type=int, default=4000, help="joint steps per variant per round")
-    parser.add_argument("--chunk", type=int, default=400, help="joint steps a variant runs before the next one takes its turn")
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--steps", type=positive_int, default=4000, help="joint steps per variant per round")
+    parser.add_argument(
+        "--chunk", type=positive_int, default=400, help="joint steps a variant runs before the next one takes its turn"
+    )
+    parser.add_argument("--rounds", type=positive_int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-supersuit", action="store_true", help="skip the plain SuperSuit column")
     parser.add_argument(

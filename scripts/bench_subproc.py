@@ -20,6 +20,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_ma3po import make_ma_vec_env
+from sb3_ma3po.experiments.cli import known_env_id, positive_int
 
 
 def steps_per_second(env_id: str, num_cpus: int, n_envs: int, steps: int, seed: int) -> float:
@@ -42,11 +43,13 @@ def steps_per_second(env_id: str, num_cpus: int, n_envs: int, steps: int, seed: 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["MaMuJoCo-Humanoid-9_8", "MaMuJoCo-Hopper-3x1", "MaMuJoCo-Ant-4x2"])
+    parser.add_argument(
+        "--envs", nargs="+", type=known_env_id, default=["MaMuJoCo-Humanoid-9_8", "MaMuJoCo-Hopper-3x1", "MaMuJoCo-Ant-4x2"]
+    )
     parser.add_argument("--cpus", nargs="+", type=int, default=[2], help="num_cpus values to compare with 0")
-    parser.add_argument("--n-envs", type=int, default=8)
-    parser.add_argument("--steps", type=int, default=500, help="VecEnv steps per measurement")
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--n-envs", type=positive_int, default=8)
+    parser.add_argument("--steps", type=positive_int, default=500, help="VecEnv steps per measurement")
+    parser.add_argument("--rounds", type=positive_int, default=5)
     args = parser.parse_args()
     load = os.getloadavg()[0]
     print(f"n_envs={args.n_envs} steps={args.steps} rounds={args.rounds}, {os.cpu_count()} cores, load {load:.1f}\n")

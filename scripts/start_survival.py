@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     run = Path(args.run)
+    if not (run / "config.json").is_file():
+        parser.error(f"--run {run}: not a run folder of the experiment runner (no config.json there)")
     every_kept = kept_checkpoints(run)
     kept = {
         steps: files for steps, files in every_kept.items() if steps >= args.start and (args.end is None or steps <= args.end)

@@ -498,6 +498,9 @@ def test_start_survival_follows_each_kept_checkpoint_from_fresh_starts(tmp_path,
         script("start_survival").main(["--run", str(tmp_path / other.name)])
     error = capsys.readouterr().err
     assert "--run" in error and "no kept checkpoint" in error and "--keep-checkpoints" in error
+    with pytest.raises(SystemExit):  # a folder that is no run at all (a typo) said "run with --keep-checkpoints"
+        script("start_survival").main(["--run", str(tmp_path / "nope")])
+    assert "not a run folder of the experiment runner (no config.json there)" in capsys.readouterr().err
 
 
 @pytest.mark.timeout(600)  # a hang guard: the test takes ~10 s
@@ -543,7 +546,8 @@ def test_resume_variants_trains_on_from_a_kept_checkpoint_with_the_variant_set(t
 def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_path):
     """``evaluate_run`` (and ``scripts/evaluate_runs.py``) rebuild a finished run's model, its VecNormalize
     statistics and its eval envs from the run folder: the deterministic evaluation comes out as the one the
-    runner made when training ended, to the bit (it would not with other statistics, envs or seeds)."""
+    runner made when training ended, to the bit (it would not with other statistics, envs or seeds), and so does the
+    stochastic one."""
     from sb3_ma3po.experiments.runner import RunSpec, evaluate_run, train_run
 
     small = {"n_envs": 2, "n_steps": 50, "batch_size": 50, "n_epochs": 1}  # the YAML has normalize: true
@@ -559,7 +563,11 @@ def test_evaluate_run_reproduces_the_final_evaluation_from_the_checkpoint(tmp_pa
     assert list(evaluated) == [folder.name] and again == evaluated[folder.name]
     assert again["eval_return_mean"] == recorded["eval_return_mean"]
     assert again["eval_return_std"] == recorded["eval_return_std"]
-    assert np.isfinite(again["eval_stochastic_return_mean"]) and again["joint_steps"] == 200  # the rest kept
+    assert again["joint_steps"] == 200  # the rest kept
+    # the sampled actions are seeded too: the stochastic evaluation comes out as the runner's, not a new sample
+    assert (again["eval_stochastic_return_mean"], again["eval_stochastic_return_std"]) == (
+        recorded["eval_stochastic_return_mean"], recorded["eval_stochastic_return_std"]
+    )  # fmt: skip
     assert script("evaluate_runs").main(["--results", str(tmp_path)]) == {}  # evaluated already: skipped
     assert script("evaluate_runs").main(["--results", str(tmp_path), "--all", "--runs", "ma3po*"]) == {}  # no match
     assert list(script("evaluate_runs").main(["--results", str(tmp_path), "--all", "--runs", "*Hopper*"])) == [folder.name]

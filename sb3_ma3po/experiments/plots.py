@@ -303,6 +303,10 @@ def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_RE
       percentile-bootstrap interval (``prob_improvement_low`` / ``_high``; seeds resampled within each
       algorithm).
 
+    The percentile bootstrap cannot leave the range the resamples reach: when every seed of A ended below every
+    seed of B, P(A > B) is 0 with the interval [0, 0] (and 1 [1, 1] the other way), which says that every pair of
+    runs observed was ordered so, not that the order is certain (with 3 seeds against 10, 30 pairs).
+
     The difference's interval excluding 0 is a weaker requirement than the two algorithms' own intervals not
     overlapping (which the issue's targets ask for): both are given so neither is mistaken for the other.
 

@@ -758,6 +758,7 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int, stochastic: bool
     during training, ``eval_freq``)."""
     if n_episodes <= 0:
         return {}
+    import torch as th
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     from sb3_ma3po.common.evaluation import evaluate_policy
@@ -766,12 +767,16 @@ def final_evaluation(model: Any, manager: Any, n_episodes: int, stochastic: bool
     for prefix, deterministic in (("eval", True), ("eval_stochastic", False))[: 2 if stochastic else 1]:
         eval_env = manager.create_envs(min(n_episodes, 5), eval_env=True)
         sync_envs_normalization(model.get_env(), eval_env)
-        returns, _ = cast(
-            "tuple[list[float], list[int]]",  # what return_episode_rewards=True returns
-            evaluate_policy(
-                model, eval_env, n_eval_episodes=n_episodes, deterministic=deterministic, return_episode_rewards=True
-            ),
-        )
+        # the sampled actions from a seed of their own (the run's), so that evaluating again (evaluate_runs.py)
+        # gives the same numbers; the global RNG is restored after, as training left it
+        with th.random.fork_rng(devices=[]):
+            th.manual_seed(manager.seed)
+            returns, _ = cast(
+                "tuple[list[float], list[int]]",  # what return_episode_rewards=True returns
+                evaluate_policy(
+                    model, eval_env, n_eval_episodes=n_episodes, deterministic=deterministic, return_episode_rewards=True
+                ),
+            )
         eval_env.close()
         result[f"{prefix}_return_mean"] = float(np.mean(returns))
         result[f"{prefix}_return_std"] = float(np.std(returns))
