@@ -12,6 +12,8 @@ MaMuJoCo-Hopper-3x1:
   policy_kwargs: "dict(net_arch=[64], activation_fn=nn.ReLU)"  # thesis, as ../mappo.yml
   n_envs: 8                       # as ../mappo.yml
   n_steps: 512                    # as ../mappo.yml
+                                  # 16 copies x 256 steps: 2782 vs 2948 (10 seeds, p = 0.61), one break of ten
+                                  # against two ("What was tried" item 32)
   batch_size: 256                 # as ../mappo.yml
   n_epochs: 10                    # as ../mappo.yml
   gamma: 0.995                    # as ../mappo.yml
