@@ -121,7 +121,10 @@ def main(argv: list[str] | None = None) -> dict:
     failed = [name for name, outcome in outcomes.items() if outcome["status"] == "failed"]
     for name in failed:
         print(f"FAILED {name}: {outcomes[name]['error']}")
-    if failed:
+    stopped = [name for name, outcome in outcomes.items() if outcome["status"] == "interrupted"]
+    if stopped:  # a task's own process was signalled (a scheduler); the others ran on
+        print(f"{len(stopped)} run(s) stopped by a signal, each with a checkpoint: rerun the same command to resume them.")
+    if failed or stopped:
         raise SystemExit(1)
     return outcomes
 

@@ -245,6 +245,31 @@ def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path)
     assert len(after) == len(before) + 20 and all(int(e["joint_steps"]) > steps for e in after[len(before) :])
 
 
+def test_sigterm_to_a_task_alone_is_an_interrupted_run_not_a_failure(tmp_path):
+    """A scheduler that signals the task's process (not the driver's): the run checkpointed, but the driver printed
+    "FAILED ... TaskCancelledError" and never said that a rerun resumes it."""
+    results = tmp_path / "results"
+    folder = results / "mappo__PredatorPrey-3a__seed0"
+    log = open(tmp_path / "driver.log", "w")  # noqa: SIM115
+    process = subprocess.Popen(grid_command(results, 10**7), stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+    try:
+        wait_for(lambda: (folder / "episodes.csv").is_file() and len(rows(folder / "episodes.csv")) >= 20, process,
+                 "20 episodes in episodes.csv")  # fmt: skip
+        workers = subprocess.run(["pgrep", "-f", "ray::train_run"], capture_output=True, text=True).stdout.split()
+        assert len(workers) == 1, workers
+        os.kill(int(workers[0]), signal.SIGTERM)
+        returncode = process.wait(timeout=300)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        log.close()
+    output = (tmp_path / "driver.log").read_text()
+    assert returncode == 1 and "FAILED" not in output, output[-3000:]
+    assert "mappo__PredatorPrey-3a__seed0: interrupted" in output and "rerun the same command to resume" in output
+    state = json.loads((folder / "checkpoint.json").read_text())
+    assert state["joint_steps"] > 0 and state["n_episodes"] == len(rows(folder / "episodes.csv")) >= 20
+
+
 HOLD_LOCK = (
     "import sys, time\n"
     "from pathlib import Path\n"

@@ -913,7 +913,10 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
                     try:
                         outcomes[spec.name] = ray.get(ready[0])
                     except Exception as error:
-                        outcomes[spec.name] = {"status": "failed", "error": repr(error)}
+                        if _stopped_by_a_signal(error):  # its own process got SIGTERM (a scheduler): checkpointed
+                            outcomes[spec.name] = _interrupted_outcome(Path(results) / spec.name)
+                        else:
+                            outcomes[spec.name] = {"status": "failed", "error": repr(error)}
                     done = len(specs) - len(pending)
                     status = outcomes[spec.name]["status"]
                     print(f"[{done}/{len(specs)}] {spec.name}: {status}", flush=True)
@@ -928,11 +931,7 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
                     try:
                         outcomes[spec.name] = ray.get(ref)
                     except Exception:
-                        checkpoint = read_checkpoint(Path(results) / spec.name)
-                        outcomes[spec.name] = {
-                            "status": "interrupted",
-                            "joint_steps": checkpoint.state["joint_steps"] if checkpoint else 0,
-                        }
+                        outcomes[spec.name] = _interrupted_outcome(Path(results) / spec.name)
                     print(f"{spec.name}: {outcomes[spec.name]['status']}", flush=True)
                 if signum is None:
                     raise
@@ -941,6 +940,22 @@ def run_grid(specs: list[RunSpec], results: str, address: str | None = None, num
         if started_here:
             ray.shutdown()
     return outcomes
+
+
+def _stopped_by_a_signal(error: Exception) -> bool:
+    """Whether a task's error is its run stopping on SIGTERM / SIGINT / ``ray.cancel`` (it checkpointed first), not a
+    failure: Ray wraps the task's ``KeyboardInterrupt`` / ``SystemExit`` (or reports the cancellation)."""
+    import ray.exceptions
+
+    cause = getattr(error, "cause", None)
+    return isinstance(error, ray.exceptions.TaskCancelledError) or isinstance(
+        cause, (KeyboardInterrupt, SystemExit, ray.exceptions.TaskCancelledError)
+    )
+
+
+def _interrupted_outcome(folder: Path) -> dict[str, Any]:
+    checkpoint = read_checkpoint(folder)
+    return {"status": "interrupted", "joint_steps": checkpoint.state["joint_steps"] if checkpoint else 0}
 
 
 def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
