@@ -38,6 +38,7 @@ MaMuJoCo-Humanoid-9_8: &mamujoco
                                   # 16 copies x 256 steps (the same rollout; twice the starts): Hopper 2687 vs
                                   # 2899, Ant 1882 vs 2183 (5 seeds, paired p = 0.04 / 0.046), HARL's setting 2782
                                   # vs 2948 (10 seeds, p = 0.61) ("What was tried" item 32)
+                                  # gae_lambda 0.9 (below): Hopper 2547 vs 2899, Ant 2096 vs 2183 (5 seeds; item 33)
   batch_size: 256                 # ours: joint transitions per minibatch
   n_epochs: 10                    # ours
   gamma: 0.99                     # ours
