@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -211,7 +212,9 @@ def grid_command(results: Path, n_timesteps: int) -> list[str]:
     ]  # fmt: skip
 
 
-def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path):
+def signal_a_running_grid(tmp_path: Path, send: Any) -> tuple[Path, Path, int, str]:
+    """Start a one-run grid (a budget it does not reach), wait for 20 episodes, call ``send(driver process)`` and wait
+    for the driver to end: the results folder, the run folder, the driver's exit code and its output."""
     results = tmp_path / "results"
     folder = results / "mappo__PredatorPrey-3a__seed0"
     log = open(tmp_path / "driver.log", "w")  # noqa: SIM115
@@ -219,13 +222,17 @@ def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path)
     try:
         wait_for(lambda: (folder / "episodes.csv").is_file() and len(rows(folder / "episodes.csv")) >= 20, process,
                  "20 episodes in episodes.csv")  # fmt: skip
-        process.send_signal(signal.SIGTERM)
+        send(process)
         returncode = process.wait(timeout=300)
     finally:
         if process.poll() is None:
             process.kill()
         log.close()
-    output = (tmp_path / "driver.log").read_text()
+    return results, folder, returncode, (tmp_path / "driver.log").read_text()
+
+
+def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path):
+    results, folder, returncode, output = signal_a_running_grid(tmp_path, lambda driver: driver.send_signal(signal.SIGTERM))
     assert returncode == 128 + signal.SIGTERM, output[-3000:]
     assert not (folder / "done.json").exists()
     # The checkpoint freq is 10^9: this checkpoint is the one SIGTERM made, and it agrees with the CSV to the row.
@@ -248,22 +255,13 @@ def test_sigterm_stops_the_grid_with_a_checkpoint_that_resumes_exactly(tmp_path)
 def test_sigterm_to_a_task_alone_is_an_interrupted_run_not_a_failure(tmp_path):
     """A scheduler that signals the task's process (not the driver's): the run checkpointed, but the driver printed
     "FAILED ... TaskCancelledError" and never said that a rerun resumes it."""
-    results = tmp_path / "results"
-    folder = results / "mappo__PredatorPrey-3a__seed0"
-    log = open(tmp_path / "driver.log", "w")  # noqa: SIM115
-    process = subprocess.Popen(grid_command(results, 10**7), stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
-    try:
-        wait_for(lambda: (folder / "episodes.csv").is_file() and len(rows(folder / "episodes.csv")) >= 20, process,
-                 "20 episodes in episodes.csv")  # fmt: skip
+
+    def signal_the_task(driver: subprocess.Popen) -> None:
         workers = subprocess.run(["pgrep", "-f", "ray::train_run"], capture_output=True, text=True).stdout.split()
         assert len(workers) == 1, workers
         os.kill(int(workers[0]), signal.SIGTERM)
-        returncode = process.wait(timeout=300)
-    finally:
-        if process.poll() is None:
-            process.kill()
-        log.close()
-    output = (tmp_path / "driver.log").read_text()
+
+    _, folder, returncode, output = signal_a_running_grid(tmp_path, signal_the_task)
     assert returncode == 1 and "FAILED" not in output, output[-3000:]
     assert "mappo__PredatorPrey-3a__seed0: interrupted" in output and "rerun the same command to resume" in output
     state = json.loads((folder / "checkpoint.json").read_text())

@@ -52,6 +52,15 @@ def is_registered(env_id: str) -> bool:
     return env_id in _REGISTRY or env_id.startswith(MAMUJOCO_PREFIX)
 
 
+def check_env_id(env_id: str) -> None:
+    """Fail early, with the list of known ids, for an id the registry cannot build; a MaMuJoCo id is built once (and
+    closed), so that a scenario or partition Gymnasium-Robotics does not have fails here, naming those it has."""
+    if not is_registered(env_id):
+        make_parallel_env(env_id)  # raises the error listing the known ids and the MaMuJoCo pattern
+    elif env_id.startswith(MAMUJOCO_PREFIX):
+        make_parallel_env(env_id).close()
+
+
 def make_parallel_env(env_id: str, **kwargs: Any) -> ParallelEnv:
     """Build the PettingZoo parallel env registered as ``env_id``."""
     if env_id.startswith(MAMUJOCO_PREFIX):

@@ -17,12 +17,12 @@ def positive_int(text: str) -> int:
 
 
 def known_env_id(text: str) -> str:
-    """An env id the registry builds (it is built once and closed, so an unknown id, MaMuJoCo scenario or partition
-    fails here with the registry's list of the known ones)."""
-    from sb3_ma3po.envs.registry import make_parallel_env
+    """An env id the registry builds (:func:`~sb3_ma3po.envs.registry.check_env_id`: an unknown id, MaMuJoCo
+    scenario or partition fails here with the registry's list of the known ones)."""
+    from sb3_ma3po.envs.registry import check_env_id
 
     try:
-        make_parallel_env(text).close()
+        check_env_id(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
     return text

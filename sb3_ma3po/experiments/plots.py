@@ -280,16 +280,11 @@ def paired_compare(scores_a: np.ndarray, scores_b: np.ndarray) -> dict[str, floa
     if len(a) != len(b) or len(a) < 2:
         raise ValueError(f"paired_compare needs two equally long arrays of at least 2 seeds, got {len(a)} and {len(b)}")
     differences = a - b
-    mean, sd = float(differences.mean()), float(differences.std(ddof=1))
-    if not sd > 0:
-        return {"paired_difference": mean, "paired_ci95": float("nan"), "paired_p": float("nan")}
-    se = sd / np.sqrt(len(differences))
-    dof = len(differences) - 1
-    return {
-        "paired_difference": mean,
-        "paired_ci95": float(stats.t.ppf(0.975, dof) * se),
-        "paired_p": float(2 * stats.t.sf(abs(mean) / se, dof)),
-    }
+    mean, half = mean_and_ci(differences)
+    if not differences.std(ddof=1) > 0:
+        return {"paired_difference": float(mean), "paired_ci95": float("nan"), "paired_p": float("nan")}
+    p_value = stats.ttest_1samp(differences, 0.0).pvalue
+    return {"paired_difference": float(mean), "paired_ci95": float(half), "paired_p": float(p_value)}
 
 
 def compare(scores_a: np.ndarray, scores_b: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, float]:

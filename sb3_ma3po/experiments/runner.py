@@ -1057,7 +1057,8 @@ def check_conf(specs: list[RunSpec]) -> None:
 
 
 def grid(algos: list[str], env_ids: list[str], seeds: list[int], **kwargs: Any) -> list[RunSpec]:
-    from sb3_ma3po.zoo import ZOO_KEYS, accepted_arguments, check_env_id
+    from sb3_ma3po.envs.registry import check_env_id
+    from sb3_ma3po.zoo import ZOO_KEYS, accepted_arguments
 
     unknown = sorted(set(algos) - set(ALGOS))
     if unknown:

@@ -41,7 +41,8 @@ from sb3_ma3po.common.monitor import MONITOR_FILE, MultiAgentMonitor
 from sb3_ma3po.common.off_policy import MultiAgentOffPolicyAlgorithm
 from sb3_ma3po.common.save_util import write_atomically
 from sb3_ma3po.common.vec_env import make_ma_vec_env
-from sb3_ma3po.envs.registry import MAMUJOCO_PREFIX, is_registered, make_parallel_env, registered_env_ids
+from sb3_ma3po.envs import registry as env_registry
+from sb3_ma3po.envs.registry import is_registered, registered_env_ids
 from sb3_ma3po.mappo import MAPPO
 from sb3_ma3po.zoo import interrupts
 from sb3_ma3po.zoo.samplers import (
@@ -122,16 +123,14 @@ class ZooSetupError(ValueError):
 
 
 def check_env_id(env_id: str) -> None:
-    """Fail early, with the list of known ids, for an id our registry cannot build; a MaMuJoCo id is built once
-    (and closed), so that a scenario or partition Gymnasium-Robotics does not have fails here, naming those it has."""
-    if not is_registered(env_id):
-        try:
-            make_parallel_env(env_id)  # raises the registry's error listing the known ids and the MaMuJoCo pattern
-        except ValueError as error:
-            # the registry's message ends with the API's way (a callable), which a command line cannot pass
-            raise ValueError(f"{error} {GYM_PACKAGES_HINT}") from None
-    elif env_id.startswith(MAMUJOCO_PREFIX):
-        make_parallel_env(env_id).close()
+    """:func:`sb3_ma3po.envs.registry.check_env_id`, and for an id nobody registered, how a command line registers
+    one (the registry's message ends with the API's way, a callable, which a command line cannot pass)."""
+    try:
+        env_registry.check_env_id(env_id)
+    except ValueError as error:
+        if is_registered(env_id):  # a MaMuJoCo scenario or partition that does not exist
+            raise
+        raise ValueError(f"{error} {GYM_PACKAGES_HINT}") from None
 
 
 def accepted_arguments(algo: str) -> set[str]:
