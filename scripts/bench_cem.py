@@ -61,8 +61,9 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+# Only what every revision's package has: the --worker subprocess of --baseline-rev runs this file against an older
+# package (60a643d has no sb3_ma3po.experiments.cli; main imports it, the worker does not)
 from sb3_ma3po import COMIX, COVDN, make_ma_vec_env
-from sb3_ma3po.experiments.cli import known_env_id, positive_int
 
 ALGOS = {"covdn": COVDN, "comix": COMIX}
 
@@ -145,6 +146,20 @@ def step_times(algo: str, env_id: str, args: argparse.Namespace) -> list[float]:
     ]
 
 
+def worker_main() -> None:
+    """``--worker ALGO ENV ...``, as :func:`worker_times` calls it: prints the package it imported and
+    :func:`step_times`, one JSON line. Parses with plain types, so that it runs against any revision's package."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--worker", nargs=2, required=True)
+    for flag in ("--batch-size", "--threads", "--steps", "--repeats", "--n-envs", "--learning-starts", "--seed"):
+        parser.add_argument(flag, type=int, required=True)
+    args = parser.parse_args()
+    ms = step_times(*args.worker, args)
+    import sb3_ma3po
+
+    print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))
+
+
 def export_tree(rev: str) -> Path:
     """This repository's files at commit ``rev`` in a new temporary folder (``git archive``; nothing is checked out).
 
@@ -212,6 +227,11 @@ def cells(runs: dict[str, list[float]]) -> list[str]:
 
 
 def main() -> None:
+    if sys.argv[1:2] == ["--worker"]:  # a --baseline-rev worker: the arguments its parent wrote, the old package
+        worker_main()
+        return
+    from sb3_ma3po.experiments.cli import known_env_id, positive_int
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", type=known_env_id, default=["MaMuJoCo-Hopper-3x1", "PredatorPrey-3a"])
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
@@ -228,15 +248,7 @@ def main() -> None:
     parser.add_argument("--baseline-rev", help="time the gradient step against the package at this git commit")
     parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[100], help="with --baseline-rev")
     parser.add_argument("--repeats", type=positive_int, default=3, help="with --baseline-rev: timings per subprocess")
-    parser.add_argument("--worker", nargs=2, metavar=("ALGO", "ENV"), help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.worker:
-        algo, env_id = args.worker
-        ms = step_times(algo, env_id, args)
-        import sb3_ma3po
-
-        print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))
-        return
     if args.baseline_rev:
         against_revision(args)
         return

@@ -34,3 +34,21 @@ def test_benchmarks_refuse_bad_counts_and_ids_by_flag(script):
             [sys.executable, str(ROOT / "scripts" / f"{script}.py"), *argv], capture_output=True, text=True, timeout=120
         )
         assert result.returncode == 2 and message in result.stderr, result.stderr[-500:]
+
+
+def test_bench_cem_times_the_gradient_step_against_a_revision_without_the_cli_module():
+    """``bench_cem.py --baseline-rev`` runs this script in a subprocess against the revision's package: the worker
+    must import nothing that revision lacks. 60a643d, the README's baseline, predates ``sb3_ma3po.experiments.cli``,
+    which the worker once imported at module level: every ``--baseline-rev 60a643d`` run failed."""
+    baseline = "60a643d"
+    if subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{baseline}^{{commit}}"], check=False).returncode:
+        pytest.skip(f"this clone has no commit {baseline} (shallow)")
+    command = [sys.executable, str(ROOT / "scripts" / "bench_cem.py"), "--baseline-rev", baseline, "--envs",
+               "PredatorPrey-3a", "--algos", "covdn", "--batch-sizes", "32", "--rounds", "1", "--steps", "1",
+               "--repeats", "1", "--learning-starts", "100"]  # fmt: skip
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
+    assert result.returncode == 0, result.stdout[-1500:] + result.stderr[-1500:]
+    row = [line for line in result.stdout.splitlines() if line.startswith("| PredatorPrey-3a | covdn | 32 |")]
+    assert len(row) == 1, result.stdout
+    old_ms, new_ms, ratio = row[0].strip(" |").split(" | ")[3:]
+    assert float(old_ms) > 0 and float(new_ms) > 0 and ratio.endswith("x")
