@@ -5,7 +5,7 @@ the target Q-network on 64 x 2 candidates for every agent of every sample of the
 the rollout's observations. ``new`` is :meth:`CEMQPolicy.greedy_scaled_actions
 <sb3_ma3po.covdn.policies.CEMQPolicy.greedy_scaled_actions>` (the observation's part of the first layer once per
 (sample, agent), the candidates through the network in cache-sized blocks of one agent's, every layer of a block
-before the next block, in reused buffers); ``old`` is
+before the next block, in reused buffers, the hidden layers through oneDNN's fused linear); ``old`` is
 the computation it replaced, kept as ``CEMQPolicy._greedy_scaled_actions_reference`` (the whole Q-network on the
 observation concatenated to every candidate). Both run on the same model, swapped in for each timing.
 
@@ -154,7 +154,8 @@ def worker_main() -> None:
     for flag in ("--batch-size", "--threads", "--steps", "--repeats", "--n-envs", "--learning-starts", "--seed"):
         parser.add_argument(flag, type=int, required=True)
     args = parser.parse_args()
-    ms = step_times(*args.worker, args)
+    algo, env_id = args.worker
+    ms = step_times(algo, env_id, args)
     import sb3_ma3po
 
     print(json.dumps({"package": str(Path(sb3_ma3po.__file__).parent), "ms": ms}))

@@ -72,18 +72,28 @@ def cem_model(cls, env_id: str, share_parameters: bool, **policy_kwargs):
 
 @pytest.mark.parametrize("act_dims", [(2, 1), (2, 2)], ids=["padded-actions", "equal-actions"])
 @pytest.mark.parametrize("block_rows", [48, 4096], ids=["blocks-of-3-problems", "one-block"])  # 28 = 9 x 3 + 1
+# (with ONEDNN_MIN_ROWS 16 below, every block of both sizes goes through oneDNN, down to one problem's 16 rows)
 @pytest.mark.parametrize("share_parameters", [True, False], ids=["shared", "unshared"])
 @pytest.mark.parametrize(
     "activation_fn", [th.nn.ReLU, th.nn.Tanh, th.nn.ELU], ids=lambda fn: fn.__name__
-)  # in place (ReLU, Tanh) or not
-def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activation_fn, block_rows, act_dims):
+)  # in place (ReLU, Tanh) or not; oneDNN fuses ReLU and Tanh, not ELU
+@pytest.mark.parametrize("onednn", [True, False], ids=["onednn", "addmm"])
+def test_candidate_scorer_gives_the_q_networks_values(
+    share_parameters, activation_fn, block_rows, act_dims, onednn, monkeypatch
+):
     """The split first layer (observation part once, action part per candidate) computes ``Q^a(z^a, u)`` of the whole
     network, padded action dimensions (agent_1 has 1 of 2) masked, for per-problem and for shared candidates, whether
     the candidates go through the network in one block or in many (the last one shorter), one agent at a time
     (unshared parameters or padded actions) or all agents' problems together (shared, equal actions: blocks then
-    straddle agents, 56 problems in blocks of 3)."""
+    straddle agents, 56 problems in blocks of 3), with the hidden layer through oneDNN (its activation fused) or
+    through ``addmm`` (the path without oneDNN)."""
+    from sb3_ma3po.covdn import policies as covdn_policies
     from sb3_ma3po.covdn.policies import CandidateScorer, Workspace
 
+    if onednn and not covdn_policies.ONEDNN_LINEAR:
+        pytest.skip("this PyTorch has no oneDNN linear")
+    monkeypatch.setattr(covdn_policies, "ONEDNN_LINEAR", onednn)
+    monkeypatch.setattr(covdn_policies, "ONEDNN_MIN_ROWS", 16)  # the test's blocks are small
     env = make_ma_vec_env(MultiAgentTestEnv, n_envs=1, seed=0, obs_dims=(3, 5), act_dims=act_dims)
     policy = small(COMIX, env, share_parameters=share_parameters, policy_kwargs={"activation_fn": activation_fn}).policy
     th.manual_seed(0)
@@ -97,7 +107,16 @@ def test_candidate_scorer_gives_the_q_networks_values(share_parameters, activati
         with th.no_grad():
             scorer = CandidateScorer(q_net, obs, policy.action_mask, Workspace(), block_rows=block_rows)
             assert scorer.problem_shape == (2, 28, 2)
+            # after the first layer: its activation, the hidden layer with its activation, the output layer
+            first_activation, hidden, output = scorer.layers[0]
+            assert isinstance(first_activation, activation_fn) and isinstance(hidden.activation, activation_fn)
+            assert (hidden.onednn_weight is not None) == onednn and output.onednn_weight is None
+            assert hidden.onednn_activation == {th.nn.ReLU: "relu", th.nn.Tanh: "tanh"}.get(activation_fn, "none")
             per_problem = scorer(candidates).clone()
+            if onednn:  # every block under the threshold: the addmm path, the same values
+                monkeypatch.setattr(covdn_policies, "ONEDNN_MIN_ROWS", 10**9)
+                th.testing.assert_close(scorer(candidates), per_problem, rtol=1e-5, atol=1e-5)
+                monkeypatch.setattr(covdn_policies, "ONEDNN_MIN_ROWS", 16)
             shared = scorer(candidates[0, 0]).clone()  # (n_samples, act_dim) for every agent and observation
             flat_obs = obs.reshape(28, 2, 5).transpose(0, 1).unsqueeze(2).expand(2, 28, 16, 5)  # agent-major too
             expected = policy.agent_q(flat_obs.transpose(0, 2), candidates.transpose(0, 2), target).transpose(0, 2)

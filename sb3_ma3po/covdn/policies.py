@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch as th
 from gymnasium import spaces
@@ -124,6 +124,63 @@ class CEMQPolicy(OffPolicyTeamPolicy):
             )
 
 
+def _has_onednn_linear() -> bool:
+    """Whether this PyTorch has oneDNN's fused linear (``torch.ops.mkldnn._linear_pointwise``, what Inductor's CPU
+    backend calls for a linear layer and its activation)."""
+    try:
+        return th.backends.mkldnn.is_available() and hasattr(th.ops.mkldnn, "_linear_pointwise")
+    except (AttributeError, RuntimeError):
+        return False
+
+
+ONEDNN_LINEAR = _has_onednn_linear()
+"""Whether :class:`CandidateScorer` may score candidates with oneDNN's linear (see :func:`use_onednn`)."""
+
+ONEDNN_MIN_ROWS = 512
+"""Blocks of fewer candidates than this go through ``addmm`` (oneDNN's fixed cost per call is larger: on one core a
+64 x 64 layer with its ReLU took 28 us with ``addmm`` against 38 us with oneDNN at 192 rows, one acting call's on
+Hopper, 62 against 45 us at 512, 445 against 208 us at 4096, a gradient step's blocks)."""
+
+
+def use_onednn(like: th.Tensor) -> bool:
+    """Whether :class:`CandidateScorer` runs its hidden layers through oneDNN's fused linear for tensors like
+    ``like``: float32 on the CPU, when this PyTorch has it.
+
+    MKL's ``sgemm``, which ``addmm`` calls, runs its AVX2 kernels on AMD processors that have AVX-512; oneDNN picks
+    its kernels by the instruction sets alone. On this project's machines (AMD EPYC, AVX-512) the CEM's 64 x 64
+    products ran at 83 GFLOPS with ``addmm`` and 173-182 with oneDNN, one thread. The two round differently
+    (~1e-7), which the tests allow as ties (``tests/test_baselines.py``).
+
+    :param like: a tensor of the scorer's dtype and device
+    :return: ``True`` to use oneDNN
+    """
+    return ONEDNN_LINEAR and like.device.type == "cpu" and like.dtype == th.float32
+
+
+class ScorerLinear(NamedTuple):
+    """A linear layer of :class:`CandidateScorer` after the first, for one group of agents, with the activation that
+    follows it (``None`` if another linear layer or nothing follows)."""
+
+    weight: th.Tensor
+    """``(in, out)`` contiguous, for ``addmm``"""
+    bias: th.Tensor
+    activation: nn.Module | None
+    onednn_weight: th.Tensor | None
+    """``(out, in)`` contiguous, for oneDNN's linear; ``None`` to always use ``addmm`` (no oneDNN; an output layer
+    of one unit, a matrix-vector product, faster with ``addmm``)"""
+    onednn_activation: str
+    """the activation's name to fuse it in oneDNN's linear (``"relu"``, ``"tanh"``; ``"none"``: applied after)"""
+
+
+def _apply(activation: nn.Module, x: th.Tensor) -> th.Tensor:
+    """``activation(x)``, in place where it can be (ReLU, Tanh: ``x`` is a scratch buffer or a fresh tensor)."""
+    if isinstance(activation, nn.ReLU):
+        return x.relu_()
+    if isinstance(activation, nn.Tanh):
+        return x.tanh_()
+    return activation(x)
+
+
 class Workspace:
     """Scratch buffers kept from one call to the next, so that the CEM's large intermediate tensors (every candidate
     of every agent and observation, times the hidden width) are not allocated, and their pages not faulted in
@@ -163,8 +220,11 @@ class CandidateScorer:
     the core's cache from one layer to the next. Scoring every candidate of the batch layer by layer instead streams
     each layer's activations (39 MB a layer at batch 800 on Hopper) through main memory several times (bias,
     product, activation): the CEM took twice as long at batch 800 (``scripts/bench_cem.py``). Problems are laid out
-    agent-major, ``(n_agents, n_obs, ...)``, and weights ``(in, out)`` contiguous once per scorer, the layout the
-    products are fastest with. Inference only (``out=`` products: call under ``torch.no_grad()``).
+    agent-major, ``(n_agents, n_obs, ...)``. The hidden layers after the first go through oneDNN's linear with their
+    activation fused where :func:`use_onednn` says so and a block has at least :data:`ONEDNN_MIN_ROWS` candidates,
+    else through ``addmm`` into the buffers; the output layer, a matrix-vector product, always through ``addmm``.
+    Weights are laid out once per scorer, for each path as its products are fastest. Inference only (call under
+    ``torch.no_grad()``).
 
     :param q_net: the per-agent Q-network on ``[z; u]``, output size 1 (its first module the first linear layer)
     :param obs: ``(..., n_agents, obs_dim)`` observations
@@ -193,21 +253,31 @@ class CandidateScorer:
         self.action_weight = action_weight * action_mask.unsqueeze(-1)  # (n_agents, act_dim, hidden)
         # Agents whose whole network is the same (shared parameters, the same action mask) are one group, their
         # problems scored together; otherwise every agent is a group of its own. Per group: its agents (a slice of
-        # the agent-major layout), and every later layer as (weight (in, out) contiguous, bias) or an activation.
+        # the agent-major layout) and its layers.
         same = first.share_parameters and bool((action_mask == action_mask[0]).all())
         self.groups = [slice(0, n_agents)] if same else [slice(agent, agent + 1) for agent in range(n_agents)]
-        self.layers: list[list[tuple[th.Tensor, th.Tensor] | nn.Module]] = [[] for _ in self.groups]
-        for module in rest:
-            if isinstance(module, AgentLinear) and module.share_parameters:
-                weight = module.weight.t().contiguous()
-                for layers in self.layers:
-                    layers.append((weight, module.bias))
-            elif isinstance(module, AgentLinear):
-                for layers, group in zip(self.layers, self.groups):
-                    layers.append((module.weight[group.start], module.bias[group.start]))
-            else:
+        # Every later layer: a ScorerLinear with the activation after it, or a module on its own (an activation after
+        # an activation, a normalisation...). Hidden layers go through oneDNN where use_onednn says so.
+        onednn = use_onednn(self.obs_part)
+        self.layers: list[list[ScorerLinear | nn.Module]] = [[] for _ in self.groups]
+        index = 0
+        while index < len(rest):
+            module = rest[index]
+            following = rest[index + 1] if index + 1 < len(rest) else None
+            if not isinstance(module, AgentLinear):
                 for layers in self.layers:
                     layers.append(module)
+                index += 1
+                continue
+            activation = None if isinstance(following, AgentLinear) else following
+            for layers, group in zip(self.layers, self.groups):
+                # shared: weight (out, in); else weight (n_agents, in, out)
+                weight = module.weight if module.share_parameters else module.weight[group.start].t()
+                bias = module.bias if module.share_parameters else module.bias[group.start]
+                fused = {nn.ReLU: "relu", nn.Tanh: "tanh"}.get(type(activation), "none")
+                onednn_weight = weight.contiguous() if onednn and len(bias) > 1 else None
+                layers.append(ScorerLinear(weight.t().contiguous(), bias, activation, onednn_weight, fused))
+            index += 1 if activation is None else 2
         self.workspace, self.block_rows = workspace, block_rows
 
     def __call__(self, candidates: th.Tensor) -> th.Tensor:
@@ -240,19 +310,21 @@ class CandidateScorer:
                 else:
                     x.view(stop - start, n_samples, hidden).copy_(obs_part)
                     x.addmm_(group_candidates[start:stop].reshape(rows, act_dim), self.action_weight[agent])
-                slot = 1
+                slot = 1  # x is in the other slot's buffer, or (after oneDNN) in a tensor of its own
                 for layer in layers:
-                    if isinstance(layer, tuple):
-                        weight, bias = layer
-                        y = self.workspace.get(slot, (rows, weight.shape[1]), x)
-                        th.addmm(bias, x, weight, out=y)
-                        x, slot = y, 1 - slot
-                    elif isinstance(layer, nn.ReLU):
-                        x = x.relu_()
-                    elif isinstance(layer, nn.Tanh):
-                        x = x.tanh_()
+                    if not isinstance(layer, ScorerLinear):
+                        x = _apply(layer, x)
+                    elif layer.onednn_weight is not None and rows >= ONEDNN_MIN_ROWS:
+                        x = th.ops.mkldnn._linear_pointwise(
+                            x, layer.onednn_weight, layer.bias, layer.onednn_activation, [], ""
+                        )
+                        if layer.activation is not None and layer.onednn_activation == "none":
+                            x = _apply(layer.activation, x)
                     else:
-                        x = layer(x)
+                        y = self.workspace.get(slot, (rows, layer.weight.shape[1]), x)
+                        x, slot = th.addmm(layer.bias, x, layer.weight, out=y), 1 - slot
+                        if layer.activation is not None:
+                            x = _apply(layer.activation, x)
                 group_scores[start:stop].view(rows, 1).copy_(x)
         return scores
 
