@@ -379,7 +379,8 @@ def test_a_longer_budget_retires_the_old_done_json_and_a_rerun_keeps_the_runs_bu
 
 def test_a_run_whose_yaml_changed_is_not_resumed_and_a_refused_override_leaves_no_config(tmp_path, monkeypatch):
     """An edited YAML between a kill and the resume half-applied (the model kept its gamma, the env was rebuilt with
-    the new view_radius); a -params value the constructor refuses left a config.json that refused the fix."""
+    the new view_radius), and --status still called the run "in progress"; a -params value the constructor refuses
+    left a config.json that refused the fix."""
     conf = tmp_path / "conf"
     conf.mkdir()
     yaml_text = (ROOT / "zoo_hyperparams" / "mappo.yml").read_text()
@@ -391,10 +392,16 @@ def test_a_run_whose_yaml_changed_is_not_resumed_and_a_refused_override_leaves_n
         arm(patch, "before-commit", at_checkpoint=2)
         with pytest.raises(Killed):
             runner.train_run(spec, str(tmp_path / "results"))
+    assert runner.run_status(spec, tmp_path / "results")["status"] == "in progress"
     (conf / "mappo.yml").write_text(yaml_text.replace("view_radius: 1.5", "view_radius: 0.5", 1))
+    listed = sorted(p.name for p in (tmp_path / "results" / spec.name).iterdir())
+    assert runner.run_status(spec, tmp_path / "results")["status"] == "YAML changed"  # --status says what a rerun does
+    assert "1 runs: 1 YAML changed" in runner.status_table([spec], tmp_path / "results")
+    assert sorted(p.name for p in (tmp_path / "results" / spec.name).iterdir()) == listed  # --status writes nothing
     with pytest.raises(runner.OtherRunError, match=r"other hyperparameters than its YAML entry gives now: env_kwargs: "):
         runner.train_run(spec, str(tmp_path / "results"))
     (conf / "mappo.yml").write_text(yaml_text)
+    assert runner.run_status(spec, tmp_path / "results")["status"] == "in progress"
     assert runner.train_run(spec, str(tmp_path / "results"))["status"] == "resumed"
 
     bad = runner.RunSpec("mappo", "PredatorPrey-3a", 1, n_timesteps=100, overrides={**OVERRIDES, "gamma": 2})

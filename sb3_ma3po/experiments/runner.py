@@ -302,16 +302,31 @@ def check_same_hyperparameters(folder: Path, config: dict[str, Any], saved_hyper
 
     :raises OtherRunError: naming the folder and the keys that differ
     """
-    before = {key: value for key, value in (config.get("hyperparams") or {}).items() if key != "n_timesteps"}
-    now = {key: str(value) for key, value in saved_hyperparams.items() if key != "n_timesteps"}
-    if "hyperparams" not in config or before == now:
+    changed = changed_hyperparameters(config, saved_hyperparams)
+    if not changed:
         return
-    changed = sorted(key for key in before.keys() | now.keys() if before.get(key) != now.get(key))
+    before, now = config["hyperparams"], {key: str(value) for key, value in saved_hyperparams.items()}
     raise OtherRunError(
         f"{folder} holds a run started with other hyperparameters than its YAML entry gives now: "
         + "; ".join(f"{key}: {before.get(key, '(unset)')} then, {now.get(key, '(unset)')} now" for key in changed)
         + ". Restore the YAML to resume it, or give the grid another --results folder."
     )
+
+
+def changed_hyperparameters(config: dict[str, Any], saved_hyperparams: dict[str, Any]) -> list[str]:
+    """The keys whose value differs between the hyperparameters a run started with (``config.json``'s
+    ``hyperparams``; none recorded by older versions: nothing differs) and ``saved_hyperparams`` (its YAML entry as
+    it reads now), the budget (``n_timesteps``) aside.
+
+    :param config: the run's ``config.json``
+    :param saved_hyperparams: the raw hyperparameters the zoo's manager reads now
+    :return: the differing keys, sorted
+    """
+    if "hyperparams" not in config:
+        return []
+    before = {key: value for key, value in (config["hyperparams"] or {}).items() if key != "n_timesteps"}
+    now = {key: str(value) for key, value in saved_hyperparams.items() if key != "n_timesteps"}
+    return sorted(key for key in before.keys() | now.keys() if before.get(key) != now.get(key))
 
 
 def _recorded(overrides: dict[str, Any]) -> Any:
@@ -963,7 +978,8 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
 
     :return: ``run``, ``status`` (``"finished"``, ``"in progress"``: begun, not finished — running or interrupted —,
         ``"not started"``, or ``"other -params"`` / ``"other --conf"``: a run of other hyperparameters, which the
-        grid refuses),
+        grid refuses, or ``"YAML changed"``: begun, not finished, and its YAML entry now gives other hyperparameters
+        than it started with, which the grid refuses to resume),
         ``joint_steps`` (of the last logged episode or checkpoint, whichever is later; a finished run's total),
         ``budget`` (joint steps; ``None`` if not started and the YAML's), ``checkpoint`` (joint steps of the last
         checkpoint),
@@ -985,6 +1001,8 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
         status = "other -params"  # the grid would refuse it
     elif _other_conf(config, spec):
         status = "other --conf"
+    elif status == "in progress" and "hyperparams" in config and _yaml_changed(spec, folder, config):
+        status = "YAML changed"  # the grid would refuse to resume it (check_same_hyperparameters)
     return {
         "run": spec.name,
         "status": status,
@@ -996,6 +1014,16 @@ def run_status(spec: RunSpec, results: str | Path) -> dict[str, Any]:
         "return_mean_100": float(np.mean(returns)) if returns else None,
         "eval_return_mean": done.get("eval_return_mean") if finished and done else None,
     }
+
+
+def _yaml_changed(spec: RunSpec, folder: Path, config: dict[str, Any]) -> bool:
+    """Whether the hyperparameters of a begun run's YAML entry (``--conf``'s file, as it reads now) differ from those
+    it started with; ``False`` where the file or its entry cannot be read (``check_conf`` reports those)."""
+    try:
+        saved_hyperparams = _manager(spec, folder)[2]
+    except (OSError, ValueError, KeyError):
+        return False
+    return bool(changed_hyperparameters(config, saved_hyperparams))
 
 
 def status_table(specs: list[RunSpec], results: str | Path) -> str:
@@ -1015,7 +1043,7 @@ def status_table(specs: list[RunSpec], results: str | Path) -> str:
             "-" if row["eval_return_mean"] is None else f"{row['eval_return_mean']:.2f}",
         ]
         lines.append("| " + " | ".join(cells) + " |")
-    order = ("finished", "in progress", "not started", "other -params", "other --conf")
+    order = ("finished", "in progress", "not started", "other -params", "other --conf", "YAML changed")
     summary = ", ".join(f"{counts[name]} {name}" for name in order if name in counts)
     return "\n".join([*lines, "", f"{len(specs)} runs: {summary}"])
 
