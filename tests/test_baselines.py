@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import pickle
 
 import numpy as np
@@ -174,6 +175,31 @@ def test_batched_cem_greedy_actions_are_the_old_computations(cls, env_id, share_
         # the last call's buffers were the largest: a smaller batch afterwards gets the same actions
         np.testing.assert_allclose(policy.greedy_scaled_actions(obs[:5], target).numpy(), new[:5].numpy(), atol=1e-6)
     assert not th.allclose(policy.greedy_scaled_actions(obs), policy.greedy_scaled_actions(obs, target=True))
+
+
+def test_the_cem_scorer_uses_onednn_only_where_it_may():
+    """oneDNN's linear only for float32 on the CPU with ``torch.backends.mkldnn.enabled`` (PyTorch's switch for its
+    oneDNN paths); the output layer of one unit always through ``addmm``."""
+    from sb3_ma3po.covdn import policies as covdn_policies
+
+    if not covdn_policies.ONEDNN_LINEAR:
+        pytest.skip("this PyTorch has no oneDNN linear")
+    policy = small(COVDN, make_ma_vec_env("PredatorPrey-3a", n_envs=1, seed=0)).policy
+    obs = th.randn(4, policy.n_agents, policy.obs_dim)
+
+    def hidden_onednn(q_net, obs):
+        scorer = covdn_policies.CandidateScorer(q_net, obs, policy.action_mask, covdn_policies.Workspace())
+        hidden, output = [layer for layer in scorer.layers[0] if isinstance(layer, covdn_policies.ScorerLinear)]
+        assert output.onednn_weight is None
+        return hidden.onednn_weight is not None
+
+    assert hidden_onednn(policy.q_net, obs)
+    th.backends.mkldnn.enabled = False  # (its flags() context manager also sets TF32 and warns)
+    try:
+        assert not hidden_onednn(policy.q_net, obs)
+    finally:
+        th.backends.mkldnn.enabled = True
+    assert not hidden_onednn(copy.deepcopy(policy.q_net).double(), obs.double())
 
 
 @pytest.mark.parametrize("cls", [COVDN, COMIX])

@@ -144,7 +144,8 @@ Hopper, 62 against 45 us at 512, 445 against 208 us at 4096, a gradient step's b
 
 def use_onednn(like: th.Tensor) -> bool:
     """Whether :class:`CandidateScorer` runs its hidden layers through oneDNN's fused linear for tensors like
-    ``like``: float32 on the CPU, when this PyTorch has it.
+    ``like``: float32 on the CPU, when this PyTorch has it and ``torch.backends.mkldnn.enabled`` is on (the switch
+    PyTorch's own oneDNN paths obey).
 
     MKL's ``sgemm``, which ``addmm`` calls, runs its AVX2 kernels on AMD processors that have AVX-512; oneDNN picks
     its kernels by the instruction sets alone. On this project's machines (AMD EPYC, AVX-512) the CEM's 64 x 64
@@ -154,7 +155,7 @@ def use_onednn(like: th.Tensor) -> bool:
     :param like: a tensor of the scorer's dtype and device
     :return: ``True`` to use oneDNN
     """
-    return ONEDNN_LINEAR and like.device.type == "cpu" and like.dtype == th.float32
+    return ONEDNN_LINEAR and bool(th.backends.mkldnn.enabled) and like.device.type == "cpu" and like.dtype == th.float32
 
 
 class ScorerLinear(NamedTuple):
