@@ -589,3 +589,46 @@ def test_exploring_actions_are_the_greedy_ones_plus_gaussian_noise_of_the_set_st
     else:
         np.testing.assert_allclose(deviations.std(0), noise, rtol=0.1)  # the std's standard error: 1.6%
         assert np.abs(np.corrcoef(deviations[:, :, 0].T)[np.triu_indices(6, 1)]).max() < 0.1  # independent per row
+
+
+@pytest.mark.parametrize("cls", BASELINES)
+def test_learning_rate_schedules_advance_and_logging_restarts_with_the_episode_count(cls):
+    """Two of SB3's behaviours the off-policy loop had lost: a learning-rate schedule advanced with the joint steps
+    (the progress was never updated: a schedule, the zoo's lin_1e-3 too, trained at its initial rate throughout);
+    and logs every log_interval episodes after a second learn with reset_num_timesteps (the episode count at the
+    last dump was kept, and saved: nothing was logged until the new count passed the old one)."""
+    model = cls(
+        "MlpPolicy", make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0), learning_starts=50, batch_size=32,
+        buffer_size=2000, seed=0, learning_rate=lambda progress: 1e-3 * progress,
+    )  # fmt: skip
+    dumps = []
+    model.dump_logs = lambda: dumps.append(model.num_timesteps)  # type: ignore[method-assign]
+    model.learn(500, log_interval=2)
+    optimizers = [module.optimizer for module in (model.policy, getattr(model, "actor", None)) if hasattr(module, "optimizer")]
+    assert model._current_progress_remaining == pytest.approx(0.0, abs=0.01)
+    assert all(group["lr"] < 2e-5 for optimizer in optimizers for group in optimizer.param_groups)  # 1e-3 at the start
+    first = len(dumps)
+    assert first >= 3
+    model.learn(300, log_interval=2, reset_num_timesteps=True)  # 12 episodes of 50 joint steps, 2 copies
+    assert len(dumps) - first >= 4
+
+
+def test_callbacks_see_sb3s_actions_and_buffer_actions():
+    """SB3's off-policy loop gives callbacks ``actions`` (what the env steps with) and ``buffer_actions`` (scaled to
+    [-1, 1], as stored); a callback reading them raised a KeyError here."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    seen = []
+
+    class Actions(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append((self.locals["actions"].copy(), self.locals["buffer_actions"].copy()))
+            return True
+
+    env = make_ma_vec_env(MultiAgentTestEnv, n_envs=2, seed=0, act_dims=(2, 2), action_bounds=[(-2.0, 2.0)] * 2)
+    model = COVDN("MlpPolicy", env, learning_starts=10, batch_size=8, buffer_size=100, seed=0)
+    model.learn(30, callback=Actions())
+    actions, buffer_actions = map(np.stack, zip(*seen))
+    assert actions.shape == buffer_actions.shape == (15, 2 * env.n_agents, env.action_space.shape[0])
+    np.testing.assert_allclose(actions, 2.0 * buffer_actions, rtol=1e-6)  # the env's box is [-2, 2]
+    assert np.abs(buffer_actions).max() <= 1.0 and np.abs(actions).max() > 1.0

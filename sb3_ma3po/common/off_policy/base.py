@@ -264,8 +264,10 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         continue_training = True
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             states = ma_env.states
-            scaled_actions = self._exploring_actions(env.num_envs)
-            new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_actions))
+            # SB3's names in the callbacks' locals: buffer_actions as stored ([-1, 1]), actions as the env gets them
+            buffer_actions = scaled_actions = self._exploring_actions(env.num_envs)
+            actions = self.policy.unscale_action(scaled_actions)
+            new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n
             num_collected_steps += 1
             callback.update_locals(locals())
@@ -307,6 +309,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             self._last_obs = new_obs  # type: ignore[assignment]  # SB3 declares no tuple observations (VecEnvObs has them)
             if vec_normalize is not None:
                 self._last_original_obs = vec_normalize.get_original_obs()
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)  # schedules, as SB3
             self._on_step()
             if log_interval is not None and self._episode_num - self._episodes_at_dump >= log_interval:
                 self._episodes_at_dump = self._episode_num
@@ -348,6 +351,8 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
     ) -> SelfMultiAgentOffPolicy:
         """Train for ``total_timesteps`` **joint** env steps; ``log_interval`` counts team episodes."""
         total_timesteps = check_learn_arguments(self.env, total_timesteps, log_interval)
+        if reset_num_timesteps:  # SB3 sets the episode count back to 0: so is the count at the last log dump
+            self._episodes_at_dump = 0
         return super().learn(
             total_timesteps, callback, log_interval, tb_log_name or type(self).__name__, reset_num_timesteps, progress_bar
         )
