@@ -570,3 +570,43 @@ def test_enjoy_bad_flags_fail_naming_the_flag(argv, message, capsys):
     with pytest.raises(SystemExit):
         parse_args(argv)
     assert re.search(message, capsys.readouterr().err)
+
+
+def test_rl_zoos_action_noise_keys_are_exploration_noise_for_the_off_policy_algorithms(tmp_path):
+    """rl-zoo's ``noise_type: normal`` / ``noise_std`` (TD3's and DDPG's files) were listed as valid keys, then
+    failed in the constructor on an ``action_noise`` the user never wrote. They are the off-policy algorithms'
+    ``exploration_noise`` (Gaussian on the scaled actions, as SB3's NormalActionNoise is to TD3); what has no
+    equivalent is refused naming the key."""
+    register()
+
+    def read(algo, yaml="", **hyperparams):
+        config = hyperparams_folder() / f"{algo}.yml"  # the shipped files set exploration_noise
+        if yaml:
+            config = tmp_path / "own.yml"
+            config.write_text(f"PredatorPrey-3a:\n  policy: MlpPolicy\n  n_timesteps: 100\n{yaml}")
+        manager = MultiAgentExperimentManager(
+            argparse.Namespace(env_kwargs=None), algo, "PredatorPrey-3a", str(tmp_path), eval_freq=-1,
+            hyperparams=hyperparams, n_timesteps=100, config=str(config),
+        )  # fmt: skip
+        hyperparams, _ = manager.read_hyperparameters()
+        return manager, hyperparams
+
+    manager, hyperparams = read("maddpg", noise_type="normal", noise_std=0.2)  # -params over the YAML's 0.1
+    assert hyperparams["exploration_noise"] == 0.2 and "noise_type" not in hyperparams and "noise_std" not in hyperparams
+    processed, *_ = manager._preprocess_hyperparams(hyperparams)
+    assert "action_noise" not in processed  # rl_zoo3 made one from the noise keys
+    assert read("covdn", yaml="  noise_type: normal\n  noise_std: 0.3\n")[1]["exploration_noise"] == 0.3
+    noise_yaml = "  noise_type: normal\n  noise_std: 0.3\n"
+    assert read("covdn", yaml=noise_yaml, exploration_noise=0.05)[1]["exploration_noise"] == 0.05  # -params' wins
+    with pytest.raises(ValueError, match="not both"):
+        read("covdn", yaml=noise_yaml + "  exploration_noise: 0.1\n")
+    for algo, kwargs, message in (
+        ("covdn", {"noise_type": "ornstein-uhlenbeck", "noise_std": 0.2}, "noise_type must be 'normal'"),
+        ("comix", {"noise_std": 0.2}, "noise_type must be 'normal'"),
+        ("facmaddpg", {"noise_type": "normal"}, "noise_std must be a number >= 0"),
+        ("facmaddpg", {"noise_type": "normal", "noise_std": -0.1}, "noise_std must be a number >= 0"),
+        ("maddpg", {"noise_type": "normal", "noise_std": 0.1, "exploration_noise": 0.1}, "not both"),
+        ("mappo", {"noise_type": "normal", "noise_std": 0.1}, "mappo has none"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            read(algo, **kwargs)

@@ -322,6 +322,7 @@ class MultiAgentExperimentManager(ExperimentManager):
             trial = self.load_trial(self.storage, self.study_name, 0)
             hyperparams.update({key: value for key, value in trial.items() if key not in custom})
             saved_hyperparams = OrderedDict(sorted(hyperparams.items()))
+        self._translate_action_noise(hyperparams)
         unknown = sorted(set(hyperparams) - accepted_arguments(self.algo) - ZOO_KEYS)
         if unknown:
             raise ValueError(
@@ -341,6 +342,42 @@ class MultiAgentExperimentManager(ExperimentManager):
             if self._eval_env_kwargs_args and self.verbose > 0:
                 print(f"eval_env_kwargs (env_kwargs with --eval-env-kwargs on top): {self.eval_env_kwargs}")
         return hyperparams, saved_hyperparams
+
+    def _translate_action_noise(self, hyperparams: dict[str, Any]) -> None:
+        """rl-zoo's action-noise keys as our ``exploration_noise``, in place: ``noise_type: normal`` with ``noise_std:
+        x`` is Gaussian noise of std ``x`` added to the ``[-1, 1]``-scaled actions, which is what SB3's
+        ``NormalActionNoise`` is to TD3 and what ``exploration_noise`` is to MADDPG, FacMADDPG, COVDN and COMIX.
+        rl_zoo3 would pass an ``action_noise`` instead, which they do not take.
+
+        -params go over the YAML: their noise keys replace the YAML's ``exploration_noise``, their
+        ``exploration_noise`` the YAML's noise keys.
+
+        :raises ValueError: naming the key, for a noise the algorithms have no equivalent of (Ornstein-Uhlenbeck), on
+            an on-policy algorithm, for ``noise_std`` without ``noise_type`` or not a number >= 0, and next to
+            ``exploration_noise`` from the same source
+        """
+        if "noise_type" not in hyperparams and "noise_std" not in hyperparams:
+            return
+        where = f"{self.config}, entry {self.env_name.gym_id!r} (or -params)"
+        if self.algo not in OFF_POLICY:
+            raise ValueError(
+                f"{where}: noise_type / noise_std are action noise of off-policy algorithms; {self.algo} has none."
+            )
+        noise_type, noise_std = hyperparams.pop("noise_type", None), hyperparams.pop("noise_std", None)
+        params = self.custom_hyperparams or {}
+        noise_from_params = "noise_type" in params or "noise_std" in params
+        if "exploration_noise" in hyperparams and noise_from_params == ("exploration_noise" in params):
+            raise ValueError(f"{where}: give exploration_noise or noise_type / noise_std, not both.")
+        if "exploration_noise" in params:  # -params' exploration_noise over the YAML's noise keys
+            return
+        if not isinstance(noise_type, str) or noise_type.strip() != "normal":
+            raise ValueError(
+                f"{where}: noise_type must be 'normal' (Gaussian noise on the scaled actions, {self.algo}'s "
+                f"exploration_noise) with noise_std its std, got noise_type={noise_type!r}."
+            )
+        if isinstance(noise_std, bool) or not isinstance(noise_std, (int, float)) or not 0 <= noise_std < float("inf"):
+            raise ValueError(f"{where}: noise_std must be a number >= 0 with noise_type 'normal', got {noise_std!r}.")
+        hyperparams["exploration_noise"] = float(noise_std)
 
     def setup_experiment(self) -> tuple[BaseAlgorithm, dict[str, Any]] | None:
         """rl_zoo3's, with what it refuses (a YAML key, an env argument, a model argument, ``--trial-id``) raised as
