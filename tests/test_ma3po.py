@@ -1539,3 +1539,21 @@ def test_fresh_meta_samples_resume_exactly_after_save_and_load(tmp_path, predato
     loaded.learn(32, reset_num_timesteps=False)  # the first iteration after loading takes the pending meta step
     assert not all(th.equal(a, b) for a, b in zip(eta, loaded.policy.intrinsic_reward.parameters()))
     assert loaded.logger.name_to_value["train/meta_grad_norm"] > 0
+
+
+@pytest.mark.parametrize("cls", [MAPPO, MA3PO])
+def test_callbacks_see_sb3_ppos_actions_and_clipped_actions(cls):
+    """SB3's PPO gives callbacks ``actions`` (sampled) and ``clipped_actions`` (what the env steps with)."""
+    seen = []
+
+    class Actions(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append((self.locals["actions"].copy(), self.locals["clipped_actions"].copy()))
+            return True
+
+    env = make_ma_vec_env("PredatorPrey-3a", n_envs=2, seed=0)
+    cls("MlpPolicy", env, n_steps=8, batch_size=16, n_epochs=1, seed=0).learn(16, callback=Actions())
+    actions, clipped = map(np.stack, zip(*seen))
+    assert actions.shape == (8, 2, env.n_agents, 2) and clipped.shape == (8, 2 * env.n_agents, 2)
+    np.testing.assert_array_equal(clipped, np.clip(actions.reshape(clipped.shape), -1.0, 1.0))
+    assert np.abs(actions).max() > 1.0  # some sampled actions lie outside the box: the clip is seen

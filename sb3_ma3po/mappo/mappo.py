@@ -363,7 +363,8 @@ class MAPPO(MultiAgentMixin, SaveLoadMixin, OnPolicyAlgorithm):  # type: ignore[
                 actions_tensor, log_probs = policy.actor.sample(obs_tensor)
                 values = self._step_values(obs_tensor, states_tensor)
             actions = actions_tensor.cpu().numpy()
-            new_obs, rewards, dones, infos = env.step(np.clip(copies_to_rows(actions), low, high))
+            clipped_actions = np.clip(copies_to_rows(actions), low, high)  # SB3's PPO's names in the callbacks' locals
+            new_obs, rewards, dones, infos = env.step(clipped_actions)
             self.num_timesteps += ma_env.n_envs  # joint env steps
 
             callback.update_locals(locals())
