@@ -257,9 +257,18 @@ def test_sigterm_to_a_task_alone_is_an_interrupted_run_not_a_failure(tmp_path):
     "FAILED ... TaskCancelledError" and never said that a rerun resumes it."""
 
     def signal_the_task(driver: subprocess.Popen) -> None:
-        workers = subprocess.run(["pgrep", "-f", "ray::train_run"], capture_output=True, text=True).stdout.split()
+        # the driver's own task: a ray::train_run process among the driver's descendants (another grid's Ray workers
+        # on the machine have the same name)
+        table = subprocess.run(["ps", "-eo", "pid=,ppid=,args="], capture_output=True, text=True).stdout.splitlines()
+        processes = [line.split(None, 2) for line in table if len(line.split(None, 2)) == 3]
+        descendants, grew = {driver.pid}, True
+        while grew:
+            before = len(descendants)
+            descendants |= {int(pid) for pid, ppid, _ in processes if int(ppid) in descendants}
+            grew = len(descendants) > before
+        workers = [int(pid) for pid, _, args in processes if int(pid) in descendants and "ray::train_run" in args]
         assert len(workers) == 1, workers
-        os.kill(int(workers[0]), signal.SIGTERM)
+        os.kill(workers[0], signal.SIGTERM)
 
     _, folder, returncode, output = signal_a_running_grid(tmp_path, signal_the_task)
     assert returncode == 1 and "FAILED" not in output, output[-3000:]
