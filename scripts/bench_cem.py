@@ -26,6 +26,7 @@ avoid either.
     python scripts/bench_cem.py --rounds 11 --steps 20
     python scripts/bench_cem.py --threads 2              # torch's intra-op threads (default 1, as bench_algos)
     python scripts/bench_cem.py --baseline-rev 60a643d --batch-sizes 100 800 --rounds 5   # against another commit
+    python scripts/bench_cem.py --kernels --steps 2000 --rounds 5   # one CEM layer: addmm (MKL) against oneDNN
 
 ``--baseline-rev REV`` times the gradient step of the package as it was at commit ``REV`` (``git archive`` into a
 temporary folder) against this checkout's, each in a fresh subprocess per round (``PYTHONPATH`` pointing at its
@@ -217,6 +218,41 @@ def against_revision(args: argparse.Namespace) -> None:
         shutil.rmtree(baseline, ignore_errors=True)
 
 
+def _addmm_relu(bias: th.Tensor, x: th.Tensor, weight: th.Tensor, out: th.Tensor) -> th.Tensor:
+    """A CEM block's hidden layer as the ``addmm`` path runs it: the product into a buffer, the ReLU in place."""
+    return th.addmm(bias, x, weight, out=out).relu_()
+
+
+def kernels(args: argparse.Namespace) -> None:
+    """``--kernels``: one 64 x 64 hidden layer with its ReLU, as the CEM's blocks run it, through ``addmm`` (MKL)
+    and through oneDNN's fused linear, at an acting call's, the threshold's and a gradient step's block sizes: us
+    per call (best of the rounds) and GFLOPS, one torch thread."""
+    from sb3_ma3po.covdn import policies
+
+    th.set_num_threads(args.threads)
+    print(f"one 64 x 64 layer + ReLU, threads={args.threads}, best of {args.rounds} rounds of {args.steps} calls\n")
+    print("| rows | addmm us | addmm GFLOPS | oneDNN us | oneDNN GFLOPS | oneDNN / addmm time |")
+    print("|---|---|---|---|---|---|")
+    generator = th.Generator().manual_seed(args.seed)
+    for rows in (192, policies.ONEDNN_MIN_ROWS, 4096):
+        x, weight, bias = (th.randn(shape, generator=generator) for shape in ((rows, 64), (64, 64), (64,)))
+        out, weight_in_out = th.empty(rows, 64), weight.t().contiguous()
+        calls: dict[str, Callable[[], object]] = {"addmm": partial(_addmm_relu, bias, x, weight_in_out, out)}
+        if policies.ONEDNN_LINEAR:
+            calls["oneDNN"] = partial(th.ops.mkldnn._linear_pointwise, x, weight, bias, "relu", [], "")
+        best = {}
+        for name, call in calls.items():
+            timed(call, args.steps)  # warm-up
+            best[name] = min(timed(call, args.steps)[0] for _ in range(args.rounds)) * 1e3  # us
+        flops = 2 * rows * 64 * 64
+        row = [str(rows), f"{best['addmm']:.1f}", f"{flops / best['addmm'] / 1e3:.0f}"]
+        if "oneDNN" in best:
+            row += [f"{best['oneDNN']:.1f}", f"{flops / best['oneDNN'] / 1e3:.0f}", f"{best['oneDNN'] / best['addmm']:.2f}"]
+        else:
+            row += ["-", "-", "- (no oneDNN linear in this PyTorch)"]
+        print("| " + " | ".join(row) + " |", flush=True)
+
+
 def cells(runs: dict[str, list[float]]) -> list[str]:
     """Table cells: the median old and new ms, and the median of the per-round ratios old / new.
 
@@ -249,7 +285,11 @@ def main() -> None:
     parser.add_argument("--baseline-rev", help="time the gradient step against the package at this git commit")
     parser.add_argument("--batch-sizes", type=positive_int, nargs="+", default=[100], help="with --baseline-rev")
     parser.add_argument("--repeats", type=positive_int, default=3, help="with --baseline-rev: timings per subprocess")
+    parser.add_argument("--kernels", action="store_true", help="time one CEM layer through addmm and oneDNN, and exit")
     args = parser.parse_args()
+    if args.kernels:
+        kernels(args)
+        return
     if args.baseline_rev:
         against_revision(args)
         return

@@ -52,3 +52,20 @@ def test_bench_cem_times_the_gradient_step_against_a_revision_without_the_cli_mo
     assert len(row) == 1, result.stdout
     old_ms, new_ms, ratio = row[0].strip(" |").split(" | ")[3:]
     assert float(old_ms) > 0 and float(new_ms) > 0 and ratio.endswith("x")
+
+
+def test_bench_cem_kernels_prints_the_layer_table():
+    """``bench_cem.py --kernels``: the table the README's GFLOPS and ONEDNN_MIN_ROWS come from, one row per size."""
+    from sb3_ma3po.covdn.policies import ONEDNN_LINEAR, ONEDNN_MIN_ROWS
+
+    command = [sys.executable, str(ROOT / "scripts" / "bench_cem.py"), "--kernels", "--steps", "3", "--rounds", "1"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stderr[-1500:]
+    rows = [
+        line.strip(" |").split(" | ") for line in result.stdout.splitlines() if line.startswith("| ") and line[2].isdigit()
+    ]
+    assert [int(row[0]) for row in rows] == [192, ONEDNN_MIN_ROWS, 4096]
+    for row in rows:
+        assert float(row[1]) > 0 and float(row[2]) > 0
+        if ONEDNN_LINEAR:
+            assert float(row[3]) > 0 and float(row[5]) == pytest.approx(float(row[3]) / float(row[1]), abs=0.01)

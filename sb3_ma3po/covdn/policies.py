@@ -138,8 +138,9 @@ ONEDNN_LINEAR = _has_onednn_linear()
 
 ONEDNN_MIN_ROWS = 512
 """Blocks of fewer candidates than this go through ``addmm`` (oneDNN's fixed cost per call is larger: on one core a
-64 x 64 layer with its ReLU took 28 us with ``addmm`` against 38 us with oneDNN at 192 rows, one acting call's on
-Hopper, 62 against 45 us at 512, 445 against 208 us at 4096, a gradient step's blocks)."""
+64 x 64 layer with its ReLU took 22 us with ``addmm`` against 29 us with oneDNN at 192 rows, one acting call's on
+Hopper, 51 against 37 us at 512, 397 against 179 us at 4096, a gradient step's blocks;
+``python scripts/bench_cem.py --kernels --steps 2000 --rounds 5``)."""
 
 
 def use_onednn(like: th.Tensor) -> bool:
@@ -149,7 +150,8 @@ def use_onednn(like: th.Tensor) -> bool:
 
     MKL's ``sgemm``, which ``addmm`` calls, runs its AVX2 kernels on AMD processors that have AVX-512; oneDNN picks
     its kernels by the instruction sets alone. On this project's machines (AMD EPYC, AVX-512) the CEM's 64 x 64
-    products ran at 83 GFLOPS with ``addmm`` and 173-182 with oneDNN, one thread. The two round differently
+    products ran at 84 GFLOPS with ``addmm`` and 188 with oneDNN, one thread, at 4096 rows (``scripts/bench_cem.py
+    --kernels``). The two round differently
     (~1e-7), which the tests allow as ties (``tests/test_baselines.py``).
 
     :param like: a tensor of the scorer's dtype and device
