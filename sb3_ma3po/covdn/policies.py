@@ -273,12 +273,13 @@ class CandidateScorer:
                 index += 1
                 continue
             activation = None if isinstance(following, AgentLinear) else following
+            fused = {nn.ReLU: "relu", nn.Tanh: "tanh"}.get(type(activation), "none")
+            on_onednn = onednn and module.bias.shape[-1] > 1  # not the output layer of one unit
             for layers, group in zip(self.layers, self.groups):
                 # shared: weight (out, in); else weight (n_agents, in, out)
                 weight = module.weight if module.share_parameters else module.weight[group.start].t()
                 bias = module.bias if module.share_parameters else module.bias[group.start]
-                fused = {nn.ReLU: "relu", nn.Tanh: "tanh"}.get(type(activation), "none")
-                onednn_weight = weight.contiguous() if onednn and len(bias) > 1 else None
+                onednn_weight = weight.contiguous() if on_onednn else None
                 layers.append(ScorerLinear(weight.t().contiguous(), bias, activation, onednn_weight, fused))
             index += 1 if activation is None else 2
         self.workspace, self.block_rows = workspace, block_rows

@@ -303,30 +303,32 @@ def check_same_hyperparameters(folder: Path, config: dict[str, Any], saved_hyper
     :raises OtherRunError: naming the folder and the keys that differ
     """
     changed = changed_hyperparameters(config, saved_hyperparams)
-    if not changed:
-        return
-    before, now = config["hyperparams"], {key: str(value) for key, value in saved_hyperparams.items()}
-    raise OtherRunError(
-        f"{folder} holds a run started with other hyperparameters than its YAML entry gives now: "
-        + "; ".join(f"{key}: {before.get(key, '(unset)')} then, {now.get(key, '(unset)')} now" for key in changed)
-        + ". Restore the YAML to resume it, or give the grid another --results folder."
-    )
+    if changed:
+        raise OtherRunError(
+            f"{folder} holds a run started with other hyperparameters than its YAML entry gives now: "
+            + "; ".join(f"{key}: {then} then, {now} now" for key, (then, now) in changed.items())
+            + ". Restore the YAML to resume it, or give the grid another --results folder."
+        )
 
 
-def changed_hyperparameters(config: dict[str, Any], saved_hyperparams: dict[str, Any]) -> list[str]:
-    """The keys whose value differs between the hyperparameters a run started with (``config.json``'s
-    ``hyperparams``; none recorded by older versions: nothing differs) and ``saved_hyperparams`` (its YAML entry as
-    it reads now), the budget (``n_timesteps``) aside.
+def changed_hyperparameters(config: dict[str, Any], saved_hyperparams: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """The hyperparameters whose value differs between those a run started with (``config.json``'s ``hyperparams``;
+    none recorded by older versions: nothing differs) and ``saved_hyperparams`` (its YAML entry as it reads now),
+    the budget (``n_timesteps``) aside.
 
     :param config: the run's ``config.json``
     :param saved_hyperparams: the raw hyperparameters the zoo's manager reads now
-    :return: the differing keys, sorted
+    :return: ``{key: (value then, value now)}`` by key, ``"(unset)"`` for a value one side lacks
     """
     if "hyperparams" not in config:
-        return []
+        return {}
     before = {key: value for key, value in (config["hyperparams"] or {}).items() if key != "n_timesteps"}
     now = {key: str(value) for key, value in saved_hyperparams.items() if key != "n_timesteps"}
-    return sorted(key for key in before.keys() | now.keys() if before.get(key) != now.get(key))
+    return {
+        key: (before.get(key, "(unset)"), now.get(key, "(unset)"))
+        for key in sorted(before.keys() | now.keys())
+        if before.get(key) != now.get(key)
+    }
 
 
 def _recorded(overrides: dict[str, Any]) -> Any:
@@ -589,9 +591,9 @@ def _callback(recorder: _Recorder, checkpoint_freq: int, eval_freq: int = 0, eva
     return RecorderCallback()
 
 
-def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-    """The zoo's experiment manager of ``spec`` (its YAML, the spec's overrides and env kwargs on top), the
-    preprocessed hyperparameters the model is made with, and the raw ones ``config.json`` records."""
+def _read_hyperparameters(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """The zoo's experiment manager of ``spec`` (its YAML, the spec's overrides and env kwargs on top) and the
+    hyperparameters it reads, raw and as ``config.json`` records them (nothing preprocessed, no env built)."""
     from sb3_ma3po.zoo import MultiAgentExperimentManager, register
 
     register()
@@ -610,6 +612,13 @@ def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str
         env_kwargs=env_kwargs or None,  # the spec's, on top of the YAML's (and -params') key by key: the manager merges
     )
     raw_hyperparams, saved_hyperparams = manager.read_hyperparameters()
+    return manager, raw_hyperparams, saved_hyperparams
+
+
+def _manager(spec: RunSpec, folder: Path) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """:func:`_read_hyperparameters`'s manager, the preprocessed hyperparameters the model is made with, and the raw
+    ones ``config.json`` records."""
+    manager, raw_hyperparams, saved_hyperparams = _read_hyperparameters(spec, folder)
     hyperparams, manager.env_wrapper, _, manager.vec_env_wrapper = manager._preprocess_hyperparams(raw_hyperparams)
     hyperparams.update(get_algorithm(spec.algo).overrides)  # what a variant fixes
     return manager, hyperparams, saved_hyperparams
@@ -1020,7 +1029,7 @@ def _yaml_changed(spec: RunSpec, folder: Path, config: dict[str, Any]) -> bool:
     """Whether the hyperparameters of a begun run's YAML entry (``--conf``'s file, as it reads now) differ from those
     it started with; ``False`` where the file or its entry cannot be read (``check_conf`` reports those)."""
     try:
-        saved_hyperparams = _manager(spec, folder)[2]
+        saved_hyperparams = _read_hyperparameters(spec, folder)[2]
     except (OSError, ValueError, KeyError):
         return False
     return bool(changed_hyperparameters(config, saved_hyperparams))

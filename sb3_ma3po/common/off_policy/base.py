@@ -265,8 +265,8 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             states = ma_env.states
             # SB3's names in the callbacks' locals: buffer_actions as stored ([-1, 1]), actions as the env gets them
-            buffer_actions = scaled_actions = self._exploring_actions(env.num_envs)
-            actions = self.policy.unscale_action(scaled_actions)
+            buffer_actions = self._exploring_actions(env.num_envs)
+            actions = self.policy.unscale_action(buffer_actions)
             new_obs, rewards, dones, infos = env.step(actions)
             self.num_timesteps += n
             num_collected_steps += 1
@@ -300,7 +300,7 @@ class MultiAgentOffPolicyAlgorithm(MultiAgentMixin, SaveLoadMixin, OffPolicyAlgo
             replay_buffer.add_joint(  # type: ignore[attr-defined]
                 rows_to_copies(np.asarray(last_obs, dtype=np.float32), A),
                 rows_to_copies(next_obs, A),
-                rows_to_copies(scaled_actions, A),
+                rows_to_copies(buffer_actions, A),
                 states,
                 next_states,
                 ma_env.team_rewards(np.asarray(rewards)),
